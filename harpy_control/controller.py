@@ -1,0 +1,88 @@
+"""The controller plug-in contract.
+
+A controller has a ``rate_hz`` (``None``: called every simulation step), a
+``reset(robot, observation)`` and a ``step(observation) -> Command``. The loop calls
+``step`` at the controller's rate and holds its command in between (zero-order hold).
+Commands of several controllers are summed. Limits (joint torques, thrust) are enforced
+once, centrally, by the loop, never inside a controller.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from harpy_control.robot_model import HarpyModel
+
+__all__ = ["Observation", "Command", "Controller"]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a controller sees at one tick. Arrays are read-only.
+
+    Attributes:
+        t: Time [s].
+        q: Configuration (Pinocchio layout, free-flyer root).
+        v: Velocity (base linear and angular in the base frame, then joint rates).
+        foot_position: World foot positions [m], (n_feet, 3).
+        foot_velocity: World foot velocities [m/s], (n_feet, 3).
+        foot_force: Ground force on each foot, world frame [N], (n_feet, 3).
+        foot_contact: Whether each foot touches a surface, (n_feet,).
+    """
+
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    foot_position: np.ndarray
+    foot_velocity: np.ndarray
+    foot_force: np.ndarray
+    foot_contact: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("q", "v", "foot_position", "foot_velocity", "foot_force", "foot_contact"):
+            arr = np.array(getattr(self, name))
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+
+@dataclass
+class Command:
+    """One controller's output, held until its next tick.
+
+    Attributes:
+        joint_torques: Torque per actuated joint [N m], or ``None`` for none.
+        thrust: World-frame force per thruster [N], (n_thrusters, 3), or ``None``.
+        signals: Named values the recorder logs (scalars or small arrays).
+    """
+
+    joint_torques: np.ndarray | None = None
+    thrust: np.ndarray | None = None
+    signals: dict[str, Any] = field(default_factory=dict)
+
+
+class Controller(ABC):
+    """Base of every controller.
+
+    Subclasses set ``name`` (the registry name), may set ``rate_hz``, and implement
+    :meth:`reset` and :meth:`step`. Parameters are keyword arguments of ``__init__``.
+    """
+
+    name: ClassVar[str] = ""
+    rate_hz: float | None = None
+
+    @abstractmethod
+    def reset(self, robot: HarpyModel, observation: Observation) -> None:
+        """Prepare for a run on ``robot`` starting from ``observation``."""
+
+    @abstractmethod
+    def step(self, observation: Observation) -> Command:
+        """Compute the command for this tick."""
+
+    def parameters(self) -> Mapping[str, Any]:
+        """Named parameters, for the record. Override to list tuned gains."""
+        return {"rate_hz": self.rate_hz}

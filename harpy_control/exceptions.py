@@ -1,0 +1,66 @@
+"""One exception tree for the whole framework.
+
+Every error a user can cause (a bad robot file, a bad scenario, an unknown controller) is a
+:class:`HarpyError`; its message names the element, the value and what was expected. The CLI
+turns any :class:`HarpyError` into a one-line message and exit code 2.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "HarpyError",
+    "RobotDescriptionError",
+    "UnsafeXMLError",
+    "URDFParseError",
+    "InertiaError",
+    "JointAxisError",
+    "MissingRoleError",
+    "ScenarioError",
+    "ControllerNotFound",
+    "RecordError",
+    "SimulationDiverged",
+]
+
+
+class HarpyError(Exception):
+    """Base of every error raised on purpose by this framework."""
+
+
+class RobotDescriptionError(HarpyError):
+    """The robot file (URDF plus its ``<harpy>`` roles) cannot be used."""
+
+
+class UnsafeXMLError(RobotDescriptionError):
+    """The XML declares a DOCTYPE or entities; we never expand or fetch them."""
+
+
+class URDFParseError(RobotDescriptionError):
+    """The text is not well-formed XML or not a valid URDF tree."""
+
+
+class InertiaError(RobotDescriptionError):
+    """A link's mass or inertia is not physical."""
+
+
+class JointAxisError(RobotDescriptionError):
+    """A joint axis is not a unit vector, or a role's joint has the wrong axis or type."""
+
+
+class MissingRoleError(RobotDescriptionError):
+    """A frame or joint that a role needs (foot, thruster, leg joint) is missing."""
+
+
+class ScenarioError(HarpyError):
+    """A scenario file or scenario value is invalid."""
+
+
+class ControllerNotFound(HarpyError):
+    """A controller spec names nothing that can be loaded."""
+
+
+class RecordError(HarpyError):
+    """A run record cannot be read or written."""
+
+
+class SimulationDiverged(HarpyError):
+    """The state became non-finite or ran away; the run stops, its record is kept."""

@@ -1,0 +1,176 @@
+"""The ``harpy`` command line.
+
+    harpy run SCENARIO [--urdf PATH] [--duration S] [--log F.npz] [--metrics F.json]
+                       [--controller SPEC] [--no-progress]
+    harpy check [URDF]
+
+Exit codes: 0 success; 1 the run failed (fell or diverged; the log is still written);
+2 bad input, with a one-line message and no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from harpy_control.exceptions import HarpyError
+from harpy_control.robot_model import HarpyModel
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse's own convention)
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"harpy: error: {message}\n")
+
+
+class _ProgressBar:
+    """A one-line progress bar on stderr (only when it is a terminal)."""
+
+    def __init__(self, label: str, width: int = 40) -> None:
+        self.label, self.width, self.last = label, width, -1
+
+    def __call__(self, fraction: float) -> None:
+        pct = int(fraction * 100)
+        if pct == self.last:
+            return
+        self.last = pct
+        filled = int(self.width * fraction)
+        sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {pct:3d}%")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _format_vec(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    robot = HarpyModel.load(args.urdf)
+    p = robot.params
+    rows = [
+        ("source", robot.origin),
+        ("total mass [kg]", f"{p.total_mass:.4f}"),
+        ("torso mass [kg]", f"{p.torso_mass:.4f}"),
+        ("leg masses [kg]", ", ".join(f"{m:.4f}" for m in p.leg_masses)),
+        ("gravity [m/s^2]", f"{p.gravity:.4f}"),
+        ("weight [N]", f"{p.total_mass * p.gravity:.4f}"),
+    ]
+    for side, name in zip(("left", "right"), robot.description.feet, strict=True):
+        rows.append((f"{side} foot frame", name))
+    for role, off in zip(robot.description.thrusters, p.thruster_offsets, strict=True):
+        rows.append(
+            (
+                f"{role.side} thruster",
+                f"{role.frame} at {_format_vec(off)} m, max {role.max_force:g} N",
+            )
+        )
+    for leg, joints in zip(p.legs, robot.description.legs, strict=True):
+        rows.append((f"{leg.side} leg joints", ", ".join(joints.names)))
+        for key in ("l1", "l2", "l3", "l4a", "l4b"):
+            rows.append((f"{leg.side} {key} [m]", _format_vec(getattr(leg, key))))
+        rows.append((f"{leg.side} reach [m]", f"{leg.min_reach:.4f} .. {leg.max_reach:.4f}"))
+    for i, name in enumerate(p.joint_names):
+        rows.append(
+            (
+                f"joint {name}",
+                f"[{p.lower_limits[i]:+.3f}, {p.upper_limits[i]:+.3f}] rad, "
+                f"{p.effort_limits[i]:g} N m, {p.velocity_limits[i]:g} rad/s",
+            )
+        )
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+    print("roles: all found")
+    return EXIT_OK
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from sim.metrics import compute_metrics, write_metrics
+    from sim.scenario import ControllerSpec, load_scenario
+    from sim.simulator import Simulator
+
+    scenario = load_scenario(args.scenario)
+    if args.controller:
+        scenario = replace(scenario, controllers=tuple(ControllerSpec(s) for s in args.controller))
+    duration = scenario.duration if args.duration is None else args.duration
+    if not duration > 0:
+        raise HarpyError(f"--duration {duration} must be positive")
+    robot = HarpyModel.load(args.urdf)
+    controllers = scenario.build_controllers()
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground)
+    show = not args.no_progress and sys.stderr.isatty()
+    progress = _ProgressBar(f"{scenario.name}") if show else None
+    raw = dict(scenario.raw)
+    raw.setdefault("name", scenario.name)
+    raw["duration"] = duration
+    if args.controller:
+        raw["controllers"] = [{"spec": s} for s in args.controller]
+    record = sim.run(q0, v0, duration, scenario=raw, progress=progress)
+    if args.log:
+        record.save(args.log)
+    metrics = compute_metrics(record)
+    if args.metrics:
+        write_metrics(metrics, args.metrics)
+    print(
+        f"{scenario.name}: {record.status}"
+        + (f" ({record.message})" if record.message else "")
+        + f"; {metrics['duration_s']:.3f} s simulated in {metrics['wall_s']:.2f} s "
+        f"(rtf {metrics['rtf']:.2f}); base height {metrics['base_height_settled_m']:.4f} m, "
+        f"total GRF z {metrics['settled_total_grf_z_n']:.3f} N for weight {metrics['weight_n']:.3f} N"
+    )
+    return EXIT_OK if record.status == "ok" else EXIT_FAILED
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="harpy", description="Harpy: thruster-assisted biped framework")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="simulate a scenario")
+    run.add_argument("scenario", help="built-in scenario name (e.g. stand) or a TOML path")
+    run.add_argument("--urdf", type=Path, default=None, help="robot file (default urdf/harpy.urdf)")
+    run.add_argument("--duration", type=float, default=None, help="override duration [s]")
+    run.add_argument("--log", type=Path, default=None, help="write the run record (.npz)")
+    run.add_argument("--metrics", type=Path, default=None, help="write metrics (.json)")
+    run.add_argument(
+        "--controller",
+        action="append",
+        default=None,
+        metavar="SPEC",
+        help="controller to run instead of the scenario's (name, module:Class, file.py:Class)",
+    )
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.set_defaults(func=cmd_run)
+    check = sub.add_parser("check", help="validate a URDF and print its derived parameters")
+    check.add_argument("urdf", nargs="?", default=None, help="robot file (default urdf/harpy.urdf)")
+    check.set_defaults(func=cmd_check)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``harpy`` console script."""
+    logging.basicConfig(level=logging.WARNING, format="harpy: %(levelname)s: %(message)s")
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except HarpyError as exc:
+        message = str(exc).replace("\n", " ")
+        print(f"harpy: error: {message}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("harpy: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

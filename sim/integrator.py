@@ -1,0 +1,79 @@
+"""Fourth-order Runge-Kutta on the configuration manifold (Runge-Kutta-Munthe-Kaas).
+
+The state is ``(q, v, z)``: Pinocchio's configuration (free-flyer root), velocity, and the
+ground model's bristle deflections. Configurations are only ever moved by
+``pin.integrate``. The stages are taken in the Lie algebra of the free-flyer: each stage's
+base velocity ``w`` (expressed at its own configuration ``q exp(theta)``) is carried back to
+the algebra at ``q`` with ``dexp^{-1}_{-theta} w ~ w + [theta, w]/2 + [theta, [theta, w]]/12``,
+which keeps the scheme fourth order (RKMK4); the joints are Euclidean.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = ["Derivative", "rk4_step"]
+
+Derivative = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""``f(q, v, z) -> (dv/dt, dz/dt)``."""
+
+
+def _ad(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Lie bracket of se(3) elements in Pinocchio's [linear, angular] layout."""
+    vx, wx = x[:3], x[3:]
+    vy, wy = y[:3], y[3:]
+    return np.concatenate((np.cross(wx, vy) + np.cross(vx, wy), np.cross(wx, wy)))
+
+
+def _dexpinv(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    out = w.copy()
+    t, b = theta[:6], w[:6]
+    tb = _ad(t, b)
+    out[:6] = b + 0.5 * tb + _ad(t, tb) / 12.0
+    return out
+
+
+def rk4_step(
+    model: pin.Model,
+    f: Derivative,
+    q: np.ndarray,
+    v: np.ndarray,
+    z: np.ndarray,
+    dt: float,
+    first: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One RK4 step of ``dq = v`` (on the manifold), ``dv = a``, ``dz = zdot``.
+
+    Args:
+        model: The Pinocchio model (for ``pin.integrate``).
+        f: The derivative ``f(q, v, z) -> (a, zdot)``.
+        q, v, z: State at the start of the step.
+        dt: Step [s].
+        first: ``f(q, v, z)`` if the caller already evaluated it.
+
+    Returns:
+        ``(q, v, z)`` after the step.
+    """
+    a1, zd1 = f(q, v, z) if first is None else first
+    k1 = v
+    h = 0.5 * dt
+    th2 = h * k1
+    v2 = v + h * a1
+    a2, zd2 = f(pin.integrate(model, q, th2), v2, z + h * zd1)
+    k2 = _dexpinv(th2, v2)
+    th3 = h * k2
+    v3 = v + h * a2
+    a3, zd3 = f(pin.integrate(model, q, th3), v3, z + h * zd2)
+    k3 = _dexpinv(th3, v3)
+    th4 = dt * k3
+    v4 = v + dt * a3
+    a4, zd4 = f(pin.integrate(model, q, th4), v4, z + dt * zd3)
+    k4 = _dexpinv(th4, v4)
+    s = dt / 6.0
+    q_next = pin.integrate(model, q, s * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+    v_next = v + s * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    z_next = z + s * (zd1 + 2.0 * zd2 + 2.0 * zd3 + zd4)
+    return q_next, v_next, z_next

@@ -1,0 +1,152 @@
+"""Metrics of a run, computed from its record alone (so a saved ``.npz`` reproduces them).
+
+Values that a run has no data for (no ERG signals, no walking) are ``None`` (JSON null).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harpy_control.record import Record
+
+__all__ = ["SLIP_SPEED", "compute_metrics", "write_metrics", "quaternion_to_rpy"]
+
+SLIP_SPEED = 0.05
+"""Tangential speed of a loaded stance foot above which it counts as slipping [m/s]."""
+_STANCE_SETTLE = 0.02  # [s] after touchdown before slip is judged (impact transient)
+_MIN_LOAD = 1.0  # [N] normal force for a foot to count as loaded
+
+
+def quaternion_to_rpy(quat_xyzw: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw [rad] (Z-Y-X convention) of unit quaternions, shape (N, 3)."""
+    x, y, z, w = (quat_xyzw[:, i] for i in range(4))
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return np.stack((roll, pitch, yaw), axis=1)
+
+
+def _finite_min(values: np.ndarray | None) -> float | None:
+    if values is None:
+        return None
+    finite = values[np.isfinite(values)]
+    return float(finite.min()) if finite.size else None
+
+
+def _percentile(values: np.ndarray | None, p: float) -> float | None:
+    if values is None:
+        return None
+    finite = values[np.isfinite(values)]
+    return float(np.percentile(finite, p)) if finite.size else None
+
+
+def _stance_analysis(record: Record, dt: float) -> tuple[int, float]:
+    """Slip events and the largest creep of a loaded stance foot [m]."""
+    pos = record["foot_pos"]
+    grf = record["grf"]
+    surface = record["foot_surface"]
+    settle = max(1, int(round(_STANCE_SETTLE / dt)))
+    events = 0
+    creep = 0.0
+    for k in range(pos.shape[1]):
+        loaded = (surface[:, k] >= 0) & (np.linalg.norm(grf[:, k], axis=1) > _MIN_LOAD)
+        speed = np.zeros(len(pos))
+        speed[1:] = np.linalg.norm(np.diff(pos[:, k, :2], axis=0), axis=1) / dt
+        run = 0
+        slipping = False
+        anchor = None
+        for i in range(len(pos)):
+            run = run + 1 if loaded[i] else 0
+            if run <= settle:
+                slipping = False
+                anchor = None
+                continue
+            if anchor is None:
+                anchor = pos[i, k, :2]
+            creep = max(creep, float(np.linalg.norm(pos[i, k, :2] - anchor)))
+            fast = speed[i] > SLIP_SPEED
+            if fast and not slipping:
+                events += 1
+            slipping = fast
+    return events, creep
+
+
+def compute_metrics(record: Record) -> dict[str, Any]:
+    """Every metric of DESIGN.md "Contracts", plus standing and creep figures."""
+    dt = float(record.meta["dt"])
+    t = record["t"]
+    q = record["q"]
+    n = len(t)
+    duration = n * dt
+    period = float(record.scenario.get("cycle_period", 0.75))
+    rpy = quaternion_to_rpy(q[:, 3:7])
+    yaw = np.unwrap(rpy[:, 2]) - rpy[0, 2]
+    weight = float(record.meta["total_mass"]) * float(record.meta["gravity"])
+    grf_z = record["grf"][:, :, 2].sum(axis=1)
+    tail = slice(max(0, n - max(1, int(round(0.5 / dt)))), n)
+    z = q[:, 2]
+    settled = float(z[tail].mean())
+    signals = record.signals
+    modes = record["mode"]
+    walk_rows = np.zeros(n, dtype=bool)
+    if "walk" in record.mode_names:
+        walk_rows = modes == record.mode_names.index("walk")
+    thrust_total = np.linalg.norm(record["thrust"].sum(axis=1), axis=1)
+    slips, creep = _stance_analysis(record, dt)
+    obstacle = 0
+    surf = record["foot_surface"]
+    for k in range(surf.shape[1]):
+        on_box = surf[:, k] >= 1
+        obstacle += int(on_box[0]) + int(np.count_nonzero(on_box[1:] & ~on_box[:-1]))
+    metrics: dict[str, Any] = {
+        "scenario": record.scenario.get("name"),
+        "status": record.status,
+        "message": record.message,
+        "duration_s": duration,
+        "cycles_completed": int(math.floor(duration / period + 1e-9)),
+        "fell": record.status == "fell",
+        "diverged": record.status == "diverged",
+        "max_abs_roll_deg": float(np.degrees(np.abs(rpy[:, 0]).max())),
+        "max_abs_pitch_deg": float(np.degrees(np.abs(rpy[:, 1]).max())),
+        "max_abs_yaw_deg": float(np.degrees(np.abs(yaw).max())),
+        "mean_forward_speed_mps": float((q[-1, 0] - q[0, 0]) / duration),
+        "base_height_settled_m": settled,
+        "max_base_height_deviation_m": float(np.abs(z - settled).max()),
+        "settled_total_grf_z_n": float(grf_z[tail].mean()),
+        "weight_n": weight,
+        "min_h_w": _finite_min(signals.get("h_w")),
+        "min_h_r": _finite_min(signals.get("h_r")),
+        "slip_events": slips,
+        "max_stance_creep_m": creep,
+        "obstacle_contacts": obstacle,
+        "mean_walking_thrust_to_weight": (
+            float(thrust_total[walk_rows].mean() / weight) if walk_rows.any() else None
+        ),
+        "max_thrust_to_weight": float(thrust_total.max() / weight),
+        "torque_limit_steps": int(np.count_nonzero(record["tau_saturated"].any(axis=1))),
+        "thrust_limit_steps": int(np.count_nonzero(record["thrust_saturated"].any(axis=1))),
+        "mpc_solve_us_p50": _percentile(signals.get("mpc_solve_us"), 50),
+        "mpc_solve_us_p99": _percentile(signals.get("mpc_solve_us"), 99),
+        "erg_us_p50": _percentile(signals.get("erg_us"), 50),
+        "wall_s": float(record.meta["wall_s"]),
+        "rtf": float(record.meta["rtf"]),
+    }
+    return metrics
+
+
+def write_metrics(metrics: dict[str, Any], path: str | Path) -> Path:
+    """Write metrics as JSON (atomically, NaN as null)."""
+    clean = {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+        for k, v in metrics.items()
+    }
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    tmp.replace(path)
+    return path

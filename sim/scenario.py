@@ -1,0 +1,247 @@
+"""Scenarios: TOML files that say what to run.
+
+A scenario is found by name in ``sim/scenarios/NAME.toml`` or given as a path. Every key is
+checked; an unknown key or a wrong type is a :class:`ScenarioError` that names it::
+
+    name = "stand"
+    duration = 2.0            # [s]
+    dt = 0.0005               # [s], RK4 step
+    cycle_period = 0.75       # [s], one gait cycle (for cycles_completed)
+
+    [initial]
+    posture = "standing"      # joint angles from the standing posture solver
+    foot_height = -0.60       # [m] foot below the hip frontal joint
+    base_xy = [0.0, 0.0]      # [m]
+    base_yaw = 0.0            # [rad]
+    base_velocity = [0.0, 0.0, 0.0]   # [m/s], world frame
+    drop_height = 0.0         # [m] above the resting height (0: start at rest on the ground)
+
+    [ground]                  # any GroundParams field
+    mu_s = 0.6
+
+    [[terrain.boxes]]
+    name = "obstacle"
+    center = [1.0, 0.0, 0.1]
+    size = [0.2, 1.0, 0.2]
+
+    [[controllers]]
+    spec = "standing_pd"      # registered name, entry point, module:Class or file.py:Class
+    [controllers.params]
+    foot_height = -0.60
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from harpy_control.controller import Controller
+from harpy_control.exceptions import ScenarioError
+from harpy_control.registry import make_controller
+from harpy_control.robot_model import HarpyModel
+from harpy_control.standing_controller import standing_posture
+from sim.ground import GroundParams
+from sim.terrain import Box, Terrain
+
+__all__ = ["SCENARIO_DIR", "ControllerSpec", "InitialState", "Scenario", "load_scenario"]
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+_TOP_KEYS = {
+    "name",
+    "description",
+    "duration",
+    "dt",
+    "cycle_period",
+    "initial",
+    "ground",
+    "terrain",
+    "controllers",
+}
+_INITIAL_KEYS = {"posture", "foot_height", "base_xy", "base_yaw", "base_velocity", "drop_height"}
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A controller to build: its spec string and keyword parameters."""
+
+    spec: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def build(self) -> Controller:
+        return make_controller(self.spec, self.params)
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Where the robot starts (see the module docstring for the keys)."""
+
+    posture: str = "standing"
+    foot_height: float = -0.60
+    base_xy: tuple[float, float] = (0.0, 0.0)
+    base_yaw: float = 0.0
+    base_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    drop_height: float = 0.0
+
+    def state(self, robot: HarpyModel, ground: GroundParams) -> tuple[np.ndarray, np.ndarray]:
+        """``(q0, v0)``: the posture, with the feet pressed into the ground by exactly
+        the static penetration ``m g / (n_feet k)`` (plus ``drop_height``)."""
+        joints = standing_posture(robot, self.foot_height)
+        q = robot.configuration((0.0, 0.0, 0.0), (0.0, 0.0, self.base_yaw), joints)
+        feet = robot.frame_positions(q, robot.foot_ids)
+        weight = robot.params.total_mass * robot.params.gravity
+        penetration = weight / (len(robot.foot_ids) * ground.k)
+        q[0] = self.base_xy[0]
+        q[1] = self.base_xy[1]
+        q[2] = -float(feet[:, 2].min()) - penetration + self.drop_height
+        v = np.zeros(robot.nv)
+        yaw = pin.rpy.rpyToMatrix(0.0, 0.0, self.base_yaw)
+        v[:3] = yaw.T @ np.asarray(self.base_velocity, dtype=float)  # base-frame linear velocity
+        return q, v
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario."""
+
+    name: str
+    duration: float
+    dt: float
+    cycle_period: float
+    initial: InitialState
+    ground: GroundParams
+    terrain: Terrain
+    controllers: tuple[ControllerSpec, ...]
+    raw: dict[str, Any]
+    description: str = ""
+
+    def build_controllers(self) -> list[Controller]:
+        return [c.build() for c in self.controllers]
+
+
+def _number(value: Any, where: str, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ScenarioError(f"{where} = {value!r} must be a finite number")
+    if positive and value <= 0:
+        raise ScenarioError(f"{where} = {value!r} must be positive")
+    return float(value)
+
+
+def _vector(value: Any, size: int, where: str) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != size:
+        raise ScenarioError(f"{where} = {value!r} must be a list of {size} numbers")
+    return tuple(_number(x, f"{where}[{i}]") for i, x in enumerate(value))
+
+
+def _table(value: Any, where: str, allowed: set[str]) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ScenarioError(f"[{where}] must be a table")
+    unknown = sorted(set(value) - allowed)
+    if unknown:
+        raise ScenarioError(f"[{where}]: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+    return value
+
+
+def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
+    """Validate a scenario dict (as read from TOML).
+
+    Raises:
+        ScenarioError: Naming the key at fault.
+    """
+    _table(raw, origin, _TOP_KEYS)
+    name = raw.get("name", Path(origin).stem)
+    if not isinstance(name, str):
+        raise ScenarioError(f"{origin}: name must be a string")
+    duration = _number(raw.get("duration", 2.0), "duration", positive=True)
+    dt = _number(raw.get("dt", 5e-4), "dt", positive=True)
+    if dt > 0.01:
+        raise ScenarioError(f"dt = {dt} s is too large for the ground contact (max 0.01 s)")
+    cycle = _number(raw.get("cycle_period", 0.75), "cycle_period", positive=True)
+
+    ini = _table(raw.get("initial", {}), "initial", _INITIAL_KEYS)
+    posture = ini.get("posture", "standing")
+    if posture != "standing":
+        raise ScenarioError(f"initial.posture = {posture!r}; the available posture is 'standing'")
+    initial = InitialState(
+        posture=posture,
+        foot_height=_number(ini.get("foot_height", -0.60), "initial.foot_height"),
+        base_xy=_vector(ini.get("base_xy", [0.0, 0.0]), 2, "initial.base_xy"),  # type: ignore[arg-type]
+        base_yaw=_number(ini.get("base_yaw", 0.0), "initial.base_yaw"),
+        base_velocity=_vector(
+            ini.get("base_velocity", [0.0, 0.0, 0.0]), 3, "initial.base_velocity"
+        ),  # type: ignore[arg-type]
+        drop_height=_number(ini.get("drop_height", 0.0), "initial.drop_height"),
+    )
+
+    ground_keys = {f.name for f in fields(GroundParams)}
+    ground_raw = _table(raw.get("ground", {}), "ground", ground_keys)
+    ground = GroundParams(**{k: _number(v, f"ground.{k}") for k, v in ground_raw.items()})
+
+    terrain_raw = _table(raw.get("terrain", {}), "terrain", {"boxes"})
+    boxes_raw = terrain_raw.get("boxes", [])
+    if not isinstance(boxes_raw, list):
+        raise ScenarioError("terrain.boxes must be an array of tables")
+    boxes = []
+    for i, b in enumerate(boxes_raw):
+        where = f"terrain.boxes[{i}]"
+        b = _table(b, where, {"name", "center", "size"})
+        boxes.append(
+            Box(
+                center=_vector(b.get("center"), 3, f"{where}.center"),  # type: ignore[arg-type]
+                size=_vector(b.get("size"), 3, f"{where}.size"),  # type: ignore[arg-type]
+                name=str(b.get("name", f"box{i}")),
+            )
+        )
+
+    ctrl_raw = raw.get("controllers", [])
+    if not isinstance(ctrl_raw, list) or not ctrl_raw:
+        raise ScenarioError("scenario needs at least one [[controllers]] entry")
+    controllers = []
+    for i, c in enumerate(ctrl_raw):
+        c = _table(c, f"controllers[{i}]", {"spec", "params"})
+        spec = c.get("spec")
+        if not isinstance(spec, str) or not spec:
+            raise ScenarioError(f"controllers[{i}].spec must be a non-empty string")
+        params = c.get("params", {})
+        if not isinstance(params, dict):
+            raise ScenarioError(f"controllers[{i}].params must be a table")
+        controllers.append(ControllerSpec(spec, dict(params)))
+
+    return Scenario(
+        name=name,
+        duration=duration,
+        dt=dt,
+        cycle_period=cycle,
+        initial=initial,
+        ground=ground,
+        terrain=Terrain(boxes),
+        controllers=tuple(controllers),
+        raw=raw,
+        description=str(raw.get("description", "")),
+    )
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name, or a TOML file by path.
+
+    Raises:
+        ScenarioError: Not found, not TOML, or invalid.
+    """
+    path = Path(name_or_path)
+    if not path.suffix and not path.exists():
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+        if not path.is_file():
+            names = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+            raise ScenarioError(f"no scenario '{name_or_path}'; built-in scenarios: {names}")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario '{path}': {exc.strerror}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario '{path}' is not valid TOML: {exc}") from exc
+    return parse_scenario(raw, str(path))

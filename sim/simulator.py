@@ -1,0 +1,307 @@
+"""The simulation loop: multi-rate controllers with zero-order hold, RK4, a record.
+
+Each step: controllers that are due see an :class:`Observation` and return a
+:class:`Command`, held until their next tick; the held commands are summed and the robot's
+limits are applied once, here (joint efforts, thrust magnitude per thruster); then one RK4
+step of the dynamics. A non-finite or runaway state, or a fall, ends the run early; the
+record up to that point is kept and says why.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from harpy_control.controller import Command, Controller, Observation
+from harpy_control.exceptions import ScenarioError
+from harpy_control.record import SIGNAL_PREFIX, Record
+from harpy_control.robot_model import HarpyModel
+from sim.dynamics import Dynamics
+from sim.ground import GroundModel, GroundParams
+from sim.integrator import rk4_step
+from sim.terrain import Terrain
+
+__all__ = ["SimulationLimits", "Simulator"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SimulationLimits:
+    """When a run is stopped.
+
+    Attributes:
+        max_speed: Largest |v| entry before the state counts as diverged [m/s, rad/s].
+        fall_height: The torso CoM below this height means a fall [m].
+        max_tilt_deg: Roll or pitch beyond this means a fall [deg].
+    """
+
+    max_speed: float = 200.0
+    fall_height: float = 0.25
+    max_tilt_deg: float = 75.0
+
+
+class _Signals:
+    """Per-step storage of controller signals, allocated on first sight."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.arrays: dict[str, np.ndarray] = {}
+        self.held: dict[str, np.ndarray] = {}
+
+    def update(self, signals: dict[str, Any]) -> None:
+        for key, value in signals.items():
+            self.held[key] = np.asarray(value, dtype=float)
+
+    def write(self, row: int) -> None:
+        for key, value in self.held.items():
+            arr = self.arrays.get(key)
+            if arr is None:
+                arr = np.full((self.n, *value.shape), np.nan)
+                self.arrays[key] = arr
+            arr[row] = value
+
+
+class Simulator:
+    """Runs controllers against the dynamics of a robot on a terrain.
+
+    Args:
+        robot: The model (also handed to each controller's ``reset``).
+        controllers: Controllers whose commands are summed.
+        terrain: Ground plus obstacles; flat ground when ``None``.
+        ground: Ground model parameters; the paper's when ``None``.
+        dt: Integration step [s].
+        limits: When to stop a run.
+    """
+
+    def __init__(
+        self,
+        robot: HarpyModel,
+        controllers: Sequence[Controller],
+        terrain: Terrain | None = None,
+        ground: GroundParams | None = None,
+        dt: float = 5e-4,
+        limits: SimulationLimits | None = None,
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ScenarioError(f"dt = {dt!r} s must be a positive number")
+        self.robot = robot
+        self.controllers = list(controllers)
+        self.terrain = terrain if terrain is not None else Terrain()
+        self.dynamics = Dynamics(robot, self.terrain, GroundModel(ground))
+        self.dt = float(dt)
+        self.limits = limits if limits is not None else SimulationLimits()
+        self.decimation = [self._decimation(c) for c in self.controllers]
+        self.n_joints = robot.nv - 6
+        self.n_thrusters = len(robot.thruster_ids)
+
+    def _decimation(self, controller: Controller) -> int:
+        if controller.rate_hz is None:
+            return 1
+        rate = float(controller.rate_hz)
+        steps = round(1.0 / (rate * self.dt)) if rate > 0.0 else 0
+        if steps < 1 or abs(steps * rate * self.dt - 1.0) > 1e-6:
+            raise ScenarioError(
+                f"controller '{controller.name}': rate {rate:g} Hz is not an integer "
+                f"divisor of the simulation rate {1.0 / self.dt:g} Hz"
+            )
+        return steps
+
+    def _check_command(self, controller: Controller, cmd: Command) -> Command:
+        tau, thrust = cmd.joint_torques, cmd.thrust
+        if tau is not None:
+            tau = np.asarray(tau, dtype=float)
+            if tau.shape != (self.n_joints,):
+                raise ScenarioError(
+                    f"controller '{controller.name}' returned joint_torques of shape "
+                    f"{tau.shape}, expected ({self.n_joints},)"
+                )
+        if thrust is not None:
+            thrust = np.asarray(thrust, dtype=float)
+            if thrust.shape != (self.n_thrusters, 3):
+                raise ScenarioError(
+                    f"controller '{controller.name}' returned thrust of shape {thrust.shape}, "
+                    f"expected ({self.n_thrusters}, 3)"
+                )
+        return Command(tau, thrust, cmd.signals)
+
+    def run(
+        self,
+        q0: np.ndarray,
+        v0: np.ndarray,
+        duration: float,
+        scenario: dict[str, Any] | None = None,
+        progress: Callable[[float], None] | None = None,
+    ) -> Record:
+        """Simulate from ``(q0, v0)`` for ``duration`` seconds.
+
+        Returns:
+            The record; ``status`` is ``"ok"``, ``"fell"``, ``"diverged"`` or ``"error"``
+            (a controller raised; ``message`` says which and why).
+        """
+        robot, dyn, dt = self.robot, self.dynamics, self.dt
+        model = robot.model
+        n = max(1, int(round(duration / dt)))
+        nf, nt, nj = dyn.n_feet, self.n_thrusters, self.n_joints
+        rec = {
+            "t": np.zeros(n),
+            "q": np.zeros((n, robot.nq)),
+            "v": np.zeros((n, robot.nv)),
+            "tau": np.zeros((n, nj)),
+            "thrust": np.zeros((n, nt, 3)),
+            "grf": np.zeros((n, nf, 3)),
+            "foot_pos": np.zeros((n, nf, 3)),
+            "foot_surface": np.zeros((n, nf), dtype=np.int64),
+            "bristle": np.zeros((n, nf, 2)),
+            "tau_saturated": np.zeros((n, nj), dtype=bool),
+            "thrust_saturated": np.zeros((n, nt), dtype=bool),
+            "mode": np.zeros(n, dtype=np.int64),
+        }
+        signals = _Signals(n)
+        effort = robot.params.effort_limits
+        thrust_max = robot.params.thrust_limits
+        q = np.array(q0, dtype=float)
+        v = np.array(v0, dtype=float)
+        z = np.zeros((nf, 2))
+        held = [Command() for _ in self.controllers]
+        status, message = "ok", ""
+        tau = np.zeros(nj)
+        thrust = np.zeros((nt, 3))
+
+        def rhs(qs: np.ndarray, vs: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            cs = dyn.contacts(qs, vs, zs.reshape(nf, 2))
+            return dyn.acceleration(qs, vs, tau, thrust, cs.force), cs.bristle_rate
+
+        cs0 = dyn.contacts(q, v, z)
+        obs0 = Observation(0.0, q, v, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0)
+        for c in self.controllers:
+            c.reset(robot, obs0)
+        wall0 = time.perf_counter()
+        rows = 0
+        for i in range(n):
+            t = i * dt
+            cs = dyn.contacts(q, v, z)
+            due = [k for k, dec in enumerate(self.decimation) if i % dec == 0]
+            if due:
+                obs = Observation(t, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0)
+                for k in due:
+                    ctrl = self.controllers[k]
+                    try:
+                        cmd = self._check_command(ctrl, ctrl.step(obs))
+                    except Exception as exc:  # a failing plug-in ends the run, not the record
+                        status = "error"
+                        message = f"controller '{ctrl.name}' failed at t = {t:.4f} s: {exc}"
+                        break
+                    bad = [
+                        name
+                        for name, val in (
+                            ("joint_torques", cmd.joint_torques),
+                            ("thrust", cmd.thrust),
+                        )
+                        if val is not None and not np.all(np.isfinite(val))
+                    ]
+                    if bad:
+                        log.warning(
+                            "t=%.4f s: controller '%s' returned non-finite %s; holding its "
+                            "previous command",
+                            t,
+                            ctrl.name,
+                            bad,
+                        )
+                        cmd = Command(held[k].joint_torques, held[k].thrust, cmd.signals)
+                    held[k] = cmd
+                    signals.update(cmd.signals)
+                if status != "ok":
+                    break
+                tau = np.zeros(nj)
+                thrust = np.zeros((nt, 3))
+                for cmd in held:
+                    if cmd.joint_torques is not None:
+                        tau = tau + cmd.joint_torques
+                    if cmd.thrust is not None:
+                        thrust = thrust + cmd.thrust
+                tau_sat = np.abs(tau) > effort
+                tau = np.clip(tau, -effort, effort)
+                norms = np.linalg.norm(thrust, axis=1)
+                thrust_sat = norms > thrust_max
+                if thrust_sat.any():
+                    scale = np.where(thrust_sat, thrust_max / np.maximum(norms, 1e-300), 1.0)
+                    thrust = thrust * scale[:, None]
+            a1 = dyn.acceleration(q, v, tau, thrust, cs.force)
+            rec["t"][i] = t
+            rec["q"][i] = q
+            rec["v"][i] = v
+            rec["tau"][i] = tau
+            rec["thrust"][i] = thrust
+            rec["grf"][i] = cs.force
+            rec["foot_pos"][i] = cs.position
+            rec["foot_surface"][i] = cs.surface
+            rec["bristle"][i] = z
+            rec["tau_saturated"][i] = tau_sat
+            rec["thrust_saturated"][i] = thrust_sat
+            signals.write(i)
+            rows = i + 1
+            q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, cs.bristle_rate))
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and np.all(np.isfinite(z))):
+                status, message = "diverged", f"state became non-finite at t = {t + dt:.4f} s"
+                break
+            speed = float(np.max(np.abs(v)))
+            if speed > self.limits.max_speed:
+                status = "diverged"
+                message = (
+                    f"velocity {speed:.3g} exceeds {self.limits.max_speed:g} at t = {t + dt:.4f} s"
+                )
+                break
+            fall = self._fall(q)
+            if fall:
+                status, message = "fell", f"{fall} at t = {t + dt:.4f} s"
+                break
+            if progress is not None and (i + 1) % 200 == 0:
+                progress((i + 1) / n)
+        wall = time.perf_counter() - wall0
+        if progress is not None:
+            progress(1.0)
+        if status != "ok":
+            log.warning("run stopped: %s", message)
+        arrays = {k: val[:rows] for k, val in rec.items()}
+        arrays.update({SIGNAL_PREFIX + k: val[:rows] for k, val in signals.arrays.items()})
+        sim_time = rows * dt
+        meta = {
+            "dt": dt,
+            "steps": rows,
+            "requested_duration": float(duration),
+            "wall_s": wall,
+            "rtf": sim_time / wall if wall > 0 else float("inf"),
+            "total_mass": robot.params.total_mass,
+            "gravity": robot.params.gravity,
+            "controllers": [
+                {"name": c.name, "class": f"{type(c).__module__}:{type(c).__qualname__}"}
+                for c in self.controllers
+            ],
+        }
+        return Record(
+            arrays=arrays,
+            urdf=robot.urdf_text,
+            scenario=scenario or {},
+            mode_names=("stand",),
+            status=status,
+            message=message,
+            meta=meta,
+        )
+
+    def _fall(self, q: np.ndarray) -> str:
+        if q[2] < self.limits.fall_height:
+            return f"torso height {q[2]:.3f} m below {self.limits.fall_height:g} m"
+        rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        roll, pitch, _ = pin.rpy.matrixToRpy(rot)
+        tilt = math.degrees(max(abs(roll), abs(pitch)))
+        if tilt > self.limits.max_tilt_deg:
+            return f"torso tilt {tilt:.1f} deg beyond {self.limits.max_tilt_deg:g} deg"
+        return ""
