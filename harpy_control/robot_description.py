@@ -155,9 +155,8 @@ def parse_description(root: ET.Element) -> RobotDescription:
                     "expected 'revolute'"
                 )
             axis_el = joint.find("axis")
-            axis = np.array(
-                [float(x) for x in (axis_el.get("xyz") if axis_el is not None else "1 0 0").split()]
-            )
+            xyz = axis_el.get("xyz") if axis_el is not None else None
+            axis = np.array([float(x) for x in (xyz or "1 0 0").split()])
             expected = np.zeros(3)
             expected[axis_index] = 1.0
             if abs(abs(float(axis @ expected)) - 1.0) > 1e-6:

@@ -56,8 +56,8 @@ def read_urdf(source: str | Path) -> UrdfSource:
     Raises:
         RobotDescriptionError: The file cannot be read or is too large.
     """
-    if isinstance(source, str) and source.lstrip().startswith("<"):
-        text, origin = source, "<string>"
+    if isinstance(source, str) and source.lstrip("\ufeff \t\r\n").startswith("<"):
+        text, origin = source.lstrip("\ufeff"), "<string>"
     else:
         path = Path(source)
         try:
@@ -208,13 +208,19 @@ def _check_joint(joint: ET.Element, links: set[str]) -> None:
             )
 
 
+def _link_of(joint: ET.Element, tag: str) -> str:
+    """The parent or child link name of a joint already checked by :func:`_check_joint`."""
+    el = joint.find(tag)
+    return str(el.get("link")) if el is not None else ""
+
+
 def _check_moving_bodies_have_mass(root: ET.Element, masses: dict[str, float]) -> None:
     """Each body moved by a joint (with the links welded to it) must carry mass."""
     children: dict[str, list[tuple[str, str]]] = {}
     for joint in root.findall("joint"):
-        parent = joint.find("parent").get("link")  # type: ignore[union-attr]
-        child = joint.find("child").get("link")  # type: ignore[union-attr]
-        children.setdefault(parent, []).append((str(joint.get("type")), child))
+        children.setdefault(_link_of(joint, "parent"), []).append(
+            (str(joint.get("type")), _link_of(joint, "child"))
+        )
 
     def welded_mass(link: str) -> float:
         total = masses.get(link, 0.0)
@@ -226,7 +232,7 @@ def _check_moving_bodies_have_mass(root: ET.Element, masses: dict[str, float]) -
     for joint in root.findall("joint"):
         if joint.get("type") == "fixed":
             continue
-        child = joint.find("child").get("link")  # type: ignore[union-attr]
+        child = _link_of(joint, "child")
         if welded_mass(child) <= 0.0:
             raise InertiaError(
                 f"link '{child}' is moved by joint '{joint.get('name')}' but carries no mass "
@@ -274,7 +280,7 @@ def validate_urdf(text: str) -> ET.Element:
     link_set = set(masses)
     for joint in root.findall("joint"):
         _check_joint(joint, link_set)
-    child_links = [j.find("child").get("link") for j in root.findall("joint")]  # type: ignore[union-attr]
+    child_links = [_link_of(j, "child") for j in root.findall("joint")]
     twice = sorted({c for c in child_links if child_links.count(c) > 1 and c is not None})
     if twice:
         raise URDFParseError(f"link(s) {twice} are the child of more than one joint")

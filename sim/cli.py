@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -28,9 +30,8 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (argparse's own convention)
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_BAD_INPUT, f"harpy: error: {message}\n")
+    def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse's own convention)
+        self.exit(EXIT_BAD_INPUT, f"harpy: error: {message} (see '{self.prog} --help')\n")
 
 
 class _ProgressBar:
@@ -104,8 +105,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.controller:
         scenario = replace(scenario, controllers=tuple(ControllerSpec(s) for s in args.controller))
     duration = scenario.duration if args.duration is None else args.duration
-    if not duration > 0:
-        raise HarpyError(f"--duration {duration} must be positive")
+    if not (math.isfinite(duration) and duration > 0):
+        raise HarpyError(f"--duration {duration} must be positive and finite")
     robot = HarpyModel.load(args.urdf)
     controllers = scenario.build_controllers()
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
@@ -128,7 +129,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         + (f" ({record.message})" if record.message else "")
         + f"; {metrics['duration_s']:.3f} s simulated in {metrics['wall_s']:.2f} s "
         f"(rtf {metrics['rtf']:.2f}); base height {metrics['base_height_settled_m']:.4f} m, "
-        f"total GRF z {metrics['settled_total_grf_z_n']:.3f} N for weight {metrics['weight_n']:.3f} N"
+        f"total GRF z {metrics['settled_total_grf_z_n']:.3f} N "
+        f"for weight {metrics['weight_n']:.3f} N"
     )
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
 

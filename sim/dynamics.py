@@ -26,6 +26,8 @@ from sim.terrain import NO_CONTACT, Terrain
 
 __all__ = ["ContactState", "Dynamics"]
 
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
 
 @dataclass
 class ContactState:
@@ -60,12 +62,19 @@ class Dynamics:
         self.n_feet = len(robot.foot_ids)
         frames = self.model.frames
         self._foot_joint = [frames[i].parentJoint for i in robot.foot_ids]
-        self._foot_offset = [np.array(frames[i].placement.translation) for i in robot.foot_ids]
+        # Feet and thrusters as (joint, point in joint coordinates); the frames' own
+        # rotations do not matter for a point force.
+        self._foot_offset = [
+            tuple(frames[i].placement.translation.tolist()) for i in robot.foot_ids
+        ]
         self._thr_joint = [frames[i].parentJoint for i in robot.thruster_ids]
-        self._thr_offset = [np.array(frames[i].placement.translation) for i in robot.thruster_ids]
+        self._thr_offset = [
+            tuple(frames[i].placement.translation.tolist()) for i in robot.thruster_ids
+        ]
         self._fext = pin.StdVec_Force()
         self._fext.extend(pin.Force.Zero() for _ in range(self.model.njoints))
         self._tau = np.zeros(self.model.nv)
+        self._wrench = np.zeros((self.model.njoints, 6))
         self._touched = sorted(set(self._foot_joint) | set(self._thr_joint))
 
     def contacts(self, q: np.ndarray, v: np.ndarray, bristle: np.ndarray) -> ContactState:
@@ -82,16 +91,17 @@ class Dynamics:
         fn = np.zeros(n)
         surface = np.full(n, NO_CONTACT, dtype=np.int64)
         zdot = np.empty((n, 2))
-        for k in range(n):
-            j = self._foot_joint[k]
-            oMi = data.oMi[j]
-            rot = oMi.rotation
-            r = self._foot_offset[k]
-            pos[k] = oMi.translation + rot @ r
-            vj = data.v[j]
-            vel[k] = rot @ (vj.linear + np.cross(vj.angular, r))
-            contact = self.terrain.contact(pos[k])
-            f, dz, fnk = self.ground.force(contact, tuple(vel[k]), (bristle[k, 0], bristle[k, 1]))
+        for k, fid in enumerate(self.robot.foot_ids):
+            pk = pin.updateFramePlacement(model, data, fid).translation
+            vk = pin.getFrameVelocity(model, data, fid, _LWA).linear
+            pos[k] = pk
+            vel[k] = vk
+            contact = self.terrain.contact(pk)
+            if contact.surface == NO_CONTACT:
+                rate = -1.0 / self.ground.params.release_time
+                zdot[k] = rate * bristle[k]
+                continue
+            f, dz, fnk = self.ground.force(contact, vk.tolist(), bristle[k].tolist())
             force[k] = f
             zdot[k] = dz
             fn[k] = fnk
@@ -109,20 +119,26 @@ class Dynamics:
         """ABA with joint torques and world-frame thruster and foot forces.
 
         Must follow :meth:`contacts` at the same ``(q, v)``: it reads the joint placements
-        that call left in ``self.data``.
+        that call left in ``self.data``. A world force ``f`` at a point ``r`` of joint
+        ``j`` (joint coordinates) is the joint-local spatial force ``(R^T f, r x R^T f)``.
         """
-        data, fext = self.data, self._fext
-        local: dict[int, np.ndarray] = {}
+        data, fext, buf = self.data, self._fext, self._wrench
+        buf.fill(0.0)
         for joints, offsets, forces in (
             (self._foot_joint, self._foot_offset, foot_force),
             (self._thr_joint, self._thr_offset, thrust),
         ):
-            for j, r, f in zip(joints, offsets, forces, strict=True):
-                fl = data.oMi[j].rotation.T @ f
-                w = np.concatenate((fl, np.cross(r, fl)))
-                local[j] = local[j] + w if j in local else w
+            for j, (rx, ry, rz), f in zip(joints, offsets, forces, strict=True):
+                fx, fy, fz = (f @ data.oMi[j].rotation).tolist()
+                w = buf[j]
+                w[0] += fx
+                w[1] += fy
+                w[2] += fz
+                w[3] += ry * fz - rz * fy
+                w[4] += rz * fx - rx * fz
+                w[5] += rx * fy - ry * fx
         for j in self._touched:
-            fext[j] = pin.Force(local[j]) if j in local else pin.Force.Zero()
+            fext[j] = pin.Force(buf[j])
         tau = self._tau
         tau[6:] = joint_torques
         return pin.aba(self.model, data, q, v, tau, fext)

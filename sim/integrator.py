@@ -21,18 +21,15 @@ Derivative = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np
 """``f(q, v, z) -> (dv/dt, dz/dt)``."""
 
 
-def _ad(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Lie bracket of se(3) elements in Pinocchio's [linear, angular] layout."""
-    vx, wx = x[:3], x[3:]
-    vy, wy = y[:3], y[3:]
-    return np.concatenate((np.cross(wx, vy) + np.cross(vx, wy), np.cross(wx, wy)))
-
-
 def _dexpinv(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``w`` with its free-flyer block mapped by ``dexp^{-1}_{-theta}`` (to second order).
+
+    ``Motion.cross`` is the se(3) Lie bracket ``[theta, w]`` in Pinocchio's layout.
+    """
     out = w.copy()
-    t, b = theta[:6], w[:6]
-    tb = _ad(t, b)
-    out[:6] = b + 0.5 * tb + _ad(t, tb) / 12.0
+    t = pin.Motion(theta[:6])
+    tb = t.cross(pin.Motion(w[:6]))
+    out[:6] += 0.5 * tb.vector + t.cross(tb).vector / 12.0
     return out
 
 

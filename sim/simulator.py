@@ -185,9 +185,16 @@ class Simulator:
             c.reset(robot, obs0)
         wall0 = time.perf_counter()
         rows = 0
+        surface = cs0.surface
         for i in range(n):
             t = i * dt
             cs = dyn.contacts(q, v, z)
+            moved = (cs.surface != surface) & (cs.surface >= 0)
+            if moved.any():  # a new surface: its bristles start undeflected
+                z = z.copy()
+                z[moved] = 0.0
+                cs = dyn.contacts(q, v, z)
+            surface = cs.surface
             due = [k for k, dec in enumerate(self.decimation) if i % dec == 0]
             if due:
                 obs = Observation(t, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0)

@@ -7,6 +7,7 @@ ground and ``k + 1`` for box ``k``, so a foot that touches an obstacle is counte
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -101,18 +102,25 @@ class Terrain:
         return h
 
     def contact(self, p: Sequence[float]) -> Contact:
-        """The surface a point penetrates, with depth and normal (world frame)."""
+        """The surface a point penetrates, with depth and normal (world frame).
+
+        Boxes take precedence over the ground: a box that rests on (or sinks into) the ground
+        is treated as reaching down into it, so a loaded foot at the foot of a step still
+        feels the step's side, and is pushed back out of it, not down under it.
+        """
         px, py, pz = float(p[0]), float(p[1]), float(p[2])
         best = _FREE
-        if pz < 0.0:
-            best = Contact(GROUND, -pz, _UP, _TANGENTS[2])
         for k in range(len(self.boxes)):
             lo, up = self._lower[k], self._upper[k]
-            if not (lo[0] < px < up[0] and lo[1] < py < up[1] and lo[2] < pz < up[2]):
+            grounded = lo[2] <= 0.0
+            if not (lo[0] < px < up[0] and lo[1] < py < up[1] and pz < up[2]):
+                continue
+            if not grounded and pz <= lo[2]:
                 continue
             # depth to exit through each face: -x, +x, -y, +y, -z, +z
-            depths = (px - lo[0], up[0] - px, py - lo[1], up[1] - py, pz - lo[2], up[2] - pz)
-            face = int(np.argmin(depths))
+            bottom = math.inf if grounded else pz - lo[2]
+            depths = (px - lo[0], up[0] - px, py - lo[1], up[1] - py, bottom, up[2] - pz)
+            face = min(range(6), key=depths.__getitem__)
             depth = float(depths[face])
             if best.surface != NO_CONTACT and best.depth <= depth:
                 continue
@@ -120,4 +128,6 @@ class Terrain:
             normal = np.zeros(3)
             normal[axis] = 1.0 if sign else -1.0
             best = Contact(k + 1, depth, normal, _TANGENTS[axis])
+        if best.surface == NO_CONTACT and pz < 0.0:
+            best = Contact(GROUND, -pz, _UP, _TANGENTS[2])
         return best

@@ -1,0 +1,140 @@
+"""RK4 on the manifold, through the simulator's own right-hand side."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from harpy_control import HarpyModel
+from sim.dynamics import Dynamics
+from sim.ground import GroundModel
+from sim.integrator import rk4_step
+from sim.terrain import Terrain
+
+RNG = np.random.default_rng(3)
+
+
+def make_rhs(robot: HarpyModel, tau=None, thrust=None):
+    dyn = Dynamics(robot, Terrain(), GroundModel())
+    tau = np.zeros(robot.nv - 6) if tau is None else tau
+    thrust = np.zeros((2, 3)) if thrust is None else thrust
+
+    def rhs(q, v, z):
+        cs = dyn.contacts(q, v, z.reshape(2, 2))
+        assert (cs.surface < 0).all(), "these tests must stay airborne"
+        return dyn.acceleration(q, v, tau, thrust, cs.force), cs.bristle_rate
+
+    return rhs
+
+
+def tumbling_state(robot: HarpyModel) -> tuple[np.ndarray, np.ndarray]:
+    q = robot.configuration((0.0, 0.0, 20.0), (0.1, 0.2, 0.3), [0.1, -0.2, 1.0, -0.1, 0.3, 1.2])
+    v = RNG.normal(size=robot.nv) * 2.0
+    return q, v
+
+
+def zero_gravity(robot: HarpyModel) -> HarpyModel:
+    robot.model.gravity = pin.Motion.Zero()
+    return robot
+
+
+def run(robot, rhs, q, v, dt, duration):
+    z = np.zeros((2, 2))
+    for _ in range(int(round(duration / dt))):
+        q, v, z = rk4_step(robot.model, rhs, q, v, z, dt)
+    return q, v
+
+
+def test_zero_gravity_conserves_energy_and_momentum(robot: HarpyModel) -> None:
+    """5 s of free tumbling at dt = 0.5 ms: relative energy drift < 1e-8, momentum < 1e-9."""
+    robot = zero_gravity(robot)
+    model, data = robot.model, robot.model.createData()
+    q, v = tumbling_state(robot)
+    rhs = make_rhs(robot)
+
+    def invariants(q, v):
+        energy = pin.computeKineticEnergy(model, data, q, v)
+        pin.computeCentroidalMomentum(model, data, q, v)
+        com = pin.centerOfMass(model, data, q)
+        h = data.hg  # about the CoM, world axes
+        angular_about_origin = h.angular + np.cross(com, h.linear)
+        return energy, np.array(h.linear), angular_about_origin
+
+    e0, p0, l0 = invariants(q, v)
+    z = np.zeros((2, 2))
+    drift_e = drift_p = drift_l = 0.0
+    for i in range(10000):
+        q, v, z = rk4_step(model, rhs, q, v, z, 5e-4)
+        if i % 500 == 499:
+            e, p, lm = invariants(q, v)
+            drift_e = max(drift_e, abs(e - e0) / e0)
+            drift_p = max(drift_p, np.linalg.norm(p - p0))
+            drift_l = max(drift_l, np.linalg.norm(lm - l0))
+    assert drift_e < 1e-8
+    assert drift_p < 1e-9 * max(1.0, np.linalg.norm(p0))
+    assert drift_l < 1e-9 * max(1.0, np.linalg.norm(l0))
+
+
+def test_rk4_is_fourth_order_on_the_manifold(robot: HarpyModel) -> None:
+    """Halving dt divides the error by 16 (a second-order Lie integrator would give 4)."""
+    robot = zero_gravity(robot)
+    q0, v0 = tumbling_state(robot)
+    rhs = make_rhs(robot)
+    q_ref, v_ref = run(robot, rhs, q0, v0, 2e-4, 1.0)
+    errors = []
+    for dt in (0.02, 0.01, 0.005):
+        q, v = run(robot, rhs, q0, v0, dt, 1.0)
+        errors.append(
+            np.linalg.norm(pin.difference(robot.model, q_ref, q)) + np.linalg.norm(v - v_ref)
+        )
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert ratios == pytest.approx([16.0, 16.0], rel=0.1)
+
+
+def test_free_fall_matches_the_closed_form(robot: HarpyModel) -> None:
+    q, _ = tumbling_state(robot)
+    v = np.zeros(robot.nv)
+    rhs = make_rhs(robot)
+    z0 = q[2]
+    g = robot.params.gravity
+    for t_end in (0.25, 0.5, 1.0):
+        qt, vt = run(robot, rhs, q, v, 5e-4, t_end)
+        assert qt[2] == pytest.approx(z0 - 0.5 * g * t_end**2, abs=1e-9)
+        np.testing.assert_allclose(qt[7:], q[7:], atol=1e-12)  # nothing else moves
+
+
+def test_constant_thrust_accelerates_the_com_by_f_over_m(robot: HarpyModel) -> None:
+    """Newton: whatever the joints do, the CoM accelerates by (sum f)/m + g."""
+    model, data = robot.model, robot.model.createData()
+    q, v = tumbling_state(robot)
+    thrust = np.array([[3.0, -1.0, 25.0], [2.0, 0.5, 20.0]])
+    tau = RNG.normal(size=robot.nv - 6) * 0.2
+    rhs = make_rhs(robot, tau=tau, thrust=thrust)
+    c0 = pin.centerOfMass(model, data, q, v).copy()
+    cv0 = data.vcom[0].copy()
+    duration = 0.5
+    qt, vt = run(robot, rhs, q, v, 5e-4, duration)
+    ct = pin.centerOfMass(model, data, qt, vt)
+    accel = thrust.sum(axis=0) / robot.params.total_mass + np.array(model.gravity.linear)
+    expected = c0 + cv0 * duration + 0.5 * accel * duration**2
+    np.testing.assert_allclose(ct, expected, atol=1e-9)
+
+
+def test_simulator_rhs_equals_aba_with_jacobian_transpose_forces(robot: HarpyModel) -> None:
+    """The joint-local wrench path inside Dynamics equals ABA(tau + J^T f) by the book."""
+    dyn = Dynamics(robot, Terrain(), GroundModel())
+    for _ in range(5):
+        joints = RNG.uniform(robot.params.lower_limits, robot.params.upper_limits)
+        q = robot.configuration(RNG.normal(size=3), RNG.uniform(-1, 1, 3), joints)
+        v = RNG.normal(size=robot.nv)
+        tau = RNG.normal(size=robot.nv - 6)
+        thrust = RNG.normal(size=(2, 3)) * 10
+        grf = RNG.normal(size=(2, 3)) * 30
+        dyn.contacts(q, v, np.zeros((2, 2)))
+        a = dyn.acceleration(q, v, tau, thrust, grf)
+        gen = np.r_[np.zeros(6), tau]
+        gen += robot.generalized_force(q, robot.thruster_ids, thrust)
+        gen += robot.generalized_force(q, robot.foot_ids, grf)
+        expected = pin.aba(robot.model, robot.model.createData(), q, v, gen)
+        np.testing.assert_allclose(a, expected, rtol=1e-10, atol=1e-9)

@@ -1,0 +1,157 @@
+"""The loop: standing, multi-rate zero-order hold, central limits, failures that keep a record."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ConstantController
+
+from harpy_control import HarpyModel, ScenarioError
+from harpy_control.controller import Command, Controller
+from harpy_control.record import Record
+from sim.ground import GroundParams
+from sim.metrics import compute_metrics
+from sim.simulator import Simulator
+
+
+def run_stand(robot: HarpyModel, scenario, duration: float, extra=()):
+    controllers = scenario.build_controllers() + list(extra)
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground)
+    return sim.run(q0, v0, duration, scenario=scenario.raw)
+
+
+@pytest.fixture(scope="module")
+def stand_record(stand_scenario) -> Record:
+    return run_stand(HarpyModel.load(), stand_scenario, 2.0)
+
+
+def test_standing_settles_with_total_grf_equal_to_weight(stand_record: Record) -> None:
+    m = compute_metrics(stand_record)
+    assert stand_record.status == "ok"
+    weight = 4.1 * 9.81
+    assert m["weight_n"] == pytest.approx(weight)
+    assert m["settled_total_grf_z_n"] == pytest.approx(weight, rel=0.01)
+    # the drop of 5 mm settles: the base stays within 2 cm of its settled height
+    assert m["max_base_height_deviation_m"] < 0.02
+    assert m["slip_events"] == 0
+    assert m["max_stance_creep_m"] < 1e-3
+    assert m["max_abs_roll_deg"] < 1.0 and m["max_abs_pitch_deg"] < 1.0
+    # the legs carry the weight; the thrusters only balance
+    assert m["max_thrust_to_weight"] < 0.05
+
+
+def test_heavier_torso_in_the_urdf_changes_the_settled_grf(urdf_text, stand_scenario) -> None:
+    heavier = HarpyModel.load(urdf_text.replace('<mass value="2.0"/>', '<mass value="2.4"/>', 1))
+    record = run_stand(heavier, stand_scenario, 1.0)
+    m = compute_metrics(record)
+    assert record.status == "ok"
+    assert m["weight_n"] == pytest.approx(4.5 * 9.81)
+    assert m["settled_total_grf_z_n"] == pytest.approx(4.5 * 9.81, rel=0.01)
+
+
+def test_runs_are_deterministic_bit_for_bit(robot, stand_scenario) -> None:
+    a = run_stand(robot, stand_scenario, 0.1)
+    b = run_stand(HarpyModel.load(), stand_scenario, 0.1)
+    assert a.arrays.keys() == b.arrays.keys()
+    for key in a.arrays:
+        assert np.array_equal(a.arrays[key], b.arrays[key], equal_nan=True), key
+
+
+class RampedPush(Controller):
+    """A sideways push on the torso through both thrusters, ramped in over 0.5 s."""
+
+    name = "test_ramped_push"
+
+    def __init__(self, force: float) -> None:
+        self.force = force
+
+    def reset(self, robot, observation) -> None:
+        pass
+
+    def step(self, observation) -> Command:
+        ramp = min(1.0, max(0.0, (observation.t - 0.3) / 0.5))
+        thrust = np.zeros((2, 3))
+        thrust[:, 1] = 0.5 * self.force * ramp
+        return Command(thrust=thrust)
+
+
+def test_stance_feet_hold_a_sub_breakaway_load_without_creeping(robot, stand_scenario) -> None:
+    """A 2 N sideways push loads the feet well below mu_s f_n. Stiction (the bristle model)
+    holds them: they move only by the elastic presliding deflection (tens of micrometres)
+    as the robot sways, and do not creep. A sgn() regularised over 1 cm/s would creep at
+    ~0.8 mm/s under this load."""
+    record = run_stand(robot, stand_scenario, 3.0, extra=[RampedPush(2.0)])
+    m = compute_metrics(record)
+    assert record.status == "ok"
+    assert record["grf"][-1, :, 1].sum() == pytest.approx(-2.0, rel=0.05)  # feet carry it
+    assert m["slip_events"] == 0
+    feet = record["foot_pos"][:, :, :2]
+    early = feet[3000:4000].mean(axis=0)  # t = 1.5-2.0 s, load fully on since 0.8 s
+    late = feet[5000:6000].mean(axis=0)  # t = 2.5-3.0 s
+    assert np.linalg.norm(late - early, axis=1).max() < 1e-4
+    assert m["max_stance_creep_m"] < 5e-4
+
+
+def test_controllers_run_at_their_rate_with_zero_order_hold(robot, stand_scenario) -> None:
+    slow = ConstantController(thrust=np.zeros((2, 3)), rate_hz=100.0)
+    record = run_stand(robot, stand_scenario, 0.5, extra=[slow])
+    assert slow.reset_calls == 1
+    assert slow.ticks == 50  # 0.5 s at 100 Hz
+    ticks = record.signals["ticks"]
+    assert len(ticks) == 1000
+    np.testing.assert_array_equal(ticks[:20], 1.0)  # held for 20 steps of 0.5 ms
+    np.testing.assert_array_equal(ticks[20:40], 2.0)
+    assert ticks[-1] == 50.0
+
+
+def test_rate_that_does_not_divide_the_step_is_refused(robot) -> None:
+    with pytest.raises(ScenarioError, match="300 Hz"):
+        Simulator(robot, [ConstantController(rate_hz=300.0)], dt=5e-4)
+
+
+def test_limits_are_enforced_centrally_and_recorded(robot, stand_scenario) -> None:
+    greedy = ConstantController(
+        torques=np.full(robot.nv - 6, 1000.0), thrust=[[500.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+    )
+    sim = Simulator(robot, [greedy], dt=5e-4)
+    q0, v0 = stand_scenario.initial.state(robot, stand_scenario.ground)
+    record = sim.run(q0, v0, 0.01)
+    effort = robot.params.effort_limits
+    assert np.all(np.abs(record["tau"]) <= effort + 1e-12)
+    np.testing.assert_allclose(record["tau"][0], effort)
+    assert record["tau_saturated"].all()
+    np.testing.assert_allclose(np.linalg.norm(record["thrust"][0], axis=1), [40.0, 0.0])
+    assert record["thrust_saturated"][:, 0].all() and not record["thrust_saturated"][:, 1].any()
+
+
+class Exploding(Controller):
+    name = "test_exploding"
+
+    def reset(self, robot, observation) -> None:
+        self.n = 0
+
+    def step(self, observation) -> Command:
+        self.n += 1
+        if self.n > 10:
+            raise RuntimeError("boom")
+        return Command()
+
+
+def test_a_failing_controller_ends_the_run_but_keeps_the_record(robot, stand_scenario) -> None:
+    record = run_stand(robot, stand_scenario, 0.1, extra=[Exploding()])
+    assert record.status == "error"
+    assert "test_exploding" in record.message and "boom" in record.message
+    assert len(record["t"]) == 10
+
+
+def test_divergence_stops_the_run_with_a_message_and_keeps_the_record(robot, stand_scenario):
+    stiff = GroundParams(k=1e9, d=1e6)
+    sim = Simulator(robot, stand_scenario.build_controllers(), ground=stiff, dt=5e-4)
+    q0, v0 = stand_scenario.initial.state(robot, GroundParams())
+    record = sim.run(q0, v0, 1.0)
+    assert record.status == "diverged"
+    assert "t = " in record.message
+    n = len(record["t"])
+    assert 0 < n < 2000
+    assert np.all(np.isfinite(record["q"]))  # rows up to the failure are kept, all finite
