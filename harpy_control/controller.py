@@ -58,11 +58,14 @@ class Command:
         joint_torques: Torque per actuated joint [N m], or ``None`` for none.
         thrust: World-frame force per thruster [N], (n_thrusters, 3), or ``None``.
         signals: Named values the recorder logs (scalars or small arrays).
+        mode: Name of the behaviour this command belongs to (``"stand"``, ``"walk"``, ...),
+            recorded per step; ``None`` leaves the recorded mode as it was.
     """
 
     joint_torques: np.ndarray | None = None
     thrust: np.ndarray | None = None
     signals: dict[str, Any] = field(default_factory=dict)
+    mode: str | None = None
 
 
 class Controller(ABC):
@@ -82,6 +85,10 @@ class Controller(ABC):
     @abstractmethod
     def step(self, observation: Observation) -> Command:
         """Compute the command for this tick."""
+
+    def initial_posture(self, robot: HarpyModel) -> np.ndarray | None:
+        """Joint angles [rad] this controller wants the run to start in, or ``None``."""
+        return None
 
     def parameters(self) -> Mapping[str, Any]:
         """Named parameters, for the record. Override to list tuned gains."""

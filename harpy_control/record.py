@@ -48,7 +48,7 @@ class Record:
     arrays: dict[str, np.ndarray]
     urdf: str
     scenario: dict[str, Any]
-    mode_names: tuple[str, ...] = ("stand",)
+    mode_names: tuple[str, ...] = ("none",)
     status: str = "ok"
     message: str = ""
     meta: dict[str, Any] = field(default_factory=dict)

@@ -31,6 +31,11 @@ __all__ = [
 
 ENTRY_POINT_GROUP = "harpy_control.controllers"
 _REGISTRY: dict[str, type[Controller]] = {}
+_BUILTIN_MODULES = (
+    "harpy_control.standing_controller",
+    "harpy_control.walking_controller",
+    "harpy_control.frontal_stabilizer",
+)
 C = TypeVar("C", bound=type[Controller])
 
 
@@ -44,7 +49,8 @@ def register_controller(cls: C) -> C:
 
 def _builtin() -> None:
     # Importing the module registers its controllers.
-    importlib.import_module("harpy_control.standing_controller")
+    for module in _BUILTIN_MODULES:
+        importlib.import_module(module)
 
 
 def available_controllers() -> dict[str, type[Controller]]:

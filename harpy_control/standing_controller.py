@@ -103,6 +103,9 @@ class StandingController(Controller):
             "rate_hz": self.rate_hz,
         }
 
+    def initial_posture(self, robot: HarpyModel) -> np.ndarray:
+        return standing_posture(robot, self.foot_height)
+
     def reset(self, robot: HarpyModel, observation: Observation) -> None:
         self.robot = robot
         n = robot.nv - 6
@@ -129,4 +132,6 @@ class StandingController(Controller):
         u_x = -mass * (self.balance_kp * offset + self.balance_kd * vcom[0])
         thrust = np.zeros((self.n_thrusters, 3))
         thrust[:, 0] = u_x / self.n_thrusters
-        return Command(joint_torques=tau, thrust=thrust, signals={"com_offset_x": offset})
+        return Command(
+            joint_torques=tau, thrust=thrust, signals={"com_offset_x": offset}, mode="stand"
+        )

@@ -110,7 +110,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     robot = HarpyModel.load(args.urdf)
     controllers = scenario.build_controllers()
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
-    q0, v0 = scenario.initial.state(robot, scenario.ground)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
     show = not args.no_progress and sys.stderr.isatty()
     progress = _ProgressBar(f"{scenario.name}") if show else None
     raw = dict(scenario.raw)

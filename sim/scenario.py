@@ -9,7 +9,8 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
     cycle_period = 0.75       # [s], one gait cycle (for cycles_completed)
 
     [initial]
-    posture = "standing"      # joint angles from the standing posture solver
+    posture = "controller"    # the first controller's initial posture ("standing": the
+                              # standing posture at foot_height)
     foot_height = -0.60       # [m] foot below the hip frontal joint
     base_xy = [0.0, 0.0]      # [m]
     base_yaw = 0.0            # [rad]
@@ -34,6 +35,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -64,6 +66,7 @@ _TOP_KEYS = {
     "controllers",
 }
 _INITIAL_KEYS = {"posture", "foot_height", "base_xy", "base_yaw", "base_velocity", "drop_height"}
+_POSTURES = {"controller", "standing"}
 
 
 @dataclass(frozen=True)
@@ -81,17 +84,34 @@ class ControllerSpec:
 class InitialState:
     """Where the robot starts (see the module docstring for the keys)."""
 
-    posture: str = "standing"
+    posture: str = "controller"
     foot_height: float = -0.60
     base_xy: tuple[float, float] = (0.0, 0.0)
     base_yaw: float = 0.0
     base_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     drop_height: float = 0.0
 
-    def state(self, robot: HarpyModel, ground: GroundParams) -> tuple[np.ndarray, np.ndarray]:
-        """``(q0, v0)``: the posture, with the feet pressed into the ground by exactly
-        the static penetration ``m g / (n_feet k)`` (plus ``drop_height``)."""
-        joints = standing_posture(robot, self.foot_height)
+    def state(
+        self,
+        robot: HarpyModel,
+        ground: GroundParams,
+        controllers: Sequence[Controller] = (),
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(q0, v0)``: the posture, with the lowest foot pressed into the ground by exactly
+        the static penetration ``m g / (n_feet k)`` (plus ``drop_height``).
+
+        ``posture = "controller"`` takes the first controller's
+        :meth:`~harpy_control.controller.Controller.initial_posture`, and falls back to the
+        standing posture at ``foot_height``.
+        """
+        joints = None
+        if self.posture == "controller":
+            for c in controllers:
+                joints = c.initial_posture(robot)
+                if joints is not None:
+                    break
+        if joints is None:
+            joints = standing_posture(robot, self.foot_height)
         q = robot.configuration((0.0, 0.0, 0.0), (0.0, 0.0, self.base_yaw), joints)
         feet = robot.frame_positions(q, robot.foot_ids)
         weight = robot.params.total_mass * robot.params.gravity
@@ -164,9 +184,9 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
     cycle = _number(raw.get("cycle_period", 0.75), "cycle_period", positive=True)
 
     ini = _table(raw.get("initial", {}), "initial", _INITIAL_KEYS)
-    posture = ini.get("posture", "standing")
-    if posture != "standing":
-        raise ScenarioError(f"initial.posture = {posture!r}; the available posture is 'standing'")
+    posture = ini.get("posture", "controller")
+    if posture not in _POSTURES:
+        raise ScenarioError(f"initial.posture = {posture!r}; available: {sorted(_POSTURES)}")
     initial = InitialState(
         posture=posture,
         foot_height=_number(ini.get("foot_height", -0.60), "initial.foot_height"),

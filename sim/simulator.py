@@ -130,7 +130,7 @@ class Simulator:
                     f"controller '{controller.name}' returned thrust of shape {thrust.shape}, "
                     f"expected ({self.n_thrusters}, 3)"
                 )
-        return Command(tau, thrust, cmd.signals)
+        return Command(tau, thrust, cmd.signals, cmd.mode)
 
     def run(
         self,
@@ -171,6 +171,8 @@ class Simulator:
         v = np.array(v0, dtype=float)
         z = np.zeros((nf, 2))
         held = [Command() for _ in self.controllers]
+        mode_names: list[str] = []
+        mode = 0
         status, message = "ok", ""
         tau = np.zeros(nj)
         thrust = np.zeros((nt, 3))
@@ -222,9 +224,13 @@ class Simulator:
                             ctrl.name,
                             bad,
                         )
-                        cmd = Command(held[k].joint_torques, held[k].thrust, cmd.signals)
+                        cmd = Command(held[k].joint_torques, held[k].thrust, cmd.signals, cmd.mode)
                     held[k] = cmd
                     signals.update(cmd.signals)
+                    if cmd.mode is not None:
+                        if cmd.mode not in mode_names:
+                            mode_names.append(cmd.mode)
+                        mode = mode_names.index(cmd.mode)
                 if status != "ok":
                     break
                 tau = np.zeros(nj)
@@ -253,6 +259,7 @@ class Simulator:
             rec["bristle"][i] = z
             rec["tau_saturated"][i] = tau_sat
             rec["thrust_saturated"][i] = thrust_sat
+            rec["mode"][i] = mode
             signals.write(i)
             rows = i + 1
             q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, cs.bristle_rate))
@@ -297,7 +304,7 @@ class Simulator:
             arrays=arrays,
             urdf=robot.urdf_text,
             scenario=scenario or {},
-            mode_names=("stand",),
+            mode_names=tuple(mode_names) or ("none",),
             status=status,
             message=message,
             meta=meta,

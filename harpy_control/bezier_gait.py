@@ -1,0 +1,172 @@
+"""The Bezier gait of section III-A.
+
+Each foot's position relative to its pelvis point P (the hip frontal joint), in the body
+frame's x-z plane, follows a 4th-order Bezier curve with ``P_0 = P_1`` and ``P_3 = P_4`` (zero
+velocity at both ends). One gait cycle (0.75 s) is one step: one leg follows the stance
+curve while the other follows the swing curve, then they swap. The paper's gait is planar;
+the lateral foot position is a named parameter (``foot_y``), the same for the whole gait.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from harpy_control.exceptions import ScenarioError
+
+__all__ = ["BezierCurve", "GaitPhase", "BezierGait", "PAPER_SWING", "PAPER_STANCE"]
+
+PAPER_SWING = ((-0.21, -0.60), (-0.20, -0.50), (0.10, -0.60))
+"""Swing foot ``P_0, P_2, P_4`` [m], relative to P, body x-z (section III-A)."""
+PAPER_STANCE = ((0.10, -0.60), (0.01, -0.63), (-0.21, -0.60))
+"""Stance foot ``P_0, P_2, P_4`` [m]."""
+
+_BINOM4 = (1.0, 4.0, 6.0, 4.0, 1.0)
+
+
+@dataclass(frozen=True)
+class BezierCurve:
+    """A 4th-order Bezier curve ``B(s) = sum_i C(4,i) s^i (1-s)^(4-i) P_i``, ``s`` in [0, 1].
+
+    Attributes:
+        points: The five control points, shape (5, d).
+    """
+
+    points: np.ndarray
+
+    @classmethod
+    def zero_end_velocity(cls, p0: Sequence[float], p2: Sequence[float], p4: Sequence[float]):
+        """The paper's curve: ``P_0 = P_1``, ``P_3 = P_4``; ``P_0, P_2, P_4`` free."""
+        p0a, p2a, p4a = (np.asarray(p, dtype=float) for p in (p0, p2, p4))
+        pts = np.stack((p0a, p0a, p2a, p4a, p4a))
+        pts.setflags(write=False)
+        return cls(pts)
+
+    def position(self, s: float) -> np.ndarray:
+        """``B(s)``."""
+        u = 1.0 - s
+        w = [_BINOM4[i] * s**i * u ** (4 - i) for i in range(5)]
+        return np.asarray(w) @ self.points
+
+    def derivative(self, s: float) -> np.ndarray:
+        """``dB/ds = 4 sum_i C(3,i) s^i (1-s)^(3-i) (P_{i+1} - P_i)``."""
+        u = 1.0 - s
+        diff = np.diff(self.points, axis=0)
+        w = [(1.0, 3.0, 3.0, 1.0)[i] * s**i * u ** (3 - i) for i in range(4)]
+        return 4.0 * (np.asarray(w) @ diff)
+
+    def second_derivative(self, s: float) -> np.ndarray:
+        """``d^2B/ds^2 = 12 sum_i C(2,i) s^i (1-s)^(2-i) (P_{i+2} - 2 P_{i+1} + P_i)``."""
+        u = 1.0 - s
+        diff2 = np.diff(self.points, n=2, axis=0)
+        w = [(1.0, 2.0, 1.0)[i] * s**i * u ** (2 - i) for i in range(3)]
+        return 12.0 * (np.asarray(w) @ diff2)
+
+
+@dataclass(frozen=True)
+class GaitPhase:
+    """Where in the gait a time falls.
+
+    Attributes:
+        cycle: Index of the gait cycle (step), from 0.
+        s: Phase within the cycle, in [0, 1).
+        stance: Index of the stance leg (0 left, 1 right).
+    """
+
+    cycle: int
+    s: float
+    stance: int
+
+    @property
+    def swing(self) -> int:
+        return 1 - self.stance
+
+
+class BezierGait:
+    """Foot targets of the Bezier gait, per leg, relative to each leg's pelvis point.
+
+    Args:
+        swing: Swing ``P_0, P_2, P_4`` (x, z) [m].
+        stance: Stance ``P_0, P_2, P_4`` (x, z) [m].
+        period: Duration of one gait cycle (one step) [s].
+        foot_y: Lateral foot position per leg relative to the body centreline [m]
+            (left positive).
+        first_stance: Index of the stance leg in cycle 0.
+    """
+
+    def __init__(
+        self,
+        swing: Sequence[Sequence[float]] = PAPER_SWING,
+        stance: Sequence[Sequence[float]] = PAPER_STANCE,
+        period: float = 0.75,
+        foot_y: Sequence[float] = (0.04, -0.04),
+        first_stance: int = 0,
+    ) -> None:
+        if not (math.isfinite(period) and period > 0.0):
+            raise ScenarioError(f"gait period {period!r} s must be positive")
+        if first_stance not in (0, 1):
+            raise ScenarioError(f"first_stance {first_stance!r} must be 0 (left) or 1 (right)")
+        try:
+            self.swing = BezierCurve.zero_end_velocity(*swing)
+            self.stance = BezierCurve.zero_end_velocity(*stance)
+        except (TypeError, ValueError) as exc:
+            raise ScenarioError(f"gait control points must be three (x, z) pairs: {exc}") from exc
+        if self.swing.points.shape != (5, 2) or self.stance.points.shape != (5, 2):
+            raise ScenarioError("gait control points must be three (x, z) pairs each")
+        if not np.allclose(self.swing.points[0], self.stance.points[4]) or not np.allclose(
+            self.swing.points[4], self.stance.points[0]
+        ):
+            raise ScenarioError(
+                "swing must start where stance ends and end where stance starts, so the legs "
+                "can swap roles at each step"
+            )
+        self.period = float(period)
+        self.foot_y = tuple(float(y) for y in foot_y)
+        self.first_stance = first_stance
+
+    @property
+    def step_length(self) -> float:
+        """Forward travel of the body per step [m]."""
+        return float(self.stance.points[0, 0] - self.stance.points[4, 0])
+
+    @property
+    def speed(self) -> float:
+        """Nominal forward speed, step length over cycle time [m/s]."""
+        return self.step_length / self.period
+
+    def phase(self, t: float) -> GaitPhase:
+        """The cycle, phase and stance leg at gait time ``t`` [s] (``t >= 0``)."""
+        cycles = max(t, 0.0) / self.period
+        cycle = int(math.floor(cycles + 1e-12))
+        s = min(max(cycles - cycle, 0.0), 1.0)
+        stance = (self.first_stance + cycle) % 2
+        return GaitPhase(cycle, s, stance)
+
+    def targets(self, t: float) -> tuple[np.ndarray, np.ndarray, GaitPhase]:
+        """Foot targets per leg, body frame.
+
+        Returns:
+            ``(positions [m], velocities [m/s], phase)``, arrays of shape (2, 3): x and z
+            relative to the leg's pelvis point P (the paper's ``p_F^B - p_P^B``), y the fixed
+            lateral position ``foot_y`` relative to the body centreline.
+        """
+        ph = self.phase(t)
+        pos = np.zeros((2, 3))
+        vel = np.zeros((2, 3))
+        for leg, curve in ((ph.stance, self.stance), (ph.swing, self.swing)):
+            xz = curve.position(ph.s)
+            dxz = curve.derivative(ph.s) / self.period
+            pos[leg] = (xz[0], self.foot_y[leg], xz[1])
+            vel[leg] = (dxz[0], 0.0, dxz[1])
+        return pos, vel, ph
+
+    def stance_curve(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stance foot (x, z) relative to P and its first two time derivatives."""
+        return (
+            self.stance.position(s),
+            self.stance.derivative(s) / self.period,
+            self.stance.second_derivative(s) / self.period**2,
+        )

@@ -1,0 +1,114 @@
+"""The variable-length inverted pendulum with thrusters (eq:model_vlip, eq:model_vlip_constraint).
+
+    m p_B'' = m g + u_t,c + J_s^T lambda,      J_s (p_B'' - c'') = u_r,   J_s = (p_B - c)^T
+
+``m`` is the robot's total mass, ``p_B`` the body position, ``c`` the centre of pressure. The
+leg force ``J_s^T lambda`` acts along the leg ``r = p_B - c``; with thrust the model is fully
+actuated. To track a body reference the tracking law asks for the acceleration
+``a = x_r'' + K_p (x_r - p_B) + K_d (x_r' - p_B')`` and so for the total force
+``F = m (a - g)``. The leg provides its component along ``r`` (through the leg length
+acceleration ``u_r = r . a``, realised by the leg conformation), the thrusters the rest:
+
+    lambda = F . r / |r|^2,     u_t,c = F - lambda r   (so that J_s u_t,c = 0).
+
+The model works in the sagittal plane (x, z) by default, as the paper's planar gait: the
+frontal plane is the frontal stabiliser's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["VLIPCommand", "VLIP"]
+
+
+@dataclass(frozen=True)
+class VLIPCommand:
+    """What the VLIP tracking law asks for at one instant (world frame).
+
+    Attributes:
+        acceleration: Demanded body acceleration ``a`` [m/s^2].
+        thrust: Total thruster force ``u_t,c`` [N].
+        leg_force: Predicted ground force on the stance foot, ``J_s^T lambda`` [N].
+        lam: ``lambda`` [N/m].
+        leg_length_accel: ``u_r = J_s p_B''`` [m^2/s^2].
+    """
+
+    acceleration: np.ndarray
+    thrust: np.ndarray
+    leg_force: np.ndarray
+    lam: float
+    leg_length_accel: float
+
+
+class VLIP:
+    """VLIP tracking law and ground-force prediction.
+
+    Args:
+        mass: Pendulum mass: the robot's total mass [kg].
+        gravity: Magnitude of gravity [m/s^2].
+        kp: Position gains per axis (x, y, z) [1/s^2].
+        kd: Velocity gains per axis [1/s].
+        sagittal: Work in the x-z plane only (y force and lever ignored).
+    """
+
+    def __init__(
+        self,
+        mass: float,
+        gravity: float,
+        kp: Sequence[float] = (60.0, 0.0, 60.0),
+        kd: Sequence[float] = (15.0, 0.0, 15.0),
+        sagittal: bool = True,
+    ) -> None:
+        self.mass = float(mass)
+        self.g = np.array([0.0, 0.0, -float(gravity)])
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = np.asarray(kd, dtype=float)
+        self.mask = np.array([1.0, 0.0, 1.0]) if sagittal else np.ones(3)
+
+    def command(
+        self,
+        p: np.ndarray,
+        v: np.ndarray,
+        c: np.ndarray,
+        x_ref: np.ndarray,
+        v_ref: np.ndarray,
+        a_ref: np.ndarray,
+    ) -> VLIPCommand:
+        """The tracking law's demands at body state ``(p, v)`` and centre of pressure ``c``.
+
+        Every output is affine in ``(x_ref, v_ref, a_ref)`` at a given state.
+        """
+        m = self.mask
+        a = m * (a_ref + self.kp * (x_ref - p) + self.kd * (v_ref - v))
+        force = m * (self.mass * (a - self.g))
+        r = m * (p - c)
+        r2 = float(r @ r)
+        lam = float(force @ r) / r2 if r2 > 1e-12 else 0.0
+        leg = lam * r
+        return VLIPCommand(
+            acceleration=a,
+            thrust=force - leg,
+            leg_force=leg,
+            lam=lam,
+            leg_length_accel=float(r @ a),
+        )
+
+    def ground_force(
+        self,
+        p: np.ndarray,
+        v: np.ndarray,
+        c: np.ndarray,
+        x_ref: np.ndarray,
+        v_ref: np.ndarray,
+        a_ref: np.ndarray,
+    ) -> np.ndarray:
+        """The model's ground-force prediction ``J_s^T lambda`` [N], world frame."""
+        return self.command(p, v, c, x_ref, v_ref, a_ref).leg_force
+
+    def acceleration(self, p: np.ndarray, c: np.ndarray, thrust: np.ndarray, lam: float):
+        """Forward model: ``p_B''`` for given inputs (eq:model_vlip) [m/s^2]."""
+        return self.g + (thrust + lam * self.mask * (p - c)) / self.mass

@@ -1,0 +1,243 @@
+"""Thruster-assisted walking: Bezier gait, Pinocchio IK, joint tracking, VLIP thrust.
+
+Each tick:
+
+1. the gait gives both feet's targets relative to the pelvis (section III-A), and the body
+   reference ``x_r`` that they imply relative to the stance foot;
+2. ``reference_filter`` (identity here; the ERG of issue 5 plugs in) turns ``x_r`` into the
+   applied reference ``x_w``;
+3. the IK (:class:`LegIK`) turns the foot targets into joint angles, and their rates through
+   the foot Jacobians;
+4. joint tracking: PD with velocity feed-forward and a static feed-forward (gravity, and the
+   stance leg's share of the VLIP's predicted ground force, ``g(q) - J_st^T f``);
+5. the VLIP (eq:model_vlip) gives the central thrust ``u_t,c`` that tracks ``x_w``, split
+   over the two thrusters as in eq:thruster_walking; the frontal stabiliser adds the
+   differential part when it runs beside this controller.
+
+Schedule: ``stand_time`` seconds of quiet standing in the gait's double-support posture,
+then ``steps`` gait cycles, then standing again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait
+from harpy_control.controller import Command, Controller, Observation
+from harpy_control.inverse_kinematics import LegIK
+from harpy_control.registry import register_controller
+from harpy_control.robot_model import HarpyModel
+from harpy_control.vlip import VLIP
+
+__all__ = ["WalkingController", "gait_posture"]
+
+ReferenceFilter = Callable[[Observation, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+_KINDS = ("hip_frontal", "hip_sagittal", "knee")
+
+
+def _foot_targets_torso(robot: HarpyModel, rel: np.ndarray) -> np.ndarray:
+    """Gait targets (x, z relative to each pelvis point; y from the centreline) in the torso
+    frame, relative to the torso origin [m]."""
+    out = rel.copy()
+    for k, leg in enumerate(robot.params.legs):
+        out[k, 0] += leg.l1[0]
+        out[k, 2] += leg.l1[2]
+    return out
+
+
+def gait_posture(robot: HarpyModel, gait: BezierGait, t: float = 0.0) -> np.ndarray:
+    """Joint angles of the gait's posture at gait time ``t`` (default: the double-support
+    posture at a step boundary) [rad]."""
+    ik = LegIK(robot)
+    pos, _, _ = gait.targets(t)
+    targets = _foot_targets_torso(robot, pos)
+    joints = np.zeros(robot.nv - 6)
+    for k, leg in enumerate(robot.params.legs):
+        i = leg.v_index[0] - 6
+        res = ik.solve(k, targets[k], np.array([0.0, -0.8, 1.2]))
+        joints[i : i + 3] = res.joints
+    return joints
+
+
+@register_controller
+class WalkingController(Controller):
+    """Walk with the Bezier gait, tracking joints and the VLIP body reference.
+
+    Args:
+        steps: Gait cycles to walk after standing.
+        stand_time: Quiet standing before walking [s].
+        period: Gait cycle [s].
+        swing: Swing control points ``P_0, P_2, P_4`` [m].
+        stance: Stance control points [m].
+        foot_y: Lateral foot positions from the centreline, left then right [m].
+        kp: Joint stiffness per joint kind [N m/rad].
+        kd: Joint damping per joint kind [N m s/rad].
+        vlip_kp: VLIP position gains (x, y, z) [1/s^2].
+        vlip_kd: VLIP velocity gains [1/s].
+        thrust: Use the VLIP's thrust (``False``: joints only).
+        rate_hz: Controller rate [Hz].
+    """
+
+    name = "walking"
+
+    def __init__(
+        self,
+        steps: int = 13,
+        stand_time: float = 0.75,
+        period: float = 0.75,
+        swing: Sequence[Sequence[float]] = PAPER_SWING,
+        stance: Sequence[Sequence[float]] = PAPER_STANCE,
+        foot_y: Sequence[float] = (0.04, -0.04),
+        kp: dict[str, float] | None = None,
+        kd: dict[str, float] | None = None,
+        vlip_kp: Sequence[float] = (60.0, 0.0, 60.0),
+        vlip_kd: Sequence[float] = (15.0, 0.0, 15.0),
+        thrust: bool = True,
+        rate_hz: float | None = 1000.0,
+    ) -> None:
+        self.steps = int(steps)
+        self.stand_time = float(stand_time)
+        self.gait = BezierGait(swing, stance, period, foot_y)
+        self.kp = {"hip_frontal": 80.0, "hip_sagittal": 80.0, "knee": 80.0, **(kp or {})}
+        self.kd = {"hip_frontal": 2.0, "hip_sagittal": 2.0, "knee": 1.0, **(kd or {})}
+        self.vlip_kp = tuple(float(x) for x in vlip_kp)
+        self.vlip_kd = tuple(float(x) for x in vlip_kd)
+        self.use_thrust = bool(thrust)
+        self.rate_hz = rate_hz
+        self.reference_filter: ReferenceFilter | None = None
+
+    def parameters(self) -> dict[str, Any]:
+        return {
+            "steps": self.steps,
+            "stand_time": self.stand_time,
+            "period": self.gait.period,
+            "foot_y": self.gait.foot_y,
+            "kp": dict(self.kp),
+            "kd": dict(self.kd),
+            "vlip_kp": self.vlip_kp,
+            "vlip_kd": self.vlip_kd,
+            "thrust": self.use_thrust,
+            "rate_hz": self.rate_hz,
+        }
+
+    # ------------------------------------------------------------------ set-up
+    def initial_posture(self, robot: HarpyModel) -> np.ndarray:
+        return gait_posture(robot, self.gait)
+
+    def reset(self, robot: HarpyModel, observation: Observation) -> None:
+        self.robot = robot
+        self.data = robot.model.createData()
+        self.ik = LegIK(robot)
+        self.vlip = VLIP(robot.params.total_mass, robot.params.gravity, self.vlip_kp, self.vlip_kd)
+        n = robot.nv - 6
+        self.kp_vec, self.kd_vec = np.zeros(n), np.zeros(n)
+        self.leg_slices = []
+        for leg in robot.params.legs:
+            i = leg.v_index[0] - 6
+            self.leg_slices.append(slice(i, i + 3))
+            for kind, vi in zip(_KINDS, leg.v_index, strict=True):
+                self.kp_vec[vi - 6] = self.kp[kind]
+                self.kd_vec[vi - 6] = self.kd[kind]
+        self.ik_joints = [observation.q[7:][s].copy() for s in self.leg_slices]
+        self.cycle = -1
+        self.stance_foot = observation.foot_position[self.gait.first_stance].copy()
+        self.n_thrusters = len(robot.thruster_ids)
+
+    # ------------------------------------------------------------------ schedule
+    def _gait_time(self, t: float) -> tuple[float, str]:
+        tg = t - self.stand_time
+        if tg < 0.0:
+            return 0.0, "stand"
+        end = self.steps * self.gait.period
+        if tg >= end:
+            return end, "stand"
+        return tg, "walk"
+
+    # ------------------------------------------------------------------ tick
+    def step(self, observation: Observation) -> Command:
+        robot = self.robot
+        q, v = observation.q, observation.v
+        tg, mode = self._gait_time(observation.t)
+        rel, rel_vel, ph = self.gait.targets(tg)
+        if mode == "stand":
+            rel_vel = np.zeros_like(rel_vel)
+        if ph.cycle != self.cycle:  # a new step: the new stance foot is the pivot
+            self.cycle = ph.cycle
+            self.stance_foot = observation.foot_position[ph.stance].copy()
+
+        # body reference x_r from the stance curve: p_B = c - (l_1 + B_st(s))
+        leg = robot.params.legs[ph.stance]
+        bez, dbez, ddbez = self.gait.stance_curve(ph.s)
+        if mode == "stand":
+            dbez, ddbez = np.zeros(2), np.zeros(2)
+        x_r = self.stance_foot - np.array([leg.l1[0] + bez[0], 0.0, leg.l1[2] + bez[1]])
+        v_r = -np.array([dbez[0], 0.0, dbez[1]])
+        a_r = -np.array([ddbez[0], 0.0, ddbez[1]])
+        x_r[1] = 0.0
+        x_w = (
+            x_r
+            if self.reference_filter is None
+            else self.reference_filter(observation, x_r, v_r, a_r)
+        )
+
+        # body state (base origin = body CoM), world frame
+        rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        p_b = q[:3]
+        v_b = rot @ v[:3]
+        pivot = self.stance_foot
+        if mode == "stand":  # double support: the centre of pressure of the feet
+            fz = observation.foot_force[:, 2]
+            if fz.sum() > 1.0:
+                pivot = (fz[:, None] * observation.foot_position).sum(axis=0) / fz.sum()
+        vl = self.vlip.command(p_b, v_b, pivot, x_w, v_r, a_r)
+
+        # IK and joint references
+        targets = _foot_targets_torso(robot, rel)
+        q_ref = np.zeros(robot.nv - 6)
+        qd_ref = np.zeros(robot.nv - 6)
+        unreachable = 0
+        for k, sl in enumerate(self.leg_slices):
+            res = self.ik.solve(k, targets[k], self.ik_joints[k])
+            self.ik_joints[k] = res.joints
+            unreachable += not res.reachable
+            q_ref[sl] = res.joints
+            try:
+                qd_ref[sl] = np.linalg.solve(res.jacobian, rel_vel[k])
+            except np.linalg.LinAlgError:
+                qd_ref[sl] = 0.0
+
+        # static feed-forward: gravity, and the stance leg carrying the predicted GRF
+        data = self.data
+        gravity = pin.computeGeneralizedGravity(robot.model, data, q)
+        support = vl.leg_force if mode == "walk" else 0.5 * vl.leg_force
+        tau_ff = gravity.copy()
+        feet = (ph.stance,) if mode == "walk" else (0, 1)
+        for k in feet:
+            jac = pin.computeFrameJacobian(
+                robot.model, data, q, robot.foot_ids[k], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )[:3]
+            tau_ff -= jac.T @ support
+        tau = tau_ff[6:] + self.kp_vec * (q_ref - q[7:]) + self.kd_vec * (qd_ref - v[6:])
+
+        thrust = np.zeros((self.n_thrusters, 3))
+        if self.use_thrust:
+            thrust[:] = vl.thrust / self.n_thrusters  # eq:thruster_walking, central part
+        return Command(
+            joint_torques=tau,
+            thrust=thrust,
+            mode=mode,
+            signals={
+                "x_r": x_r,
+                "x_w": x_w,
+                "p_B": p_b,
+                "cycle": float(ph.cycle),
+                "stance": float(ph.stance),
+                "vlip_lambda": vl.lam,
+                "vlip_grf": vl.leg_force,
+                "ik_unreachable": float(unreachable),
+            },
+        )
