@@ -1,6 +1,9 @@
 """Run every benchmark: ``python -m bench``."""
 
-from bench import bench_dynamics
+from bench import bench_dynamics, bench_walking
 
 if __name__ == "__main__":
-    bench_dynamics.main()
+    print("== dynamics and the stand loop ==")
+    bench_dynamics.main([])
+    print("== walking stack ==")
+    bench_walking.main([])

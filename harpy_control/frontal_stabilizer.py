@@ -36,6 +36,10 @@ def base_rpy(q: np.ndarray) -> tuple[float, float, float]:
 class FrontalStabilizer(Controller):
     """Roll/yaw PD by differential thrust.
 
+    The torso's own inertia is small (1e-3 kg m^2 in the paper), so at 100 Hz with
+    zero-order hold the damping must stay modest: ``kd_roll = 15`` chatters against the
+    thrust limit, 4 does not (measured on ``walk``).
+
     Args:
         kp_roll: Roll stiffness [N m/rad].
         kd_roll: Roll damping [N m s/rad].
@@ -50,9 +54,9 @@ class FrontalStabilizer(Controller):
     def __init__(
         self,
         kp_roll: float = 150.0,
-        kd_roll: float = 15.0,
+        kd_roll: float = 4.0,
         kp_yaw: float = 20.0,
-        kd_yaw: float = 3.0,
+        kd_yaw: float = 1.0,
         yaw_ref: float = 0.0,
         rate_hz: float | None = 100.0,
     ) -> None:

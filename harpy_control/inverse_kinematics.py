@@ -2,8 +2,9 @@
 
 A target is a foot position in the torso frame (relative to the torso origin, the body
 CoM). Each leg is solved on its own three joints, with the base at the identity, by damped
-least squares on the foot frame's LOCAL_WORLD_ALIGNED Jacobian, projected on the joint
-limits after each step. A target the leg cannot reach gives the closest posture it found
+least squares on the foot frame's LOCAL_WORLD_ALIGNED Jacobian; a joint at a limit that
+the step would push past is dropped from that step (an active set), and the result is
+projected on the limits. A target the leg cannot reach gives the closest posture it found
 (least-squares), ``reachable = False``, and never NaN.
 """
 
@@ -99,7 +100,7 @@ class LegIK:
         damp = self._damp
         best_norm, best_joints, best_jac = np.inf, joints, np.zeros((3, 3))
         it = 0
-        for it in range(1, self.max_iterations + 1):
+        for it in range(1, self.max_iterations + 1):  # noqa: B007 (reported after the loop)
             q[qi] = joints
             jac = pin.computeFrameJacobian(model, data, q, fid, _LWA)[:3, vi]
             err = target - data.oMf[fid].translation
@@ -116,6 +117,10 @@ class LegIK:
                 break
             scale = min(1.0, self.max_step * self._max_step_scale / norm)
             step = jac.T @ np.linalg.solve(jac @ jac.T + damp, err * scale)
+            blocked = ((joints <= lo) & (step < 0.0)) | ((joints >= hi) & (step > 0.0))
+            if blocked.any():  # joints held at a limit: solve with the free joints only
+                free = jac * ~blocked
+                step = free.T @ np.linalg.solve(free @ free.T + damp, err * scale)
             new = np.clip(joints + step, lo, hi)
             if float(np.abs(new - joints).max()) < 1e-14:
                 break  # stuck on a limit, or at the closest reachable point

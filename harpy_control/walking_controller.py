@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait
+from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait, GaitPhase
 from harpy_control.controller import Command, Controller, Observation
 from harpy_control.inverse_kinematics import LegIK
 from harpy_control.registry import register_controller
@@ -144,6 +144,8 @@ class WalkingController(Controller):
                 self.kd_vec[vi - 6] = self.kd[kind]
         self.ik_joints = [observation.q[7:][s].copy() for s in self.leg_slices]
         self.cycle = -1
+        self.touchdown: tuple[np.ndarray, np.ndarray] | None = None
+        self.touchdown_load = 0.1 * robot.params.total_mass * robot.params.gravity
         self.stance_foot = observation.foot_position[self.gait.first_stance].copy()
         self.n_thrusters = len(robot.thruster_ids)
 
@@ -158,6 +160,25 @@ class WalkingController(Controller):
         return tg, "walk"
 
     # ------------------------------------------------------------------ tick
+    def _early_touchdown(
+        self, observation: Observation, ph: GaitPhase, rel: np.ndarray, rel_vel: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A swing foot that lands before the step ends stops swinging: from then on it
+        moves with the stance foot (double support) instead of being dragged forward."""
+        sw = ph.swing
+        loaded = (
+            observation.foot_contact[sw] and observation.foot_force[sw, 2] > self.touchdown_load
+        )
+        if self.touchdown is None and loaded and ph.s > 0.5:
+            self.touchdown = (rel[sw].copy(), rel[ph.stance].copy())
+        if self.touchdown is None:
+            return rel, rel_vel
+        sw0, st0 = self.touchdown
+        rel, rel_vel = rel.copy(), rel_vel.copy()
+        rel[sw] = sw0 + (rel[ph.stance] - st0)
+        rel_vel[sw] = rel_vel[ph.stance]
+        return rel, rel_vel
+
     def step(self, observation: Observation) -> Command:
         robot = self.robot
         q, v = observation.q, observation.v
@@ -168,6 +189,9 @@ class WalkingController(Controller):
         if ph.cycle != self.cycle:  # a new step: the new stance foot is the pivot
             self.cycle = ph.cycle
             self.stance_foot = observation.foot_position[ph.stance].copy()
+            self.touchdown = None
+        if mode == "walk":
+            rel, rel_vel = self._early_touchdown(observation, ph, rel, rel_vel)
 
         # body reference x_r from the stance curve: p_B = c - (l_1 + B_st(s))
         leg = robot.params.legs[ph.stance]
@@ -210,17 +234,19 @@ class WalkingController(Controller):
             except np.linalg.LinAlgError:
                 qd_ref[sl] = 0.0
 
-        # static feed-forward: gravity, and the stance leg carrying the predicted GRF
+        # static feed-forward: gravity, and the feet carrying the predicted GRF, shared by
+        # their measured normal loads (so the hand-over at a step boundary is smooth)
         data = self.data
-        gravity = pin.computeGeneralizedGravity(robot.model, data, q)
-        support = vl.leg_force if mode == "walk" else 0.5 * vl.leg_force
-        tau_ff = gravity.copy()
-        feet = (ph.stance,) if mode == "walk" else (0, 1)
-        for k in feet:
+        tau_ff = pin.computeGeneralizedGravity(robot.model, data, q).copy()
+        loads = np.maximum(observation.foot_force[:, 2], 0.0)
+        share = loads / loads.sum() if loads.sum() > 1.0 else np.eye(2)[ph.stance]
+        for k in range(2):
+            if share[k] <= 0.0:
+                continue
             jac = pin.computeFrameJacobian(
                 robot.model, data, q, robot.foot_ids[k], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
             )[:3]
-            tau_ff -= jac.T @ support
+            tau_ff -= share[k] * (jac.T @ vl.leg_force)
         tau = tau_ff[6:] + self.kp_vec * (q_ref - q[7:]) + self.kd_vec * (qd_ref - v[6:])
 
         thrust = np.zeros((self.n_thrusters, 3))

@@ -124,14 +124,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     metrics = compute_metrics(record)
     if args.metrics:
         write_metrics(metrics, args.metrics)
-    print(
+    summary = (
         f"{scenario.name}: {record.status}"
         + (f" ({record.message})" if record.message else "")
         + f"; {metrics['duration_s']:.3f} s simulated in {metrics['wall_s']:.2f} s "
-        f"(rtf {metrics['rtf']:.2f}); base height {metrics['base_height_settled_m']:.4f} m, "
-        f"total GRF z {metrics['settled_total_grf_z_n']:.3f} N "
-        f"for weight {metrics['weight_n']:.3f} N"
+        f"(rtf {metrics['rtf']:.2f}); max |roll| {metrics['max_abs_roll_deg']:.2f} deg, "
+        f"max |yaw| {metrics['max_abs_yaw_deg']:.2f} deg, forward speed "
+        f"{metrics['mean_forward_speed_mps']:.3f} m/s, settled GRF z "
+        f"{metrics['settled_total_grf_z_n']:.2f} N (weight {metrics['weight_n']:.2f} N)"
     )
+    print(summary)
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
 
 

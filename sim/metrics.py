@@ -14,11 +14,11 @@ import numpy as np
 
 from harpy_control.record import Record
 
-__all__ = ["SLIP_SPEED", "compute_metrics", "write_metrics", "quaternion_to_rpy"]
+__all__ = ["SLIP_DISTANCE", "compute_metrics", "write_metrics", "quaternion_to_rpy"]
 
-SLIP_SPEED = 0.05
-"""Tangential speed of a loaded stance foot above which it counts as slipping [m/s]."""
-_STANCE_SETTLE = 0.02  # [s] after touchdown before slip is judged (impact transient)
+SLIP_DISTANCE = 0.002
+"""A loaded stance foot that slides farther than this from where it settled slips [m]."""
+_STANCE_SETTLE = 0.02  # [s] after touchdown before the foot's anchor is taken (impact)
 _MIN_LOAD = 1.0  # [N] normal force for a foot to count as loaded
 
 
@@ -46,34 +46,36 @@ def _percentile(values: np.ndarray | None, p: float) -> float | None:
 
 
 def _stance_analysis(record: Record, dt: float) -> tuple[int, float]:
-    """Slip events and the largest creep of a loaded stance foot [m]."""
-    pos = record["foot_pos"]
+    """Slip events and the largest slide of a loaded stance foot [m].
+
+    A stance phase is a run of steps in which a foot is loaded (in contact, > 1 N). Its
+    anchor is where the foot is 20 ms after touchdown (past the impact transient); the
+    phase slips once if the foot later slides more than ``SLIP_DISTANCE`` from it.
+    """
+    pos = record["foot_pos"][:, :, :2]
     grf = record["grf"]
     surface = record["foot_surface"]
     settle = max(1, int(round(_STANCE_SETTLE / dt)))
     events = 0
-    creep = 0.0
+    worst = 0.0
     for k in range(pos.shape[1]):
         loaded = (surface[:, k] >= 0) & (np.linalg.norm(grf[:, k], axis=1) > _MIN_LOAD)
-        speed = np.zeros(len(pos))
-        speed[1:] = np.linalg.norm(np.diff(pos[:, k, :2], axis=0), axis=1) / dt
-        run = 0
-        slipping = False
-        anchor = None
-        for i in range(len(pos)):
-            run = run + 1 if loaded[i] else 0
-            if run <= settle:
-                slipping = False
-                anchor = None
+        edges = np.flatnonzero(np.diff(np.r_[0, loaded.astype(np.int8), 0]))
+        for start, stop in zip(edges[::2], edges[1::2], strict=True):
+            if stop - start <= settle:
                 continue
-            if anchor is None:
-                anchor = pos[i, k, :2]
-            creep = max(creep, float(np.linalg.norm(pos[i, k, :2] - anchor)))
-            fast = speed[i] > SLIP_SPEED
-            if fast and not slipping:
-                events += 1
-            slipping = fast
-    return events, creep
+            slide = np.linalg.norm(pos[start + settle : stop, k] - pos[start + settle, k], axis=1)
+            worst = max(worst, float(slide.max()))
+            events += int(slide.max() > SLIP_DISTANCE)
+    return events, worst
+
+
+def _forward_speed(x: np.ndarray, walking: np.ndarray, dt: float) -> float:
+    """Mean forward speed over the walking rows (the whole run if it never walks) [m/s]."""
+    if walking.any():
+        rows = np.flatnonzero(walking)
+        return float((x[rows[-1]] - x[rows[0]]) / ((rows[-1] - rows[0] + 1) * dt))
+    return float((x[-1] - x[0]) / (len(x) * dt))
 
 
 def compute_metrics(record: Record) -> dict[str, Any]:
@@ -96,8 +98,9 @@ def compute_metrics(record: Record) -> dict[str, Any]:
     walk_rows = np.zeros(n, dtype=bool)
     if "walk" in record.mode_names:
         walk_rows = modes == record.mode_names.index("walk")
-    thrust_total = np.linalg.norm(record["thrust"].sum(axis=1), axis=1)
-    slips, creep = _stance_analysis(record, dt)
+    thrust_sum = record["thrust"].sum(axis=1)  # net thruster force: differential parts cancel
+    thrust_total = np.linalg.norm(thrust_sum, axis=1)
+    slips, slip = _stance_analysis(record, dt)
     obstacle = 0
     surf = record["foot_surface"]
     for k in range(surf.shape[1]):
@@ -114,7 +117,7 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "max_abs_roll_deg": float(np.degrees(np.abs(rpy[:, 0]).max())),
         "max_abs_pitch_deg": float(np.degrees(np.abs(rpy[:, 1]).max())),
         "max_abs_yaw_deg": float(np.degrees(np.abs(yaw).max())),
-        "mean_forward_speed_mps": float((q[-1, 0] - q[0, 0]) / duration),
+        "mean_forward_speed_mps": _forward_speed(q[:, 0], walk_rows, dt),
         "base_height_settled_m": settled,
         "max_base_height_deviation_m": float(np.abs(z - settled).max()),
         "settled_total_grf_z_n": float(grf_z[tail].mean()),
@@ -122,10 +125,13 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "min_h_w": _finite_min(signals.get("h_w")),
         "min_h_r": _finite_min(signals.get("h_r")),
         "slip_events": slips,
-        "max_stance_creep_m": creep,
+        "max_stance_slip_m": slip,
         "obstacle_contacts": obstacle,
         "mean_walking_thrust_to_weight": (
             float(thrust_total[walk_rows].mean() / weight) if walk_rows.any() else None
+        ),
+        "mean_walking_vertical_thrust_to_weight": (
+            float(np.abs(thrust_sum[walk_rows, 2]).mean() / weight) if walk_rows.any() else None
         ),
         "max_thrust_to_weight": float(thrust_total.max() / weight),
         "torque_limit_steps": int(np.count_nonzero(record["tau_saturated"].any(axis=1))),

@@ -35,7 +35,7 @@ def test_standing_settles_with_total_grf_equal_to_weight(stand_record: Record) -
     # the drop of 5 mm settles: the base stays within 2 cm of its settled height
     assert m["max_base_height_deviation_m"] < 0.02
     assert m["slip_events"] == 0
-    assert m["max_stance_creep_m"] < 1e-3
+    assert m["max_stance_slip_m"] < 1e-3
     assert m["max_abs_roll_deg"] < 1.0 and m["max_abs_pitch_deg"] < 1.0
     # the legs carry the weight; the thrusters only balance
     assert m["max_thrust_to_weight"] < 0.05
@@ -90,7 +90,7 @@ def test_stance_feet_hold_a_sub_breakaway_load_without_creeping(robot, stand_sce
     early = feet[3000:4000].mean(axis=0)  # t = 1.5-2.0 s, load fully on since 0.8 s
     late = feet[5000:6000].mean(axis=0)  # t = 2.5-3.0 s
     assert np.linalg.norm(late - early, axis=1).max() < 1e-4
-    assert m["max_stance_creep_m"] < 5e-4
+    assert m["max_stance_slip_m"] < 5e-4
 
 
 def test_controllers_run_at_their_rate_with_zero_order_hold(robot, stand_scenario) -> None:

@@ -1,0 +1,98 @@
+"""Time the walking stack: one IK solve, one controller tick; and the thrust the gait needs.
+
+    python -m bench.bench_walking [--repeats N] [--json out.json]
+
+The thrust figure is analytic, not timed: the least net thrust (the VLIP allocation, which
+is the minimum-norm one) with which a point-mass VLIP tracks the paper's stance curve
+exactly, as a fraction of the weight, averaged over a step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+
+from bench.bench_dynamics import per_call_us
+from harpy_control import HarpyModel
+from harpy_control.bezier_gait import BezierGait
+from harpy_control.controller import Observation
+from harpy_control.frontal_stabilizer import FrontalStabilizer
+from harpy_control.inverse_kinematics import LegIK
+from harpy_control.registry import make_controller
+from harpy_control.vlip import VLIP
+from harpy_control.walking_controller import _foot_targets_torso
+from sim.dynamics import Dynamics
+from sim.ground import GroundModel
+from sim.scenario import load_scenario
+
+
+def least_thrust_for_exact_tracking(robot: HarpyModel, gait: BezierGait) -> float:
+    """Mean over a step of |u_t,c| / (m g) for exact tracking of the stance curve."""
+    vlip = VLIP(robot.params.total_mass, robot.params.gravity, kp=(0, 0, 0), kd=(0, 0, 0))
+    leg = robot.params.legs[0]
+    values = []
+    for s in np.linspace(0.0, 1.0, 2001):
+        b, db, ddb = gait.stance_curve(s)
+        p = -np.array([leg.l1[0] + b[0], 0.0, leg.l1[2] + b[1]])  # body, foot at origin
+        a = -np.array([ddb[0], 0.0, ddb[1]])
+        cmd = vlip.command(p, np.zeros(3), np.zeros(3), p, np.zeros(3), a)
+        values.append(np.linalg.norm(cmd.thrust))
+    return float(np.mean(values) / (robot.params.total_mass * robot.params.gravity))
+
+
+def run(repeats: int = 5) -> dict[str, Any]:
+    robot = HarpyModel.load()
+    gait = BezierGait()
+    ik = LegIK(robot)
+    rel, _, _ = gait.targets(0.3)
+    target = _foot_targets_torso(robot, rel)[0]
+    warm = ik.solve(0, target, np.array([0.0, -0.8, 1.2])).joints
+    rel2, _, _ = gait.targets(0.301)  # the next 1 ms tick's target
+    nxt = _foot_targets_torso(robot, rel2)[0]
+    scenario = load_scenario("walk")
+    controllers = scenario.build_controllers()
+    q, v = scenario.initial.state(robot, scenario.ground, controllers)
+    dyn = Dynamics(robot, scenario.terrain, GroundModel(scenario.ground))
+    cs = dyn.contacts(q, v, np.zeros((2, 2)))
+    obs = Observation(0.5, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0)
+    walking = make_controller("walking", scenario.controllers[0].params)
+    walking.reset(robot, obs)
+    frontal = FrontalStabilizer()
+    frontal.reset(robot, obs)
+    calls = 2000
+    return {
+        "ik_warm_us": per_call_us(lambda: ik.solve(0, nxt, warm), calls, repeats),
+        "ik_cold_us": per_call_us(
+            lambda: ik.solve(0, target, np.array([0.0, -0.8, 1.2])), calls // 4, repeats
+        ),
+        "walking_tick_us": per_call_us(lambda: walking.step(obs), calls, repeats),
+        "frontal_tick_us": per_call_us(lambda: frontal.step(obs), calls, repeats),
+        "least_thrust_to_weight_exact_tracking": least_thrust_for_exact_tracking(robot, gait),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args(argv)
+    res = run(args.repeats)
+    rows = [
+        ("one IK solve, warm (next tick's target)", res["ik_warm_us"], "us"),
+        ("one IK solve, cold", res["ik_cold_us"], "us"),
+        ("one walking tick (gait, 2 IK, VLIP, PD)", res["walking_tick_us"], "us"),
+        ("one frontal stabiliser tick", res["frontal_tick_us"], "us"),
+        ("least thrust/weight, exact VLIP track", res["least_thrust_to_weight_exact_tracking"], ""),
+    ]
+    for name, value, unit in rows:
+        print(f"{name:<42} {value:10.3f} {unit}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(res, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()

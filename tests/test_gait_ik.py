@@ -1,0 +1,107 @@
+"""Bezier gait and Pinocchio IK."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harpy_control import HarpyModel, ScenarioError
+from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierCurve, BezierGait
+from harpy_control.inverse_kinematics import LegIK
+from harpy_control.leg_kinematics import sagittal_leg_ik
+from harpy_control.walking_controller import _foot_targets_torso
+
+
+@pytest.mark.parametrize("points", [PAPER_SWING, PAPER_STANCE])
+def test_bezier_curve_ends_and_derivatives(points) -> None:
+    curve = BezierCurve.zero_end_velocity(*points)
+    np.testing.assert_allclose(curve.position(0.0), points[0])
+    np.testing.assert_allclose(curve.position(1.0), points[2])
+    np.testing.assert_allclose(curve.derivative(0.0), 0.0, atol=1e-15)  # P0 = P1
+    np.testing.assert_allclose(curve.derivative(1.0), 0.0, atol=1e-15)  # P3 = P4
+    h = 1e-6
+    for s in np.linspace(0.05, 0.95, 7):
+        fd = (curve.position(s + h) - curve.position(s - h)) / (2 * h)
+        np.testing.assert_allclose(curve.derivative(s), fd, atol=1e-8)
+        fd2 = (curve.derivative(s + h) - curve.derivative(s - h)) / (2 * h)
+        np.testing.assert_allclose(curve.second_derivative(s), fd2, atol=1e-6)
+    # the middle point of a 4th-order curve with doubled ends: B(1/2) = (5 P0 + 6 P2 + 5 P4)/16
+    mid = (5 * np.array(points[0]) + 6 * np.array(points[1]) + 5 * np.array(points[2])) / 16
+    np.testing.assert_allclose(curve.position(0.5), mid)
+
+
+def test_gait_alternates_stance_and_swing_every_cycle() -> None:
+    gait = BezierGait()
+    assert gait.period == 0.75
+    assert gait.step_length == pytest.approx(0.31)
+    assert gait.speed == pytest.approx(0.31 / 0.75)
+    assert gait.phase(12.0 - 1e-9).cycle == 15  # 16 cycles in 12 s
+    stances = [gait.phase(0.75 * k + 0.3).stance for k in range(6)]
+    assert stances == [0, 1, 0, 1, 0, 1]
+    pos, vel, ph = gait.targets(0.75 * 3 + 0.375)
+    np.testing.assert_allclose(pos[ph.stance, [0, 2]], gait.stance.position(0.5))
+    np.testing.assert_allclose(pos[ph.swing, [0, 2]], gait.swing.position(0.5))
+    np.testing.assert_allclose(vel[ph.swing, [0, 2]], gait.swing.derivative(0.5) / 0.75)
+    # the feet swap roles where their curves meet: positions are continuous across cycles
+    before, _, _ = gait.targets(0.75 - 1e-9)
+    after, _, _ = gait.targets(0.75 + 1e-9)
+    np.testing.assert_allclose(before, after, atol=1e-6)
+
+
+def test_gait_rejects_curves_that_do_not_meet() -> None:
+    with pytest.raises(ScenarioError, match="swing must start"):
+        BezierGait(swing=((-0.2, -0.6), (-0.2, -0.5), (0.1, -0.6)))
+
+
+def test_ik_reaches_every_target_of_the_gait(robot: HarpyModel) -> None:
+    """FK(IK(p)) = p within 1e-6 m over two whole cycles, both legs, warm-started."""
+    ik = LegIK(robot)
+    gait = BezierGait()
+    joints = [np.array([0.0, -0.8, 1.2])] * 2
+    worst = 0.0
+    for t in np.linspace(0.0, 1.5, 151):
+        rel, _, _ = gait.targets(t)
+        targets = _foot_targets_torso(robot, rel)
+        for leg in range(2):
+            res = ik.solve(leg, targets[leg], joints[leg])
+            assert res.reachable
+            joints[leg] = res.joints
+            worst = max(
+                worst, float(np.linalg.norm(ik.foot_position(leg, res.joints) - targets[leg]))
+            )
+    assert worst < 1e-6
+
+
+def test_ik_agrees_with_the_closed_form_in_the_sagittal_plane(robot: HarpyModel) -> None:
+    """With the foot straight below H laterally, the frontal angle is 0 and the DLS solution
+    equals the complex-number closed form of leg_kinematics."""
+    ik = LegIK(robot)
+    leg = robot.params.legs[0]
+    lateral = leg.l1[1] + leg.l2[1]
+    bounds = (robot.params.lower_limits[2], robot.params.upper_limits[2])
+    for x, z in [(-0.21, -0.60), (0.10, -0.60), (0.0, -0.55)]:
+        target = np.array([leg.l1[0] + x, lateral, leg.l1[2] + z])
+        res = ik.solve(0, target, np.array([0.1, -0.5, 1.0]))
+        closed = sagittal_leg_ik(leg, x - leg.l2[0], z - leg.l2[2], bounds)
+        np.testing.assert_allclose(res.joints, [0.0, closed.hip, closed.knee], atol=1e-7)
+
+
+def test_unreachable_target_gives_the_closest_posture_and_a_flag(robot: HarpyModel) -> None:
+    """Far below the hip: the solver stops at a constrained least-squares optimum (KKT):
+    the knee held at its limit by a gradient pushing past it, the free joints' gradient
+    zero; finite, flagged, and no closer than the leg's reach allows."""
+    ik = LegIK(robot)
+    leg = robot.params.legs[0]
+    hip = leg.l1 + leg.l2
+    target = hip + np.array([0.0, 0.0, -1.2])
+    res = ik.solve(0, target, np.array([0.0, -0.8, 1.2]))
+    assert not res.reachable
+    assert np.all(np.isfinite(res.joints))
+    err = target - ik.foot_position(0, res.joints)
+    assert np.linalg.norm(err) == pytest.approx(res.error)
+    assert res.error >= 1.2 - leg.max_reach - np.linalg.norm(leg.l2)  # reach is bounded
+    gradient = res.jacobian.T @ err  # descent direction of |err|^2 / 2
+    knee_lo = robot.params.lower_limits[2]
+    assert res.joints[2] == pytest.approx(knee_lo)
+    assert gradient[2] < 0.0  # wants to extend further than the limit allows
+    np.testing.assert_allclose(gradient[:2], 0.0, atol=1e-4)  # |err| = 0.52 m: 1e-4 rad
