@@ -1,0 +1,106 @@
+"""The generic ERG: convergence, V, feasibility, every switching branch; against ProxQP."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import qpsolvers
+
+from harpy_control.reference_governor import ERGBranch, ExplicitReferenceGovernor
+
+
+def run(erg, x_w, x_r, J, d, steps):
+    trace = []
+    for _ in range(steps):
+        res = erg.update(x_w, x_r, J, d)
+        x_w = res.x_w
+        trace.append(res)
+    return x_w, trace
+
+
+def projection(x_r, J, d, P):
+    """min (x_r - x)^T P (x_r - x)  s.t.  J x + d >= 0, by ProxQP through qpsolvers."""
+    return qpsolvers.solve_qp(P, -P @ x_r, G=-J, h=d, solver="proxqp", eps_abs=1e-10)
+
+
+def test_feasible_target_is_reached_and_V_never_increases() -> None:
+    erg = ExplicitReferenceGovernor(3, alpha=5.0, dt=0.01)
+    J = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    d = np.array([1.0, 2.0])
+    x_w = np.array([0.0, 0.0, 0.0])
+    x_r = np.array([0.5, 0.3, -0.2])
+    x, trace = run(erg, x_w, x_r, J, d, 400)
+    V = [t.V for t in trace]
+    assert all(b <= a + 1e-15 for a, b in zip(V, V[1:], strict=False))
+    np.testing.assert_allclose(x, x_r, atol=1e-6)
+    assert min(t.h_w.min() for t in trace) >= 0.0
+
+
+@pytest.mark.parametrize("P", [np.eye(2), np.diag([1.0, 4.0]), np.array([[2.0, 0.5], [0.5, 1.0]])])
+def test_infeasible_target_converges_to_the_constrained_minimiser(P) -> None:
+    """One half-plane: x_w slides along the boundary to the P-projection of x_r (ProxQP's
+    solution to 1e-6) and h_w never goes below -1e-12."""
+    erg = ExplicitReferenceGovernor(2, alpha=5.0, dt=0.01, P=P)
+    J = np.array([[-1.0, -0.5]])  # x + 0.5 y <= 1
+    d = np.array([1.0])
+    x_r = np.array([2.0, 1.5])
+    x, trace = run(erg, np.zeros(2), x_r, J, d, 1500)
+    expected = projection(x_r, J, d, P)
+    np.testing.assert_allclose(x, expected, atol=1e-6)
+    assert min(t.h_w.min() for t in trace) >= -1e-12
+    V = [t.V for t in trace]
+    assert all(b <= a + 1e-12 for a, b in zip(V, V[1:], strict=False))
+
+
+def test_infeasible_target_in_a_corner_matches_proxqp() -> None:
+    """Two constraints violated at once (a friction-pyramid-like corner)."""
+    erg = ExplicitReferenceGovernor(3, alpha=5.0, dt=0.01)
+    mu = 0.6
+    J = np.array([[-1.0, 0.0, mu], [0.0, -1.0, mu], [0.0, 0.0, 1.0]])  # |x| <= mu z etc.
+    d = np.array([0.0, 0.0, -1.0])  # and z >= 1
+    x_r = np.array([3.0, 2.0, 2.0])
+    x0 = np.array([0.0, 0.0, 2.0])
+    x, trace = run(erg, x0, x_r, J, d, 3000)
+    np.testing.assert_allclose(x, projection(x_r, J, d, np.eye(3)), atol=1e-6)
+    assert min(t.h_w.min() for t in trace) >= -1e-12
+
+
+def test_an_infeasible_start_is_driven_back_to_the_boundary() -> None:
+    erg = ExplicitReferenceGovernor(2, alpha=5.0, dt=0.01)
+    J = np.array([[-1.0, 0.0]])  # x <= 1
+    d = np.array([1.0])
+    x_r = np.array([3.0, 1.0])  # more violated than the start: branch alpha_n = -1
+    x, trace = run(erg, np.array([2.0, 0.0]), x_r, J, d, 2000)
+    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-4)
+    assert trace[0].branch == ERGBranch(alpha_r=False, alpha_t=True, alpha_n=-1)
+
+
+def test_every_branch_of_the_switching_law() -> None:
+    erg = ExplicitReferenceGovernor(1)
+    pos, neg = np.array([0.5]), np.array([-0.5])
+    more_neg = np.array([-1.0])
+    # both feasible: straight and tangent on, no normal term
+    assert erg.branch(pos, pos) == ERGBranch(True, True, 0)
+    # target feasible, applied infeasible: straight on, tangent off
+    assert erg.branch(pos, neg) == ERGBranch(True, False, 0)
+    # target infeasible, applied feasible: straight and tangent on
+    assert erg.branch(neg, pos) == ERGBranch(True, True, 0)
+    # both infeasible, applied at least as violated: alpha_n = +alpha_n
+    assert erg.branch(neg, more_neg) == ERGBranch(False, True, 1)
+    assert erg.branch(neg, neg) == ERGBranch(False, True, 1)
+    # both infeasible, target more violated: alpha_n = -alpha_n
+    assert erg.branch(more_neg, neg) == ERGBranch(False, True, -1)
+    codes = {erg.branch(a, b).code for a in (pos, neg, more_neg) for b in (pos, neg, more_neg)}
+    assert len(codes) == 4  # the four distinct branches, each reached above
+
+
+def test_the_plus_normal_branch_moves_toward_feasibility() -> None:
+    """alpha_n = +alpha_n (applied more violated than target): the normal term increases h_w."""
+    erg = ExplicitReferenceGovernor(2, alpha=5.0, dt=0.01)
+    J = np.array([[-1.0, 0.0]])
+    d = np.array([1.0])
+    x_r = np.array([1.5, 0.0])
+    x_w = np.array([2.5, 0.0])
+    v, br, h_r, h_w = erg.velocity(x_w, x_r, J, d)
+    assert br == ERGBranch(False, True, 1)
+    assert float(J[0] @ v) > 0.0
