@@ -11,6 +11,12 @@ acceleration ``u_r = r . a``, realised by the leg conformation), the thrusters t
 
     lambda = F . r / |r|^2,     u_t,c = F - lambda r   (so that J_s u_t,c = 0).
 
+The thrusters' share may be capped (``thrust_budget`` [N]): beyond it the leg must supply
+the rest, tangential part included. Then a reference that moves too sharply asks the foot
+for more tangential force than friction gives: the case the ERG governs. (With
+``thrust_from="feedforward"`` the thrusters take only the perpendicular part of the
+reference's own demand ``m (x_r'' - g)`` and the leg all the feedback.)
+
 The model works in the sagittal plane (x, z) by default, as the paper's planar gait: the
 frontal plane is the frontal stabiliser's.
 """
@@ -53,6 +59,9 @@ class VLIP:
         kp: Position gains per axis (x, y, z) [1/s^2].
         kd: Velocity gains per axis [1/s].
         sagittal: Work in the x-z plane only (y force and lever ignored).
+        thrust_from: ``"demand"``: thrust takes the perpendicular part of the whole demand;
+            ``"feedforward"``: only of the reference's feed-forward ``m (a_ref - g)``.
+        thrust_budget: Largest VLIP thrust magnitude [N]; the leg takes what exceeds it.
     """
 
     def __init__(
@@ -62,7 +71,13 @@ class VLIP:
         kp: Sequence[float] = (60.0, 0.0, 60.0),
         kd: Sequence[float] = (15.0, 0.0, 15.0),
         sagittal: bool = True,
+        thrust_from: str = "demand",
+        thrust_budget: float = float("inf"),
     ) -> None:
+        self.thrust_budget = float(thrust_budget)
+        if thrust_from not in ("demand", "feedforward"):
+            raise ValueError(f"thrust_from = {thrust_from!r}: 'demand' or 'feedforward'")
+        self.thrust_from = thrust_from
         self.mass = float(mass)
         self.g = np.array([0.0, 0.0, -float(gravity)])
         self.kp = np.asarray(kp, dtype=float)
@@ -80,19 +95,24 @@ class VLIP:
     ) -> VLIPCommand:
         """The tracking law's demands at body state ``(p, v)`` and centre of pressure ``c``.
 
-        Every output is affine in ``(x_ref, v_ref, a_ref)`` at a given state.
+        Every output is affine in ``(x_ref, v_ref, a_ref)`` at a given state (piecewise
+        affine when the thrust budget binds).
         """
         m = self.mask
         a = m * (a_ref + self.kp * (x_ref - p) + self.kd * (v_ref - v))
         force = m * (self.mass * (a - self.g))
         r = m * (p - c)
         r2 = float(r @ r)
-        lam = float(force @ r) / r2 if r2 > 1e-12 else 0.0
-        leg = lam * r
+        basis = force if self.thrust_from == "demand" else m * (self.mass * (a_ref - self.g))
+        lam = float(basis @ r) / r2 if r2 > 1e-12 else 0.0
+        thrust = basis - lam * r
+        size = float(np.linalg.norm(thrust))
+        if size > self.thrust_budget:
+            thrust = thrust * (self.thrust_budget / size)
         return VLIPCommand(
             acceleration=a,
-            thrust=force - leg,
-            leg_force=leg,
+            thrust=thrust,
+            leg_force=force - thrust,
             lam=lam,
             leg_length_accel=float(r @ a),
         )

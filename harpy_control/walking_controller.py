@@ -20,6 +20,7 @@ then ``steps`` gait cycles, then standing again.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -28,7 +29,9 @@ import pinocchio as pin
 
 from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait, GaitPhase
 from harpy_control.controller import Command, Controller, Observation
+from harpy_control.grf_constraints import GRFConstraints
 from harpy_control.inverse_kinematics import LegIK
+from harpy_control.reference_governor import ExplicitReferenceGovernor
 from harpy_control.registry import register_controller
 from harpy_control.robot_model import HarpyModel
 from harpy_control.vlip import VLIP
@@ -49,12 +52,17 @@ def _foot_targets_torso(robot: HarpyModel, rel: np.ndarray) -> np.ndarray:
     return out
 
 
-def gait_posture(robot: HarpyModel, gait: BezierGait, t: float = 0.0) -> np.ndarray:
+def gait_posture(
+    robot: HarpyModel, gait: BezierGait, t: float = 0.0, centred: bool = False
+) -> np.ndarray:
     """Joint angles of the gait's posture at gait time ``t`` (default: the double-support
-    posture at a step boundary) [rad]."""
+    posture at a step boundary) [rad]; ``centred`` moves the body fore-aft over the middle
+    of the feet."""
     ik = LegIK(robot)
     pos, _, _ = gait.targets(t)
     targets = _foot_targets_torso(robot, pos)
+    if centred:
+        targets[:, 0] -= targets[:, 0].mean()
     joints = np.zeros(robot.nv - 6)
     for k, leg in enumerate(robot.params.legs):
         i = leg.v_index[0] - 6
@@ -79,6 +87,17 @@ class WalkingController(Controller):
         vlip_kp: VLIP position gains (x, y, z) [1/s^2].
         vlip_kd: VLIP velocity gains [1/s].
         thrust: Use the VLIP's thrust (``False``: joints only).
+        thrust_from: VLIP allocation, ``"demand"`` or ``"feedforward"`` (see :class:`VLIP`).
+        thrust_budget: Cap on the VLIP's thrust [N]; the legs supply what exceeds it.
+        erg: Filter the body reference through the ERG (section III-B).
+        erg_alpha: ERG rate ``alpha`` [1/s] (paper: 5).
+        erg_rate_hz: ERG rate [Hz] (paper: 100, zero-order hold in between).
+        mu: Friction coefficient the ERG's constraints assume.
+        min_normal_force: ``u_z,min`` per loaded foot [N].
+        reference_steps: ``[t, dx, dz]`` rows: from time ``t`` [s] on, the body reference
+            is offset by ``(dx, dz)`` [m] (a sharp reference change, for stress tests).
+        stand_reference: Body reference while standing: ``"gait"`` (where the gait's
+            double-support posture puts it) or ``"support"`` (over the middle of the feet).
         rate_hz: Controller rate [Hz].
     """
 
@@ -97,6 +116,15 @@ class WalkingController(Controller):
         vlip_kp: Sequence[float] = (60.0, 0.0, 60.0),
         vlip_kd: Sequence[float] = (15.0, 0.0, 15.0),
         thrust: bool = True,
+        thrust_from: str = "demand",
+        thrust_budget: float = float("inf"),
+        erg: bool = False,
+        erg_alpha: float = 5.0,
+        erg_rate_hz: float = 100.0,
+        mu: float = 0.6,
+        min_normal_force: float = 5.0,
+        reference_steps: Sequence[Sequence[float]] = (),
+        stand_reference: str = "gait",
         rate_hz: float | None = 1000.0,
     ) -> None:
         self.steps = int(steps)
@@ -107,6 +135,19 @@ class WalkingController(Controller):
         self.vlip_kp = tuple(float(x) for x in vlip_kp)
         self.vlip_kd = tuple(float(x) for x in vlip_kd)
         self.use_thrust = bool(thrust)
+        self.thrust_from = thrust_from
+        self.thrust_budget = float(thrust_budget)
+        self.use_erg = bool(erg)
+        self.erg_alpha = float(erg_alpha)
+        self.erg_rate_hz = float(erg_rate_hz)
+        self.mu = float(mu)
+        self.min_normal_force = float(min_normal_force)
+        self.reference_steps = sorted(tuple(map(float, row)) for row in reference_steps)
+        if any(len(row) != 3 for row in self.reference_steps):
+            raise ValueError("reference_steps rows must be [t, dx, dz]")
+        if stand_reference not in ("gait", "support"):
+            raise ValueError(f"stand_reference = {stand_reference!r}: 'gait' or 'support'")
+        self.stand_reference = stand_reference
         self.rate_hz = rate_hz
         self.reference_filter: ReferenceFilter | None = None
 
@@ -121,18 +162,40 @@ class WalkingController(Controller):
             "vlip_kp": self.vlip_kp,
             "vlip_kd": self.vlip_kd,
             "thrust": self.use_thrust,
+            "thrust_from": self.thrust_from,
+            "thrust_budget": self.thrust_budget,
+            "erg": self.use_erg,
+            "erg_alpha": self.erg_alpha,
+            "erg_rate_hz": self.erg_rate_hz,
+            "mu": self.mu,
+            "min_normal_force": self.min_normal_force,
+            "reference_steps": [list(r) for r in self.reference_steps],
+            "stand_reference": self.stand_reference,
             "rate_hz": self.rate_hz,
         }
 
     # ------------------------------------------------------------------ set-up
     def initial_posture(self, robot: HarpyModel) -> np.ndarray:
-        return gait_posture(robot, self.gait)
+        return gait_posture(robot, self.gait, centred=self.stand_reference == "support")
 
     def reset(self, robot: HarpyModel, observation: Observation) -> None:
         self.robot = robot
         self.data = robot.model.createData()
         self.ik = LegIK(robot)
-        self.vlip = VLIP(robot.params.total_mass, robot.params.gravity, self.vlip_kp, self.vlip_kd)
+        self.vlip = VLIP(
+            robot.params.total_mass,
+            robot.params.gravity,
+            self.vlip_kp,
+            self.vlip_kd,
+            thrust_from=self.thrust_from,
+            thrust_budget=self.thrust_budget,
+        )
+        tick = 1.0 / self.rate_hz if self.rate_hz else 5e-4
+        self.erg_every = max(1, round(1.0 / (self.erg_rate_hz * tick)))
+        self.erg = ExplicitReferenceGovernor(3, alpha=self.erg_alpha, dt=self.erg_every * tick)
+        self.ticks = 0
+        self.x_w: np.ndarray | None = None
+        self.erg_signals: dict[str, Any] = {}
         n = robot.nv - 6
         self.kp_vec, self.kd_vec = np.zeros(n), np.zeros(n)
         self.leg_slices = []
@@ -143,6 +206,7 @@ class WalkingController(Controller):
                 self.kp_vec[vi - 6] = self.kp[kind]
                 self.kd_vec[vi - 6] = self.kd[kind]
         self.ik_joints = [observation.q[7:][s].copy() for s in self.leg_slices]
+        self.leg_jacobians: list[np.ndarray | None] = [None, None]
         self.cycle = -1
         self.touchdown: tuple[np.ndarray, np.ndarray] | None = None
         self.touchdown_load = 0.1 * robot.params.total_mass * robot.params.gravity
@@ -158,6 +222,60 @@ class WalkingController(Controller):
         if tg >= end:
             return end, "stand"
         return tg, "walk"
+
+    # ------------------------------------------------------------------ reference
+    def _reference_offset(self, t: float) -> np.ndarray:
+        offset = np.zeros(3)
+        for t0, dx, dz in self.reference_steps:
+            if t >= t0:
+                offset[:] = (dx, 0.0, dz)
+        return offset
+
+    def _support_stiffness(self, share: np.ndarray) -> np.ndarray:
+        """Stiffness [N/m] with which the support legs' joint PD pushes the body toward
+        its reference: ``sum_k J_k^-T K_p J_k^-1`` over the loaded feet (torso axes)."""
+        total = np.zeros((3, 3))
+        for k, sl in enumerate(self.leg_slices):
+            if share[k] <= 0.0 or self.leg_jacobians[k] is None:
+                continue
+            jinv = np.linalg.pinv(self.leg_jacobians[k])
+            total += jinv.T @ np.diag(self.kp_vec[sl]) @ jinv
+        return total
+
+    def _erg_update(self, p_b, v_b, pivot, x_r, v_r, a_r, share) -> None:
+        """One ERG step on the GRF constraints at the current state (eq:erg_constraints)."""
+        start = time.perf_counter()
+        if self.x_w is None:
+            self.x_w = x_r.copy()
+        stiffness = self._support_stiffness(share)
+        mask = self.vlip.mask
+
+        def ground_force(x: np.ndarray) -> np.ndarray:
+            # what the tracking law asks of the support feet: the VLIP's leg force, plus the
+            # joint PD pulling the body toward x_w through the legs' stiffness
+            vlip_leg = self.vlip.command(p_b, v_b, pivot, x, v_r, a_r).leg_force
+            return vlip_leg + mask * (stiffness @ (mask * (x - p_b)))
+
+        constraints = GRFConstraints.from_model(
+            ground_force,
+            self.mu,
+            self.min_normal_force,
+            share,
+            around=self.x_w,
+        )
+        res = self.erg.update(self.x_w, x_r, constraints.J, constraints.d)
+        self.x_w = res.x_w
+        elapsed = (time.perf_counter() - start) * 1e6
+        h_r = np.full(6, np.nan)
+        h_w = np.full(6, np.nan)
+        h_r[: len(res.h_r)] = res.h_r
+        h_w[: len(res.h_w)] = res.h_w
+        self.erg_signals = {
+            "h_r": h_r,
+            "h_w": h_w,
+            "erg_branch": float(res.branch.code),
+            "erg_us": elapsed,
+        }
 
     # ------------------------------------------------------------------ tick
     def _early_touchdown(
@@ -189,6 +307,7 @@ class WalkingController(Controller):
         if ph.cycle != self.cycle:  # a new step: the new stance foot is the pivot
             self.cycle = ph.cycle
             self.stance_foot = observation.foot_position[ph.stance].copy()
+            self.support_x = float(observation.foot_position[:, 0].mean())
             self.touchdown = None
         if mode == "walk":
             rel, rel_vel = self._early_touchdown(observation, ph, rel, rel_vel)
@@ -202,22 +321,39 @@ class WalkingController(Controller):
         v_r = -np.array([dbez[0], 0.0, dbez[1]])
         a_r = -np.array([ddbez[0], 0.0, ddbez[1]])
         x_r[1] = 0.0
-        x_w = (
-            x_r
-            if self.reference_filter is None
-            else self.reference_filter(observation, x_r, v_r, a_r)
-        )
+        x_gait = x_r.copy()  # the body position the gait's foot targets imply
+        if mode == "stand" and self.stand_reference == "support":
+            x_r[0] = self.support_x  # over the middle of the feet: balanced without thrust
+        x_r += self._reference_offset(observation.t)
 
         # body state (base origin = body CoM), world frame
         rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
         p_b = q[:3]
         v_b = rot @ v[:3]
+        loads = np.maximum(observation.foot_force[:, 2], 0.0)
+        share = loads / loads.sum() if loads.sum() > 1.0 else np.eye(2)[ph.stance]
         pivot = self.stance_foot
-        if mode == "stand":  # double support: the centre of pressure of the feet
-            fz = observation.foot_force[:, 2]
-            if fz.sum() > 1.0:
-                pivot = (fz[:, None] * observation.foot_position).sum(axis=0) / fz.sum()
+        if mode == "stand" and loads.sum() > 1.0:  # double support: centre of pressure
+            pivot = (share[:, None] * observation.foot_position).sum(axis=0)
+
+        # applied reference: the ERG's (at its own rate, held between), or x_r itself
+        if self.use_erg:
+            if self.ticks % self.erg_every == 0 or self.x_w is None:
+                self._erg_update(p_b, v_b, pivot, x_r, v_r, a_r, share)
+            x_w = self.x_w
+        elif self.reference_filter is not None:
+            x_w = self.reference_filter(observation, x_r, v_r, a_r)
+        else:
+            x_w = x_r
+        self.ticks += 1
         vl = self.vlip.command(p_b, v_b, pivot, x_w, v_r, a_r)
+        # the support feet follow the applied reference: shift their targets by x_w - x_gait
+        shift = np.array([x_w[0] - x_gait[0], 0.0, x_w[2] - x_gait[2]])
+        if np.any(shift):
+            rel = rel.copy()
+            for k in range(2):
+                if share[k] > 0.0 or (mode == "walk" and k == ph.stance):
+                    rel[k] -= shift
 
         # IK and joint references
         targets = _foot_targets_torso(robot, rel)
@@ -227,6 +363,7 @@ class WalkingController(Controller):
         for k, sl in enumerate(self.leg_slices):
             res = self.ik.solve(k, targets[k], self.ik_joints[k])
             self.ik_joints[k] = res.joints
+            self.leg_jacobians[k] = res.jacobian
             unreachable += not res.reachable
             q_ref[sl] = res.joints
             try:
@@ -238,8 +375,6 @@ class WalkingController(Controller):
         # their measured normal loads (so the hand-over at a step boundary is smooth)
         data = self.data
         tau_ff = pin.computeGeneralizedGravity(robot.model, data, q).copy()
-        loads = np.maximum(observation.foot_force[:, 2], 0.0)
-        share = loads / loads.sum() if loads.sum() > 1.0 else np.eye(2)[ph.stance]
         for k in range(2):
             if share[k] <= 0.0:
                 continue
@@ -265,5 +400,6 @@ class WalkingController(Controller):
                 "vlip_lambda": vl.lam,
                 "vlip_grf": vl.leg_force,
                 "ik_unreachable": float(unreachable),
+                **self.erg_signals,
             },
         )

@@ -43,8 +43,9 @@ class GroundParams:
         mu_c: Coulomb friction coefficient.
         mu_v: Viscous friction coefficient [N s/m].
         v_s: Stribeck velocity [m/s] (not given in the paper).
-        sigma0: Load-normalised bristle stiffness [1/m]; breakaway deflection is
-            ``mu_s / sigma0``.
+        breakaway: Bristle deflection at breakaway [m]; the load-normalised bristle
+            stiffness is ``sigma0 = mu_s / breakaway`` [1/m]. Fixing the deflection rather
+            than ``sigma0`` keeps the bristle ODE equally fast on ice and on rubber.
         sigma1: Load-normalised bristle damping [s/m].
         release_time: Relaxation time of the bristle deflection out of contact [s].
     """
@@ -55,7 +56,7 @@ class GroundParams:
     mu_c: float = 0.54
     mu_v: float = 0.85
     v_s: float = 0.02
-    sigma0: float = 1000.0
+    breakaway: float = 6e-4
     sigma1: float = 0.1
     release_time: float = 0.002
 
@@ -64,13 +65,20 @@ class GroundParams:
             value = getattr(self, f.name)
             if not isinstance(value, int | float) or not math.isfinite(value) or value < 0.0:
                 raise ScenarioError(f"ground parameter {f.name} = {value!r} must be >= 0")
-        for name in ("k", "v_s", "sigma0", "release_time"):
+        for name in ("k", "v_s", "breakaway", "release_time"):
             if getattr(self, name) <= 0.0:
                 raise ScenarioError(f"ground parameter {name} must be positive")
         if self.mu_c > self.mu_s:
             raise ScenarioError(
                 f"ground mu_c = {self.mu_c} exceeds mu_s = {self.mu_s} (Coulomb above static)"
             )
+        if self.mu_s <= 0.0:
+            raise ScenarioError("ground parameter mu_s must be positive")
+
+    @property
+    def sigma0(self) -> float:
+        """Load-normalised bristle stiffness ``mu_s / breakaway`` [1/m]."""
+        return self.mu_s / self.breakaway
 
 
 def stribeck_coefficient(speed: float, params: GroundParams) -> float:

@@ -216,7 +216,7 @@ def test_params_reject_negative_values(name: str) -> None:
         GroundParams(**{name: -1.0})
 
 
-@pytest.mark.parametrize("name", ["k", "v_s", "sigma0", "release_time"])
+@pytest.mark.parametrize("name", ["k", "v_s", "breakaway", "release_time"])
 def test_params_reject_zero_where_a_division_or_spring_needs_it(name: str) -> None:
     with pytest.raises(ScenarioError, match=name):
         GroundParams(**{name: 0.0})

@@ -1,0 +1,89 @@
+"""Harpy's ground-force constraints as affine functions of the applied reference.
+
+eq:erg_constraints on the ground force the tracking law demands from the support feet
+(the VLIP's prediction, :meth:`VLIP.command`), per loaded foot ``k`` with load share
+``s_k`` of the total ``f(x_w)``::
+
+    mu f_z - f_x >= 0,  mu f_z + f_x >= 0,  mu f_z - f_y >= 0,  mu f_z + f_y >= 0
+    s_k f_z - u_z,min >= 0
+
+The friction rows are the same for every foot sharing the force in proportion. At a given
+state the prediction is affine in the applied reference ``x_w``, ``f = f_0 + G x_w``, so the
+constraints are ``h = J x_w + d`` with ``J = A G`` and ``d = A f_0 - b``; ``G`` and ``f_0``
+are read off the model itself around the current applied reference (exact for an affine
+model; the local piece when a thrust budget makes it piecewise affine).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["GRFConstraints", "friction_pyramid_rows"]
+
+
+def friction_pyramid_rows(mu: float) -> np.ndarray:
+    """Rows ``A`` with ``A f >= 0`` for the friction pyramid ``|f_x|, |f_y| <= mu f_z``."""
+    return np.array([[-1.0, 0.0, mu], [1.0, 0.0, mu], [0.0, -1.0, mu], [0.0, 1.0, mu]], dtype=float)
+
+
+@dataclass(frozen=True)
+class GRFConstraints:
+    """``h(x_w) = J x_w + d >= 0`` at one state.
+
+    Attributes:
+        J: Constraint rows (4 + n_loaded, 3).
+        d: Offsets.
+        f0: Predicted ground force at ``x_w = 0`` [N].
+        G: Its sensitivity to ``x_w`` [N/m].
+    """
+
+    J: np.ndarray
+    d: np.ndarray
+    f0: np.ndarray
+    G: np.ndarray
+
+    @classmethod
+    def from_model(
+        cls,
+        ground_force: Callable[[np.ndarray], np.ndarray],
+        mu: float,
+        min_normal_force: float,
+        shares: np.ndarray,
+        around: np.ndarray | None = None,
+        delta: float = 1e-4,
+    ) -> GRFConstraints:
+        """Build the constraints from an affine ground-force model ``x_w -> f``.
+
+        Args:
+            ground_force: The predicted total ground force for an applied reference [N].
+            mu: Friction coefficient the controller assumes.
+            min_normal_force: ``u_z,min`` per loaded foot [N].
+            shares: Load share of each foot (sum 1); feet with share 0 are not in support.
+            around: Applied reference to linearise about (the current one) [m].
+            delta: Finite step [m] (exact for affine pieces wider than it).
+        """
+        x0 = np.zeros(3) if around is None else np.asarray(around, dtype=float)
+        fx = np.asarray(ground_force(x0), dtype=float)
+        G = np.column_stack(
+            [
+                (np.asarray(ground_force(x0 + delta * e), dtype=float) - fx) / delta
+                for e in np.eye(3)
+            ]
+        )
+        f0 = fx - G @ x0
+        rows = [friction_pyramid_rows(mu)]
+        offsets = [np.zeros(4)]
+        for s in shares:
+            if s > 0.0:
+                rows.append(np.array([[0.0, 0.0, float(s)]]))
+                offsets.append(np.array([-min_normal_force]))
+        A = np.vstack(rows)
+        b = np.concatenate(offsets)
+        return cls(J=A @ G, d=A @ f0 + b, f0=f0, G=G)
+
+    def values(self, x_w: np.ndarray) -> np.ndarray:
+        """``h(x_w)``."""
+        return self.J @ x_w + self.d
