@@ -21,12 +21,32 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["GRFConstraints", "friction_pyramid_rows"]
+__all__ = ["GRFConstraints", "double_support_split", "friction_pyramid_rows"]
 
 
 def friction_pyramid_rows(mu: float) -> np.ndarray:
     """Rows ``A`` with ``A f >= 0`` for the friction pyramid ``|f_x|, |f_y| <= mu f_z``."""
     return np.array([[-1.0, 0.0, mu], [1.0, 0.0, mu], [0.0, -1.0, mu], [0.0, 1.0, mu]], dtype=float)
+
+
+def double_support_split(
+    body: np.ndarray, feet: np.ndarray
+) -> Callable[[np.ndarray], np.ndarray] | None:
+    """Each foot's normal force for a total ground force ``f``, by statics in the sagittal
+    plane: the feet's forces (sharing one tangential ratio) have no moment about the body,
+    ``sum_k (x_k - x_B) f_kz = -h f_x`` with ``sum_k f_kz = f_z`` (``h`` the body's height
+    above the feet). A fore-aft push unloads the rear foot: the map predicts tipping.
+    ``None`` when the feet are not apart fore-aft (the split is then undetermined)."""
+    dx = feet[:, 0] - body[0]
+    h = float(body[2] - feet[:, 2].mean())
+    if len(feet) != 2 or abs(dx[0] - dx[1]) < 1e-3:
+        return None
+
+    def split(f: np.ndarray) -> np.ndarray:
+        f0 = (-h * f[0] - dx[1] * f[2]) / (dx[0] - dx[1])
+        return np.array([f0, f[2] - f0])
+
+    return split
 
 
 @dataclass(frozen=True)
@@ -54,6 +74,7 @@ class GRFConstraints:
         shares: np.ndarray,
         around: np.ndarray | None = None,
         delta: float = 1e-4,
+        normal_split: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> GRFConstraints:
         """Build the constraints from an affine ground-force model ``x_w -> f``.
 
@@ -64,6 +85,8 @@ class GRFConstraints:
             shares: Load share of each foot (sum 1); feet with share 0 are not in support.
             around: Applied reference to linearise about (the current one) [m].
             delta: Finite step [m] (exact for affine pieces wider than it).
+            normal_split: Linear map from the total force to each support foot's normal
+                force (e.g. :func:`double_support_split`); ``None``: ``shares * f_z``.
         """
         x0 = np.zeros(3) if around is None else np.asarray(around, dtype=float)
         fx = np.asarray(ground_force(x0), dtype=float)
@@ -76,10 +99,17 @@ class GRFConstraints:
         f0 = fx - G @ x0
         rows = [friction_pyramid_rows(mu)]
         offsets = [np.zeros(4)]
-        for s in shares:
-            if s > 0.0:
-                rows.append(np.array([[0.0, 0.0, float(s)]]))
-                offsets.append(np.array([-min_normal_force]))
+        if normal_split is not None:
+            split = np.column_stack([normal_split(e) for e in np.eye(3)])  # (n_feet, 3)
+            for k, s in enumerate(shares):
+                if s > 0.0:
+                    rows.append(split[k : k + 1])
+                    offsets.append(np.array([-min_normal_force]))
+        else:
+            for s in shares:
+                if s > 0.0:
+                    rows.append(np.array([[0.0, 0.0, float(s)]]))
+                    offsets.append(np.array([-min_normal_force]))
         A = np.vstack(rows)
         b = np.concatenate(offsets)
         return cls(J=A @ G, d=A @ f0 + b, f0=f0, G=G)

@@ -29,7 +29,7 @@ import pinocchio as pin
 
 from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait, GaitPhase
 from harpy_control.controller import Command, Controller, Observation
-from harpy_control.grf_constraints import GRFConstraints
+from harpy_control.grf_constraints import GRFConstraints, double_support_split
 from harpy_control.inverse_kinematics import LegIK
 from harpy_control.reference_governor import ExplicitReferenceGovernor
 from harpy_control.registry import register_controller
@@ -56,18 +56,27 @@ def gait_posture(
     robot: HarpyModel, gait: BezierGait, t: float = 0.0, centred: bool = False
 ) -> np.ndarray:
     """Joint angles of the gait's posture at gait time ``t`` (default: the double-support
-    posture at a step boundary) [rad]; ``centred`` moves the body fore-aft over the middle
-    of the feet."""
+    posture at a step boundary) [rad]; ``centred`` moves the body fore-aft until the
+    whole-body CoM is over the middle of the feet."""
     ik = LegIK(robot)
     pos, _, _ = gait.targets(t)
     targets = _foot_targets_torso(robot, pos)
-    if centred:
-        targets[:, 0] -= targets[:, 0].mean()
     joints = np.zeros(robot.nv - 6)
-    for k, leg in enumerate(robot.params.legs):
-        i = leg.v_index[0] - 6
-        res = ik.solve(k, targets[k], np.array([0.0, -0.8, 1.2]))
-        joints[i : i + 3] = res.joints
+    guess = [np.array([0.0, -0.8, 1.2])] * 2
+    for _ in range(20 if centred else 1):
+        for k, leg in enumerate(robot.params.legs):
+            i = leg.v_index[0] - 6
+            res = ik.solve(k, targets[k], guess[k])
+            guess[k] = res.joints
+            joints[i : i + 3] = res.joints
+        if not centred:
+            break
+        q = robot.configuration(joints=joints)
+        com, _ = robot.com(q)
+        offset = float(com[0] - robot.frame_positions(q, robot.foot_ids)[:, 0].mean())
+        targets[:, 0] += offset
+        if abs(offset) < 1e-10:
+            break
     return joints
 
 
@@ -256,12 +265,16 @@ class WalkingController(Controller):
             vlip_leg = self.vlip.command(p_b, v_b, pivot, x, v_r, a_r).leg_force
             return vlip_leg + mask * (stiffness @ (mask * (x - p_b)))
 
+        split = None
+        if np.all(share > 0.0):  # double support: predict the load transfer
+            split = double_support_split(p_b, self.feet_now)
         constraints = GRFConstraints.from_model(
             ground_force,
             self.mu,
             self.min_normal_force,
             share,
             around=self.x_w,
+            normal_split=split,
         )
         res = self.erg.update(self.x_w, x_r, constraints.J, constraints.d)
         self.x_w = res.x_w
@@ -323,7 +336,9 @@ class WalkingController(Controller):
         x_r[1] = 0.0
         x_gait = x_r.copy()  # the body position the gait's foot targets imply
         if mode == "stand" and self.stand_reference == "support":
-            x_r[0] = self.support_x  # over the middle of the feet: balanced without thrust
+            # the whole-body CoM over the middle of the feet: balanced without thrust
+            com = pin.centerOfMass(robot.model, self.data, q)
+            x_r[0] = self.support_x - (float(com[0]) - float(q[0]))
         x_r += self._reference_offset(observation.t)
 
         # body state (base origin = body CoM), world frame
@@ -336,6 +351,7 @@ class WalkingController(Controller):
         if mode == "stand" and loads.sum() > 1.0:  # double support: centre of pressure
             pivot = (share[:, None] * observation.foot_position).sum(axis=0)
 
+        self.feet_now = observation.foot_position
         # applied reference: the ERG's (at its own rate, held between), or x_r itself
         if self.use_erg:
             if self.ticks % self.erg_every == 0 or self.x_w is None:

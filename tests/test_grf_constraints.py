@@ -49,3 +49,24 @@ def test_a_foot_out_of_support_has_no_load_row() -> None:
         0.6, 3.0, np.array([1.0, 0.0]),
     )  # fmt: skip
     assert cons.J.shape == (5, 3)
+
+
+def test_double_support_split_balances_force_and_moment() -> None:
+    """The split's normal forces sum to f_z and, with the shared tangential ratio, give no
+    moment about the body; accelerating forward (the ground pushing the feet forward) loads
+    the rear foot and unloads the front one, as braking does the opposite."""
+    from harpy_control.grf_constraints import double_support_split
+
+    body = np.array([0.02, 0.0, 0.7])
+    feet = np.array([[0.17, 0.04, 0.0], [-0.14, -0.04, 0.0]])  # front, rear
+    split = double_support_split(body, feet)
+    assert split is not None
+    for f in (np.array([0.0, 0.0, 40.0]), np.array([6.0, 0.0, 40.0]), np.array([-4.0, 1.0, 35.0])):
+        fz = split(f)
+        assert fz.sum() == pytest.approx(f[2])
+        forces = np.array([[f[0] * n / f[2], f[1] * n / f[2], n] for n in fz])
+        moment = sum(np.cross(p - body, fk) for p, fk in zip(feet, forces, strict=True))
+        assert moment[1] == pytest.approx(0.0, abs=1e-9)
+    pushed, still = split(np.array([6.0, 0.0, 40.0])), split(np.array([0.0, 0.0, 40.0]))
+    assert pushed[1] > still[1] and pushed[0] < still[0]  # load moves to the rear foot
+    assert double_support_split(body, np.array([[0.0, 0.04, 0.0], [0.0, -0.04, 0.0]])) is None
