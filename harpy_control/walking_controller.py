@@ -4,8 +4,10 @@ Each tick:
 
 1. the gait gives both feet's targets relative to the pelvis (section III-A), and the body
    reference ``x_r`` that they imply relative to the stance foot;
-2. ``reference_filter`` (identity here; the ERG of issue 5 plugs in) turns ``x_r`` into the
-   applied reference ``x_w``;
+2. with ``erg=True``, the Explicit Reference Governor (100 Hz, zero-order hold) turns
+   ``x_r`` into the applied reference ``x_w`` that keeps the predicted ground force in the
+   friction pyramid (eq:erg_constraints); otherwise ``x_w = x_r``. The support feet's
+   targets move with ``x_w``;
 3. the IK (:class:`LegIK`) turns the foot targets into joint angles, and their rates through
    the foot Jacobians;
 4. joint tracking: PD with velocity feed-forward and a static feed-forward (gravity, and the
@@ -21,7 +23,7 @@ then ``steps`` gait cycles, then standing again.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -38,7 +40,6 @@ from harpy_control.vlip import VLIP
 
 __all__ = ["WalkingController", "gait_posture"]
 
-ReferenceFilter = Callable[[Observation, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
 
 
@@ -158,7 +159,6 @@ class WalkingController(Controller):
             raise ValueError(f"stand_reference = {stand_reference!r}: 'gait' or 'support'")
         self.stand_reference = stand_reference
         self.rate_hz = rate_hz
-        self.reference_filter: ReferenceFilter | None = None
 
     def parameters(self) -> dict[str, Any]:
         return {
@@ -245,9 +245,10 @@ class WalkingController(Controller):
         its reference: ``sum_k J_k^-T K_p J_k^-1`` over the loaded feet (torso axes)."""
         total = np.zeros((3, 3))
         for k, sl in enumerate(self.leg_slices):
-            if share[k] <= 0.0 or self.leg_jacobians[k] is None:
+            jac = self.leg_jacobians[k]
+            if share[k] <= 0.0 or jac is None:
                 continue
-            jinv = np.linalg.pinv(self.leg_jacobians[k])
+            jinv = np.linalg.pinv(jac)
             total += jinv.T @ np.diag(self.kp_vec[sl]) @ jinv
         return total
 
@@ -356,9 +357,8 @@ class WalkingController(Controller):
         if self.use_erg:
             if self.ticks % self.erg_every == 0 or self.x_w is None:
                 self._erg_update(p_b, v_b, pivot, x_r, v_r, a_r, share)
+            assert self.x_w is not None
             x_w = self.x_w
-        elif self.reference_filter is not None:
-            x_w = self.reference_filter(observation, x_r, v_r, a_r)
         else:
             x_w = x_r
         self.ticks += 1
