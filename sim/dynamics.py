@@ -74,7 +74,7 @@ class Dynamics:
         self._fext = pin.StdVec_Force()
         self._fext.extend(pin.Force.Zero() for _ in range(self.model.njoints))
         self._tau = np.zeros(self.model.nv)
-        self._wrench = np.zeros((self.model.njoints, 6))
+        self._zero_force = pin.Force.Zero()
         self._touched = sorted(set(self._foot_joint) | set(self._thr_joint))
 
     def contacts(self, q: np.ndarray, v: np.ndarray, bristle: np.ndarray) -> ContactState:
@@ -122,15 +122,17 @@ class Dynamics:
         that call left in ``self.data``. A world force ``f`` at a point ``r`` of joint
         ``j`` (joint coordinates) is the joint-local spatial force ``(R^T f, r x R^T f)``.
         """
-        data, fext, buf = self.data, self._fext, self._wrench
-        buf.fill(0.0)
+        data, fext = self.data, self._fext
+        sums: dict[int, list[float]] = {}
         for joints, offsets, forces in (
             (self._foot_joint, self._foot_offset, foot_force),
             (self._thr_joint, self._thr_offset, thrust),
         ):
             for j, (rx, ry, rz), f in zip(joints, offsets, forces, strict=True):
-                fx, fy, fz = (f @ data.oMi[j].rotation).tolist()
-                w = buf[j]
+                fx, fy, fz = (f @ data.oMi[j].rotation).tolist()  # R^T f
+                w = sums.get(j)
+                if w is None:
+                    w = sums[j] = [0.0] * 6
                 w[0] += fx
                 w[1] += fy
                 w[2] += fz
@@ -138,7 +140,8 @@ class Dynamics:
                 w[4] += rz * fx - rx * fz
                 w[5] += rx * fy - ry * fx
         for j in self._touched:
-            fext[j] = pin.Force(buf[j])
+            w = sums.get(j)
+            fext[j] = pin.Force(np.array(w)) if w is not None else self._zero_force
         tau = self._tau
         tau[6:] = joint_torques
         return pin.aba(self.model, data, q, v, tau, fext)
