@@ -12,6 +12,7 @@ from harpy_control.exceptions import (
     SimulationDiverged,
     UnsafeXMLError,
     URDFParseError,
+    ViewerError,
 )
 from harpy_control.robot_description import LegJoints, RobotDescription, ThrusterRole
 from harpy_control.robot_model import DEFAULT_URDF, HarpyModel, LegGeometry, RobotParameters
@@ -35,4 +36,5 @@ __all__ = [
     "ThrusterRole",
     "URDFParseError",
     "UnsafeXMLError",
+    "ViewerError",
 ]

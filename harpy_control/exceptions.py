@@ -19,6 +19,7 @@ __all__ = [
     "ControllerNotFound",
     "RecordError",
     "SimulationDiverged",
+    "ViewerError",
 ]
 
 
@@ -64,3 +65,7 @@ class RecordError(HarpyError):
 
 class SimulationDiverged(HarpyError):
     """The state became non-finite or ran away; the run stops, its record is kept."""
+
+
+class ViewerError(HarpyError):
+    """The live viewer's server could not start, or stopped answering."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -109,8 +110,10 @@ class Record:
         try:
             with np.load(path, allow_pickle=False) as npz:
                 data = {k: npz[k] for k in npz.files}
-        except (OSError, ValueError) as exc:
-            raise RecordError(f"cannot read record '{path}': {exc}") from exc
+        except FileNotFoundError as exc:
+            raise RecordError(f"record '{path}' does not exist") from exc
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+            raise RecordError(f"'{path}' is not a harpy run record (.npz): {exc}") from exc
         try:
             header = json.loads(str(data.pop("__header__")))
             urdf = str(data.pop("__urdf__"))

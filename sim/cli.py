@@ -2,7 +2,12 @@
 
     harpy run SCENARIO [--urdf PATH] [--duration S] [--log F.npz] [--metrics F.json]
                        [--controller SPEC] [--no-progress]
+                       [--html F.html] [--plot F.png] [--view] [--fps N]
+    harpy replay F.npz [--html F.html] [--plot F.png] [--view] [--fps N]
     harpy check [URDF]
+
+``viz`` (meshcat, matplotlib) is imported only when ``--html``, ``--plot`` or ``--view``
+asks for it; without them no viewer is loaded and no server started.
 
 Exit codes: 0 success; 1 the run failed (fell or diverged; the log is still written);
 2 bad input, with a one-line message and no traceback.
@@ -22,6 +27,7 @@ from typing import NoReturn
 import numpy as np
 
 from harpy_control.exceptions import HarpyError
+from harpy_control.record import Record
 from harpy_control.robot_model import HarpyModel
 
 __all__ = ["main"]
@@ -134,7 +140,62 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{metrics['settled_total_grf_z_n']:.2f} N (weight {metrics['weight_n']:.2f} N)"
     )
     print(summary)
+    _view_outputs(record, args)
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
+
+
+def _view_outputs(record: Record, args: argparse.Namespace) -> None:
+    """``--html``, ``--plot`` and ``--view`` of a record; ``viz`` is imported only here."""
+    if args.html:
+        from viz.html_export import export_html
+
+        res = export_html(record, args.html, fps=args.fps)
+        print(
+            f"replay: {res.path} ({res.size_bytes / 1e6:.2f} MB, {res.frames} frames at "
+            f"{res.fps:g} fps, {res.duration:.2f} s)" + (" over budget" if res.over_budget else "")
+        )
+    if args.plot:
+        from viz.plots import save_plot
+
+        print(f"plot: {save_plot(record, args.plot)}")
+    if args.view:
+        from viz.live import serve_replay
+
+        sys.stdout.flush()
+        serve_replay(record, fps=args.fps, announce=lambda line: print(line, flush=True))
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    if not (args.html or args.plot or args.view):
+        raise HarpyError("replay: nothing to do; give --html F.html, --plot F.png or --view")
+    record = Record.load(args.record)
+    _view_outputs(record, args)
+    return EXIT_OK
+
+
+def _fps(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0.0 < value <= 1000.0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a frame rate in (0, 1000]")
+    return value
+
+
+def _add_view_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--html", type=Path, default=None, help="write a self-contained HTML replay (meshcat)"
+    )
+    parser.add_argument("--plot", type=Path, default=None, help="write plots of the run (.png)")
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="serve the replay in a live meshcat viewer on 127.0.0.1 until Ctrl-C",
+    )
+    parser.add_argument(
+        "--fps", type=_fps, default=30.0, help="frame rate of the replay (default 30)"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -154,7 +215,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="controller to run instead of the scenario's (name, module:Class, file.py:Class)",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_view_flags(run)
     run.set_defaults(func=cmd_run)
+    replay = sub.add_parser("replay", help="replay a run record (no re-simulation)")
+    replay.add_argument("record", type=Path, help="run record (.npz) written by 'run --log'")
+    _add_view_flags(replay)
+    replay.set_defaults(func=cmd_replay)
     check = sub.add_parser("check", help="validate a URDF and print its derived parameters")
     check.add_argument("urdf", nargs="?", default=None, help="robot file (default urdf/harpy.urdf)")
     check.set_defaults(func=cmd_check)

@@ -1,7 +1,57 @@
 """Viewing a run: meshcat scenes, static HTML replays and plots, read from a run's record.
 
 The viewer reads :class:`harpy_control.record.Record` and never imports the simulator loop.
-Nothing here is imported by ``harpy run`` unless a viewing flag asks for it.
+Names are imported on first use (``viz.export_html`` loads meshcat, ``viz.save_plot``
+loads matplotlib, neither loads the other), so ``import viz`` alone loads neither.
 """
 
-__all__: list[str] = []
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from viz.animation import DEFAULT_FPS, Replay, ReplayFrames, build_replay
+    from viz.html_export import HtmlExport, export_html, read_html_commands
+    from viz.live import LiveViewer, serve_replay
+    from viz.plots import plot_record, save_plot
+    from viz.scene import ReplayScene, SceneStyle
+
+__all__ = [
+    "DEFAULT_FPS",
+    "HtmlExport",
+    "LiveViewer",
+    "Replay",
+    "ReplayFrames",
+    "ReplayScene",
+    "SceneStyle",
+    "build_replay",
+    "export_html",
+    "plot_record",
+    "read_html_commands",
+    "save_plot",
+    "serve_replay",
+]
+
+_WHERE = {
+    "DEFAULT_FPS": "viz.animation",
+    "Replay": "viz.animation",
+    "ReplayFrames": "viz.animation",
+    "build_replay": "viz.animation",
+    "HtmlExport": "viz.html_export",
+    "export_html": "viz.html_export",
+    "read_html_commands": "viz.html_export",
+    "LiveViewer": "viz.live",
+    "serve_replay": "viz.live",
+    "plot_record": "viz.plots",
+    "save_plot": "viz.plots",
+    "ReplayScene": "viz.scene",
+    "SceneStyle": "viz.scene",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'viz' has no attribute '{name}'")
+    return getattr(importlib.import_module(module), name)

@@ -1,0 +1,154 @@
+"""Matplotlib figures of a run, read from its record.
+
+One figure, one panel per quantity against time: the base position and orientation, the
+thruster forces, the ground reaction forces, and every constraint signal the record holds
+(controller signals named ``h_*``, e.g. the ERG's ``h_w`` and ``h_r``; feasible where
+``h >= 0``). matplotlib is imported when a figure is made, never before, and through its
+Agg canvas only: no pyplot, no GUI backend, no change to the caller's backend.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harpy_control.exceptions import HarpyError, RecordError, RobotDescriptionError
+from harpy_control.record import Record
+from harpy_control.robot_description import parse_description
+from harpy_control.urdf_validation import validate_urdf
+
+__all__ = ["CONSTRAINT_PREFIX", "constraint_signals", "plot_record", "save_plot"]
+
+CONSTRAINT_PREFIX = "h_"
+"""Signals whose names start with this are constraint values (feasible where >= 0)."""
+
+_AXES = ("x", "y", "z")
+
+
+def _rpy_deg(quat_xyzw: np.ndarray) -> np.ndarray:
+    x, y, z, w = (quat_xyzw[:, i] for i in range(4))
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    return np.degrees(np.stack((roll, pitch, yaw), axis=1))
+
+
+def _frame_names(record: Record, n_thrusters: int, n_feet: int) -> tuple[list[str], list[str]]:
+    """Thruster and foot frame names from the record's URDF (indices if it has none)."""
+    try:
+        description = parse_description(validate_urdf(record.urdf))
+        thrusters, feet = list(description.thruster_frames), list(description.feet)
+    except RobotDescriptionError:
+        thrusters, feet = [], []
+    if len(thrusters) != n_thrusters:
+        thrusters = [f"thruster {k}" for k in range(n_thrusters)]
+    if len(feet) != n_feet:
+        feet = [f"foot {k}" for k in range(n_feet)]
+    return thrusters, feet
+
+
+def constraint_signals(record: Record) -> dict[str, np.ndarray]:
+    """The record's constraint signals (``h_*``), each as (N, k) columns."""
+    out = {}
+    for name, values in sorted(record.signals.items()):
+        if name.startswith(CONSTRAINT_PREFIX):
+            arr = np.asarray(values, dtype=float)
+            out[name] = arr.reshape(len(arr), -1)
+    return out
+
+
+def plot_record(record: Record) -> Any:
+    """A ``matplotlib.figure.Figure`` of the run (see the module docstring).
+
+    Raises:
+        RecordError: The record lacks a required array.
+        HarpyError: matplotlib is not installed.
+    """
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise HarpyError(
+            "plots need matplotlib, which is not installed: pip install 'harpy-control[plot]'"
+        ) from exc
+
+    t = record["t"]
+    q = record["q"]
+    if len(t) == 0:
+        raise RecordError("record has no rows to plot")
+    thrust, grf = record["thrust"], record["grf"]
+    constraints = constraint_signals(record)
+    panels = 4 + (1 if constraints else 0)
+    fig = Figure(figsize=(10.0, 2.3 * panels), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(panels, 1, sharex=True)
+    name = record.scenario.get("name", "run")
+    fig.suptitle(f"{name}: {record.status}" + (f" ({record.message})" if record.message else ""))
+
+    ax = axes[0]
+    for i, label in enumerate(_AXES):
+        ax.plot(t, q[:, i], label=label)
+    ax.set_ylabel("base position [m]")
+    ax.legend(loc="upper right", ncol=3, fontsize="small")
+
+    ax = axes[1]
+    rpy = _rpy_deg(q[:, 3:7])
+    for i, label in enumerate(("roll", "pitch", "yaw")):
+        ax.plot(t, rpy[:, i], label=label)
+    ax.set_ylabel("base orientation [deg]")
+    ax.legend(loc="upper right", ncol=3, fontsize="small")
+
+    thrusters, feet = _frame_names(record, thrust.shape[1], grf.shape[1])
+    for ax, forces, names, unit in (
+        (axes[2], thrust, thrusters, "thrust"),
+        (axes[3], grf, feet, "GRF"),
+    ):
+        for k in range(forces.shape[1]):
+            for i, label in enumerate(_AXES):
+                style = ("-", "--", ":")[k % 3]
+                ax.plot(t, forces[:, k, i], style, color=f"C{i}", label=f"{names[k]} {label}")
+        ax.set_ylabel(f"{unit} [N] (world)")
+        ax.legend(loc="upper right", ncol=3, fontsize="small")
+
+    if constraints:
+        ax = axes[4]
+        for name_, values in constraints.items():
+            for j in range(values.shape[1]):
+                suffix = f"[{j}]" if values.shape[1] > 1 else ""
+                ax.plot(t, values[:, j], label=f"{name_}{suffix}")
+        ax.axhline(0.0, color="k", linewidth=0.8)
+        ax.set_ylabel("constraints h (>= 0)")
+        ax.legend(loc="upper right", ncol=3, fontsize="small")
+    axes[-1].set_xlabel("time [s]")
+    return fig
+
+
+def save_plot(record: Record, path: str | Path, dpi: int = 100) -> Path:
+    """Write the figure of a run as PNG, atomically (a temporary file, then rename).
+
+    Raises:
+        HarpyError: The file cannot be written.
+    """
+    path = Path(path)
+    fig = plot_record(record)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    directory = path.parent if str(path.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        raise HarpyError(f"cannot write plot '{path}': {exc.strerror}") from exc
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(buffer.getvalue())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
