@@ -30,7 +30,9 @@ def friction_pyramid_rows(mu: float) -> np.ndarray:
 
 
 def double_support_split(
-    body: np.ndarray, feet: np.ndarray
+    body: np.ndarray,
+    feet: np.ndarray,
+    measured: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Callable[[np.ndarray], np.ndarray] | None:
     """Each foot's normal force for a total ground force ``f``, by statics in the sagittal
     plane: the feet's forces (sharing one tangential ratio) have no moment about the body,
@@ -46,7 +48,14 @@ def double_support_split(
         f0 = (-h * f[0] - dx[1] * f[2]) / (dx[0] - dx[1])
         return np.array([f0, f[2] - f0])
 
-    return split
+    if measured is None:
+        return split
+    f_meas, n_meas = (np.asarray(a, dtype=float) for a in measured)
+
+    def anchored(f: np.ndarray) -> np.ndarray:
+        return n_meas + split(f - f_meas)
+
+    return anchored
 
 
 @dataclass(frozen=True)
@@ -85,8 +94,8 @@ class GRFConstraints:
             shares: Load share of each foot (sum 1); feet with share 0 are not in support.
             around: Applied reference to linearise about (the current one) [m].
             delta: Finite step [m] (exact for affine pieces wider than it).
-            normal_split: Linear map from the total force to each support foot's normal
-                force (e.g. :func:`double_support_split`); ``None``: ``shares * f_z``.
+            normal_split: Affine map from the total force to each foot's normal force
+                (e.g. :func:`double_support_split`); ``None``: ``shares * f_z``.
         """
         x0 = np.zeros(3) if around is None else np.asarray(around, dtype=float)
         fx = np.asarray(ground_force(x0), dtype=float)
@@ -100,11 +109,12 @@ class GRFConstraints:
         rows = [friction_pyramid_rows(mu)]
         offsets = [np.zeros(4)]
         if normal_split is not None:
-            split = np.column_stack([normal_split(e) for e in np.eye(3)])  # (n_feet, 3)
+            n0 = np.asarray(normal_split(np.zeros(3)), dtype=float)
+            split = np.column_stack([normal_split(e) - n0 for e in np.eye(3)])  # (n_feet, 3)
             for k, s in enumerate(shares):
                 if s > 0.0:
                     rows.append(split[k : k + 1])
-                    offsets.append(np.array([-min_normal_force]))
+                    offsets.append(np.array([n0[k] - min_normal_force]))
         else:
             for s in shares:
                 if s > 0.0:
@@ -113,6 +123,41 @@ class GRFConstraints:
         A = np.vstack(rows)
         b = np.concatenate(offsets)
         return cls(J=A @ G, d=A @ f0 + b, f0=f0, G=G)
+
+    @classmethod
+    def from_feet(
+        cls,
+        foot_forces: Callable[[np.ndarray], np.ndarray],
+        mu: float,
+        min_normal_force: float,
+        support: np.ndarray,
+        around: np.ndarray | None = None,
+        delta: float = 1e-4,
+    ) -> GRFConstraints:
+        """Per-foot constraints from a model ``x_w -> (n_feet, 3)`` of each foot's force:
+        for each support foot, its friction pyramid and ``f_kz >= u_z,min``.
+
+        ``f0`` and ``G`` then hold the total force and its sensitivity.
+        """
+        x0 = np.zeros(3) if around is None else np.asarray(around, dtype=float)
+        F = np.asarray(foot_forces(x0), dtype=float)
+        G = np.stack(
+            [(np.asarray(foot_forces(x0 + delta * e), dtype=float) - F) / delta for e in np.eye(3)],
+            axis=2,
+        )  # (n_feet, 3 force, 3 reference)
+        A = np.vstack([friction_pyramid_rows(mu), [[0.0, 0.0, 1.0]]])
+        b = np.array([0.0, 0.0, 0.0, 0.0, -min_normal_force])
+        rows, offsets = [], []
+        for k in np.flatnonzero(support):
+            rows.append(A @ G[k])
+            offsets.append(A @ (F[k] - G[k] @ x0) + b)
+        total_g = G.sum(axis=0)
+        return cls(
+            J=np.vstack(rows) if rows else np.zeros((0, 3)),
+            d=np.concatenate(offsets) if offsets else np.zeros(0),
+            f0=F.sum(axis=0) - total_g @ x0,
+            G=total_g,
+        )
 
     def values(self, x_w: np.ndarray) -> np.ndarray:
         """``h(x_w)``."""

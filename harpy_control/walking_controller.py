@@ -41,6 +41,7 @@ from harpy_control.vlip import VLIP
 __all__ = ["WalkingController", "gait_posture"]
 
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
+_H_ROWS = 10  # constraint rows recorded: friction pyramid and minimum load, per foot
 
 
 def _foot_targets_torso(robot: HarpyModel, rel: np.ndarray) -> np.ndarray:
@@ -240,48 +241,49 @@ class WalkingController(Controller):
                 offset[:] = (dx, 0.0, dz)
         return offset
 
-    def _support_stiffness(self, share: np.ndarray) -> np.ndarray:
-        """Stiffness [N/m] with which the support legs' joint PD pushes the body toward
-        its reference: ``sum_k J_k^-T K_p J_k^-1`` over the loaded feet (torso axes)."""
-        total = np.zeros((3, 3))
-        for k, sl in enumerate(self.leg_slices):
-            jac = self.leg_jacobians[k]
-            if share[k] <= 0.0 or jac is None:
-                continue
-            jinv = np.linalg.pinv(jac)
-            total += jinv.T @ np.diag(self.kp_vec[sl]) @ jinv
-        return total
+    def _leg_stiffness(self, k: int) -> np.ndarray:
+        """Stiffness [N/m] with which leg ``k``'s joint PD pushes the body toward its
+        reference through a planted foot: ``J^-T K_p J^-1`` (torso axes)."""
+        jac = self.leg_jacobians[k]
+        if jac is None:
+            return np.zeros((3, 3))
+        jinv = np.linalg.pinv(jac)
+        return jinv.T @ np.diag(self.kp_vec[self.leg_slices[k]]) @ jinv
 
     def _erg_update(self, p_b, v_b, pivot, x_r, v_r, a_r, share) -> None:
         """One ERG step on the GRF constraints at the current state (eq:erg_constraints)."""
         start = time.perf_counter()
         if self.x_w is None:
             self.x_w = x_r.copy()
-        stiffness = self._support_stiffness(share)
+        x0 = self.x_w
         mask = self.vlip.mask
-
-        def ground_force(x: np.ndarray) -> np.ndarray:
-            # what the tracking law asks of the support feet: the VLIP's leg force, plus the
-            # joint PD pulling the body toward x_w through the legs' stiffness
-            vlip_leg = self.vlip.command(p_b, v_b, pivot, x, v_r, a_r).leg_force
-            return vlip_leg + mask * (stiffness @ (mask * (x - p_b)))
-
+        support = share > 0.0
+        stiff = [mask[:, None] * self._leg_stiffness(k) * mask[None, :] for k in range(2)]
+        vlip0 = self.vlip.command(p_b, v_b, pivot, x0, v_r, a_r).leg_force
+        measured = self.feet_force_now
         split = None
-        if np.all(share > 0.0):  # double support: predict the load transfer
-            split = double_support_split(p_b, self.feet_now)
-        constraints = GRFConstraints.from_model(
-            ground_force,
-            self.mu,
-            self.min_normal_force,
-            share,
-            around=self.x_w,
-            normal_split=split,
+        if support.all():  # double support: normal forces by statics (load transfer)
+            split = double_support_split(p_b, self.feet_now, (measured.sum(axis=0), measured[:, 2]))
+
+        def foot_forces(x: np.ndarray) -> np.ndarray:
+            # anchored to the measured forces: the change a different applied reference
+            # would make, from the VLIP's leg force (shared by load) and each leg's joint PD
+            d_vlip = self.vlip.command(p_b, v_b, pivot, x, v_r, a_r).leg_force - vlip0
+            out = measured.copy()
+            for k in range(2):
+                out[k] += share[k] * d_vlip + stiff[k] @ (x - x0)
+            if split is not None:
+                out[:, 2] = split(out.sum(axis=0))
+            return out
+
+        constraints = GRFConstraints.from_feet(
+            foot_forces, self.mu, self.min_normal_force, support, around=x0
         )
         res = self.erg.update(self.x_w, x_r, constraints.J, constraints.d)
         self.x_w = res.x_w
         elapsed = (time.perf_counter() - start) * 1e6
-        h_r = np.full(6, np.nan)
-        h_w = np.full(6, np.nan)
+        h_r = np.full(_H_ROWS, np.nan)  # fixed size for the record: 5 rows per foot
+        h_w = np.full(_H_ROWS, np.nan)
         h_r[: len(res.h_r)] = res.h_r
         h_w[: len(res.h_w)] = res.h_w
         self.erg_signals = {
@@ -349,10 +351,14 @@ class WalkingController(Controller):
         loads = np.maximum(observation.foot_force[:, 2], 0.0)
         share = loads / loads.sum() if loads.sum() > 1.0 else np.eye(2)[ph.stance]
         pivot = self.stance_foot
-        if mode == "stand" and loads.sum() > 1.0:  # double support: centre of pressure
-            pivot = (share[:, None] * observation.foot_position).sum(axis=0)
+        if mode == "stand":
+            # double support: the feet carry the weight straight up (no pendulum about the
+            # centre of pressure, which would push the body further over the loaded foot);
+            # the thrust does the horizontal part, as in the standing controller
+            pivot = np.array([p_b[0], p_b[1], float(observation.foot_position[:, 2].mean())])
 
         self.feet_now = observation.foot_position
+        self.feet_force_now = observation.foot_force
         # applied reference: the ERG's (at its own rate, held between), or x_r itself
         if self.use_erg:
             if self.ticks % self.erg_every == 0 or self.x_w is None:
@@ -367,8 +373,8 @@ class WalkingController(Controller):
         shift = np.array([x_w[0] - x_gait[0], 0.0, x_w[2] - x_gait[2]])
         if np.any(shift):
             rel = rel.copy()
-            for k in range(2):
-                if share[k] > 0.0 or (mode == "walk" and k == ph.stance):
+            for k in range(2):  # standing: both feet; walking: the stance foot
+                if mode == "stand" or k == ph.stance:
                     rel[k] -= shift
 
         # IK and joint references

@@ -84,6 +84,18 @@ def compute_metrics(record: Record) -> dict[str, Any]:
     t = record["t"]
     q = record["q"]
     n = len(t)
+    if n == 0:  # failed before its first step: only what the record can say
+        return {
+            "scenario": record.scenario.get("name"),
+            "status": record.status,
+            "message": record.message,
+            "duration_s": 0.0,
+            "cycles_completed": 0,
+            "fell": record.status == "fell",
+            "diverged": record.status == "diverged",
+            "wall_s": float(record.meta.get("wall_s", 0.0)),
+            "rtf": 0.0,
+        }
     duration = n * dt
     period = float(record.scenario.get("cycle_period", 0.75))
     rpy = quaternion_to_rpy(q[:, 3:7])
