@@ -70,3 +70,19 @@ def test_double_support_split_balances_force_and_moment() -> None:
     pushed, still = split(np.array([6.0, 0.0, 40.0])), split(np.array([0.0, 0.0, 40.0]))
     assert pushed[1] > still[1] and pushed[0] < still[0]  # load moves to the rear foot
     assert double_support_split(body, np.array([[0.0, 0.04, 0.0], [0.0, -0.04, 0.0]])) is None
+
+
+def test_per_foot_constraints_equal_the_rows_applied_to_each_foot() -> None:
+    def feet(x):
+        base = np.array([[1.0, 0.5, 20.0], [-2.0, 0.0, 15.0]])
+        return base + np.outer([1.0, 2.0], [300.0 * x[0], 0.0, 50.0 * x[2]])
+
+    x0 = np.array([0.01, 0.0, 0.02])
+    cons = GRFConstraints.from_feet(feet, 0.5, 4.0, np.array([True, True]), around=x0)
+    x = np.array([0.03, 0.0, -0.01])
+    F = feet(x)
+    A = np.vstack([friction_pyramid_rows(0.5), [[0.0, 0.0, 1.0]]])
+    expected = np.r_[A @ F[0] - [0, 0, 0, 0, 4.0], A @ F[1] - [0, 0, 0, 0, 4.0]]
+    np.testing.assert_allclose(cons.values(x), expected, atol=1e-6)
+    one = GRFConstraints.from_feet(feet, 0.5, 4.0, np.array([False, True]), around=x0)
+    np.testing.assert_allclose(one.values(x), expected[5:], atol=1e-6)

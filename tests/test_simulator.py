@@ -155,3 +155,20 @@ def test_divergence_stops_the_run_with_a_message_and_keeps_the_record(robot, sta
     n = len(record["t"])
     assert 0 < n < 2000
     assert np.all(np.isfinite(record["q"]))  # rows up to the failure are kept, all finite
+
+
+class FailsAtOnce(Controller):
+    name = "test_fails_at_once"
+
+    def reset(self, robot, observation) -> None:
+        pass
+
+    def step(self, observation) -> Command:
+        raise RuntimeError("no")
+
+
+def test_a_run_that_fails_at_its_first_step_still_has_metrics(robot, stand_scenario) -> None:
+    record = run_stand(robot, stand_scenario, 0.1, extra=[FailsAtOnce()])
+    m = compute_metrics(record)
+    assert record.status == "error" and len(record["t"]) == 0
+    assert m["duration_s"] == 0.0 and m["status"] == "error" and "no" in m["message"]
