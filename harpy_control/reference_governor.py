@@ -176,7 +176,14 @@ class ExplicitReferenceGovernor:
             return 1.0
         return max(0.0, min(1.0, float(np.min(-h[crossing] / rate[crossing]))))
 
-    def update(self, x_w: np.ndarray, x_r: np.ndarray, J: np.ndarray, d: np.ndarray) -> ERGStep:
+    def update(
+        self,
+        x_w: np.ndarray,
+        x_r: np.ndarray,
+        J: np.ndarray,
+        d: np.ndarray,
+        x_r_rate: np.ndarray | None = None,
+    ) -> ERGStep:
         """One step of the ERG at the controller's rate.
 
         From a feasible ``x_w``, a step that would cross the boundary stops on it, and the
@@ -188,9 +195,19 @@ class ExplicitReferenceGovernor:
             x_r: Desired reference.
             J: Constraint rows (m, dim) at the current state.
             d: Constraint offsets (m,).
+            x_r_rate: Rate of the desired reference, if it moves [1/s]: ``x_w`` first moves
+                with it as far as the constraints allow (the law of eq:erg_update is derived
+                for a constant ``x_r``; without this a moving reference is tracked with a lag
+                of about ``x_r' / alpha``).
         """
         x_w = np.asarray(x_w, dtype=float)
         x_r = np.asarray(x_r, dtype=float)
+        if x_r_rate is not None and np.any(x_r_rate):
+            carry = self.dt * np.asarray(x_r_rate, dtype=float)
+            h_now = J @ x_w + d
+            if h_now.size and h_now.min() > -self.tol:
+                carry = self._feasible_fraction(np.maximum(h_now, 0.0), J, carry) * carry
+            x_w = x_w + carry
         v, br, h_r, h_w = self.velocity(x_w, x_r, J, d)
         step = self.dt * v
         clipped = False

@@ -257,8 +257,12 @@ class WalkingController(Controller):
             self.x_w = x_r.copy()
         x0 = self.x_w
         mask = self.vlip.mask
-        support = share > 0.0
+        # support feet: both while standing; the stance foot alone while walking (the other
+        # must be free to lift off and to land)
+        support = share > 0.0 if self._mode == "stand" else np.arange(2) == self._stance
         stiff = [mask[:, None] * self._leg_stiffness(k) * mask[None, :] for k in range(2)]
+        share = np.where(support, share, 0.0)
+        share = share / share.sum() if share.sum() > 0.0 else support / max(support.sum(), 1)
         vlip0 = self.vlip.command(p_b, v_b, pivot, x0, v_r, a_r).leg_force
         measured = self.feet_force_now
         split = None
@@ -279,7 +283,7 @@ class WalkingController(Controller):
         constraints = GRFConstraints.from_feet(
             foot_forces, self.mu, self.min_normal_force, support, around=x0
         )
-        res = self.erg.update(self.x_w, x_r, constraints.J, constraints.d)
+        res = self.erg.update(self.x_w, x_r, constraints.J, constraints.d, x_r_rate=v_r)
         self.x_w = res.x_w
         elapsed = (time.perf_counter() - start) * 1e6
         h_r = np.full(_H_ROWS, np.nan)  # fixed size for the record: 5 rows per foot
@@ -358,6 +362,7 @@ class WalkingController(Controller):
             pivot = np.array([p_b[0], p_b[1], float(observation.foot_position[:, 2].mean())])
 
         self.feet_now = observation.foot_position
+        self._mode, self._stance = mode, ph.stance
         self.feet_force_now = observation.foot_force
         # applied reference: the ERG's (at its own rate, held between), or x_r itself
         if self.use_erg:

@@ -62,3 +62,21 @@ def test_with_the_erg_the_feet_stay_in_the_pyramid_and_slide_less(runs) -> None:
     assert friction_ratio(off) > 0.99 * MU_S
     assert m_on["max_stance_slip_m"] < 0.5 * m_off["max_stance_slip_m"]
     assert m_off["slip_events"] > m_on["slip_events"]
+
+
+def test_the_erg_also_governs_walking() -> None:
+    """In the walk scenario the ERG (with the reference rate fed forward) smooths the jump
+    of the body reference at each touchdown and the robot walks on."""
+    scenario = load_scenario("walk")
+    robot = HarpyModel.load()
+    params = dict(scenario.controllers[0].params, erg=True)
+    controllers = [make_controller("walking", params), make_controller("frontal_stabilizer")]
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    record = sim.run(q0, v0, 4.0, scenario=scenario.raw)
+    m = compute_metrics(record)
+    assert record.status == "ok"
+    assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
+    assert m["min_h_r"] < 0.0  # touchdowns: the reference jumps
+    lag = np.linalg.norm(record.signals["x_r"] - record.signals["x_w"], axis=1)
+    assert lag.max() > 0.02 and np.median(lag) < 0.01

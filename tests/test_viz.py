@@ -387,7 +387,10 @@ def test_plot_has_a_panel_per_quantity_and_the_constraints(record, tmp_path) -> 
     ]
     assert labels[4].startswith("constraints")
     legend = [t.get_text() for t in fig.axes[4].get_legend().get_texts()]
-    assert legend == ["h_r[0]", "h_r[1]", "h_w"]
+    assert legend == ["min h_r", "h_w"]  # the tightest row of each, as in Fig. 5c
+    line = fig.axes[4].get_lines()[0].get_ydata()
+    values = with_signals(record).signals["h_r"]
+    np.testing.assert_allclose(line, np.fmin.reduce(values, axis=1), equal_nan=True)
     assert len(plot_record(record).axes) == 4  # no constraint signals, no panel
     path = save_plot(record, tmp_path / "p.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

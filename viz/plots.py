@@ -118,9 +118,11 @@ def plot_record(record: Record) -> Any:
     if constraints:
         ax = axes[4]
         for name_, values in constraints.items():
-            for j in range(values.shape[1]):
-                suffix = f"[{j}]" if values.shape[1] > 1 else ""
-                ax.plot(t, values[:, j], label=f"{name_}{suffix}")
+            # the tightest row, as in the paper's Fig. 5c (NaN rows: not in force)
+            with np.errstate(all="ignore"):
+                tightest = np.fmin.reduce(values, axis=1)
+            label = f"min {name_}" if values.shape[1] > 1 else name_
+            ax.plot(t, tightest, label=label)
         ax.axhline(0.0, color="k", linewidth=0.8)
         ax.set_ylabel("constraints h (>= 0)")
         ax.legend(loc="upper right", ncol=3, fontsize="small")
