@@ -1,0 +1,176 @@
+"""The two-body pendulum of section II-B (eq:eom_accel_dp), derived from the loaded URDF.
+
+In flight the hip frontal and knee joints are held and the legs move together, so Harpy in
+its sagittal plane is two rigid bodies joined at the hip axis:
+
+* body 1, everything fixed to the torso (torso with pelvis motors, and the hip links that
+  carry the hip motors): mass ``m_1``, CoM ``a_1`` from the torso origin, inertia ``I_1``;
+* body 2, everything the hip sagittal joints turn (thighs with knee motors, shanks, at the
+  held knee angle): mass ``m_2``, CoM ``a_2`` from the hip axis, inertia ``I_2``.
+
+The paper lumps the hip motors with the legs at the knee; here they stay where the URDF
+puts them (on the hip axis, moving with the torso), which makes the model exact for the
+full model restricted to the flight posture (checked against Pinocchio's RNEA).
+
+States ``q_dp = [p_Bx, p_Bz, q, theta]`` (torso origin in the world x-z plane, hip angle,
+torso pitch), inputs ``u_dp = [u_x, u_z, u_h]`` (total thrust at the torso origin, summed
+hip torque):
+
+    M_dp(q_dp) q_dp'' + h_dp(q_dp, q_dp') = B_dp u_dp,      B_dp = [I_3; 0_{1x3}]
+
+Rotations follow the robot's convention: pitch ``theta`` about +y maps the body x axis to
+``(cos theta, -sin theta)`` in world (x, z).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from harpy_control.exceptions import MissingRoleError
+from harpy_control.robot_model import HarpyModel
+
+__all__ = ["TwoBodyModel", "B_DP"]
+
+B_DP = np.vstack((np.eye(3), np.zeros((1, 3))))
+B_DP.setflags(write=False)
+
+
+def _rot(angle: float, v: np.ndarray) -> np.ndarray:
+    """``R_y(angle)`` on an (x, z) vector."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+
+
+def _drot(angle: float, v: np.ndarray) -> np.ndarray:
+    """``d/d angle`` of ``R_y(angle) v``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([-s * v[0] + c * v[1], -c * v[0] - s * v[1]])
+
+
+@dataclass(frozen=True)
+class TwoBodyModel:
+    """Parameters of the two-body pendulum (all x-z vectors, [m], [kg], [kg m^2]).
+
+    Attributes:
+        m1, m2: Masses of body 1 (torso side) and body 2 (legs).
+        a1: Body 1's CoM from the torso origin, torso frame.
+        hip: Hip axis from the torso origin, torso frame.
+        a2: Body 2's CoM from the hip axis, thigh frame.
+        I1, I2: Inertias about y, about each body's CoM.
+        knee: Knee angle held in flight [rad].
+        gravity: [m/s^2].
+    """
+
+    m1: float
+    m2: float
+    a1: np.ndarray
+    hip: np.ndarray
+    a2: np.ndarray
+    I1: float
+    I2: float
+    knee: float
+    gravity: float
+
+    @classmethod
+    def from_robot(cls, robot: HarpyModel, knee: float) -> TwoBodyModel:
+        """Derive the model from the URDF with the knees held at ``knee`` [rad].
+
+        Raises:
+            MissingRoleError: The legs' hip axes are not aligned in the sagittal plane.
+        """
+        model = robot.model
+        legs = robot.description.legs
+        body1 = model.inertias[1].copy()  # torso (pelvis motors included)
+        body2 = pin.Inertia.Zero()
+        hips = []
+        for leg in legs:
+            jf, js, jk = (model.getJointId(n) for n in leg.names)
+            # hip link: fixed to the torso with the frontal joint held at 0
+            body1 += model.jointPlacements[jf].act(model.inertias[jf])
+            # thigh and shank in the thigh (hip sagittal joint) frame, knee held
+            knee_pose = model.jointPlacements[jk] * pin.SE3(
+                pin.rpy.rpyToMatrix(0.0, knee, 0.0), np.zeros(3)
+            )
+            body2 += model.inertias[js] + knee_pose.act(model.inertias[jk])
+            hips.append(model.jointPlacements[jf] * model.jointPlacements[js])
+        hip_xz = [np.array(h.translation)[[0, 2]] for h in hips]
+        if np.abs(hip_xz[0] - hip_xz[1]).max() > 1e-9:
+            raise MissingRoleError(
+                "the two hip sagittal axes are not at the same fore-aft position and height"
+            )
+        c1 = np.array(body1.lever)
+        c2 = np.array(body2.lever)
+        # inertia about y through each CoM (lateral offsets do not enter I_yy)
+        I1 = float(body1.inertia[1, 1])
+        I2 = float(body2.inertia[1, 1])
+        return cls(
+            m1=float(body1.mass),
+            m2=float(body2.mass),
+            a1=c1[[0, 2]],
+            hip=hip_xz[0],
+            a2=c2[[0, 2]],
+            I1=I1,
+            I2=I2,
+            knee=float(knee),
+            gravity=robot.params.gravity,
+        )
+
+    # ------------------------------------------------------------------ kinematics
+    def _jacobians(self, qdp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobians of the two CoMs w.r.t. ``(x, z, q, theta)``, shape (2, 4) each."""
+        _, _, q, th = qdp
+        j1 = np.zeros((2, 4))
+        j1[:, :2] = np.eye(2)
+        j1[:, 3] = _drot(th, self.a1)
+        j2 = np.zeros((2, 4))
+        j2[:, :2] = np.eye(2)
+        d_leg = _drot(th + q, self.a2)
+        j2[:, 2] = d_leg
+        j2[:, 3] = _drot(th, self.hip) + d_leg
+        return j1, j2
+
+    def leg_com(self, qdp: np.ndarray) -> np.ndarray:
+        """World (x, z) of the legs' CoM [m]."""
+        x, z, q, th = qdp
+        return np.array([x, z]) + _rot(th, self.hip) + _rot(th + q, self.a2)
+
+    def com(self, qdp: np.ndarray) -> np.ndarray:
+        """World (x, z) of the whole robot's CoM [m]."""
+        x, z, _, th = qdp
+        c1 = np.array([x, z]) + _rot(th, self.a1)
+        return (self.m1 * c1 + self.m2 * self.leg_com(qdp)) / (self.m1 + self.m2)
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, qdp: np.ndarray) -> np.ndarray:
+        """``M_dp(q_dp)``, (4, 4)."""
+        j1, j2 = self._jacobians(qdp)
+        M = self.m1 * j1.T @ j1 + self.m2 * j2.T @ j2
+        M[3, 3] += self.I1
+        rot2 = np.array([0.0, 0.0, 1.0, 1.0])
+        M += self.I2 * np.outer(rot2, rot2)
+        return M
+
+    def bias(self, qdp: np.ndarray, vdp: np.ndarray) -> np.ndarray:
+        """``h_dp(q_dp, q_dp')``: Coriolis, centrifugal and gravity terms, (4,)."""
+        _, _, q, th = qdp
+        dq, dth = vdp[2], vdp[3]
+        j1, j2 = self._jacobians(qdp)
+        # J' v of each CoM: R''(a) v = -R(a) v
+        acc1 = -_rot(th, self.a1) * dth**2
+        acc2 = -_rot(th, self.hip) * dth**2 - _rot(th + q, self.a2) * (dth + dq) ** 2
+        g = self.gravity
+        return self.m1 * j1.T @ (acc1 + np.array([0.0, g])) + self.m2 * j2.T @ (
+            acc2 + np.array([0.0, g])
+        )
+
+    def acceleration(self, qdp: np.ndarray, vdp: np.ndarray, udp: np.ndarray) -> np.ndarray:
+        """``q_dp''`` (eq:eom_accel_dp)."""
+        return np.linalg.solve(self.mass_matrix(qdp), B_DP @ udp - self.bias(qdp, vdp))
+
+    def derivative(self, x: np.ndarray, udp: np.ndarray) -> np.ndarray:
+        """State derivative of ``x = [q_dp, q_dp']`` (8,)."""
+        return np.concatenate((x[4:], self.acceleration(x[:4], x[4:], udp)))

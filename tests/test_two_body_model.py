@@ -1,0 +1,106 @@
+"""The two-body pendulum (eq:eom_accel_dp) against the full Pinocchio model in flight."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from harpy_control import HarpyModel
+from harpy_control.two_body_model import B_DP, TwoBodyModel
+
+RNG = np.random.default_rng(17)
+KNEE = 1.2
+
+
+def full_state(robot: HarpyModel, qdp, vdp, adp):
+    """The full model's q, v, dv/dt for a two-body state (legs parallel, frontal and knee
+    held). Base velocities are Pinocchio's (local frame)."""
+    x, z, q, th = qdp
+    dx, dz, dq, dth = vdp
+    ax, az, aq, ath = adp
+    joints = np.zeros(robot.nv - 6)
+    v = np.zeros(robot.nv)
+    a = np.zeros(robot.nv)
+    for leg in robot.params.legs:
+        hf, hs, kn = (i - 6 for i in leg.v_index)
+        joints[[hf, hs, kn]] = (0.0, q, KNEE)
+        v[6 + hs] = dq
+        a[6 + hs] = aq
+    q_full = robot.configuration((x, 0.0, z), (0.0, th, 0.0), joints)
+    rot = pin.rpy.rpyToMatrix(0.0, th, 0.0)
+    omega = np.array([0.0, dth, 0.0])
+    v_lin = rot.T @ np.array([dx, 0.0, dz])
+    v[:3], v[3:6] = v_lin, omega
+    # Pinocchio's local base acceleration: R^T a_world - omega x v_local
+    a[:3] = rot.T @ np.array([ax, 0.0, az]) - np.cross(omega, v_lin)
+    a[3:6] = (0.0, ath, 0.0)
+    return q_full, v, a
+
+
+@pytest.fixture(scope="module")
+def setup():
+    robot = HarpyModel.load()
+    return robot, TwoBodyModel.from_robot(robot, KNEE)
+
+
+def test_parameters_come_from_the_urdf(setup) -> None:
+    robot, tb = setup
+    assert tb.m1 + tb.m2 == pytest.approx(robot.params.total_mass)
+    assert tb.m1 == pytest.approx(2.0 + 2 * 0.5)  # torso with the hip links (hip motors)
+    assert tb.m2 == pytest.approx(2 * (0.5 + 0.05))  # thighs with knee motors, shanks
+    np.testing.assert_allclose(tb.hip, [0.0, -0.1])
+
+
+def test_dynamics_equal_the_full_model_restricted_to_flight(setup) -> None:
+    """M_dp a + h_dp equals the full model's RNEA projected on the two-body coordinates
+    (the virtual work of the full generalized force along them), to 1e-9."""
+    robot, tb = setup
+    model, data = robot.model, robot.model.createData()
+    for _ in range(10):
+        qdp = np.array([RNG.normal(), 0.7 + RNG.normal(scale=0.1), RNG.uniform(-1, 1),
+                        RNG.uniform(-0.5, 0.5)])  # fmt: skip
+        vdp = RNG.normal(size=4)
+        adp = RNG.normal(size=4) * 3
+        q_full, v, a = full_state(robot, qdp, vdp, adp)
+        tau = pin.rnea(model, data, q_full, v, a)
+        # S^T tau: column i of S is the full velocity of a unit two-body velocity e_i
+        proj = np.zeros(4)
+        for i, e in enumerate(np.eye(4)):
+            _, s_i, _ = full_state(robot, qdp, e, np.zeros(4))
+            proj[i] = s_i @ tau
+        expected = tb.mass_matrix(qdp) @ adp + tb.bias(qdp, vdp)
+        np.testing.assert_allclose(expected, proj, atol=1e-9)
+
+
+def test_inputs_act_as_b_dp(setup) -> None:
+    """Thrust at the torso origin and hip torque are the generalized forces B_dp u."""
+    robot, tb = setup
+    qdp = np.array([0.1, 0.8, -0.4, 0.2])
+    vdp = np.zeros(4)
+    u = np.array([3.0, 30.0, 1.5])
+    a = tb.acceleration(qdp, vdp, u)
+    np.testing.assert_allclose(tb.mass_matrix(qdp) @ a + tb.bias(qdp, vdp), B_DP @ u, atol=1e-12)
+    assert np.allclose(tb.mass_matrix(qdp), tb.mass_matrix(qdp).T)
+    assert np.linalg.eigvalsh(tb.mass_matrix(qdp)).min() > 0.0
+
+
+def test_total_momentum_follows_newton(setup) -> None:
+    """d/dt of the total linear momentum equals thrust plus gravity (finite difference)."""
+    _, tb = setup
+    x = np.r_[0.0, 0.8, 0.3, -0.1, 0.2, 0.5, 1.5, -0.7]
+    u = np.array([4.0, 35.0, 2.0])
+    m = tb.m1 + tb.m2
+
+    def com_velocity(state):
+        eps = 1e-7
+        return (tb.com(state[:4] + eps * state[4:]) - tb.com(state[:4] - eps * state[4:])) / (
+            2 * eps
+        )
+
+    dt = 1e-5
+    k1 = tb.derivative(x, u)
+    x_plus = x + dt * k1
+    x_minus = x - dt * k1
+    accel = (com_velocity(x_plus) - com_velocity(x_minus)) / (2 * dt)
+    np.testing.assert_allclose(m * accel, u[:2] + np.array([0.0, -m * tb.gravity]), atol=1e-3)
