@@ -10,6 +10,7 @@ projected on the limits. A target the leg cannot reach gives the closest posture
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +69,12 @@ class LegIK:
         self.max_step = 0.05  # [m] of foot motion asked of one linearised step
         self._max_step_scale = 1.0
         self._damp = damping**2 * np.eye(3)
+        self._q_slices, self._v_slices = [], []
+        for leg in robot.params.legs:
+            for index, out in ((leg.q_index, self._q_slices), (leg.v_index, self._v_slices)):
+                if list(index) != list(range(index[0], index[0] + 3)):
+                    raise ValueError(f"{leg.side} leg joints are not consecutive in q/v")
+                out.append(slice(index[0], index[0] + 3))
         self.q = robot.neutral()
         self.legs = robot.params.legs
         p = robot.params
@@ -92,19 +99,18 @@ class LegIK:
             initial: Starting joint angles (the previous solution, for warm starts).
         """
         model, data, q = self.model, self.data, self.q
-        qi = list(self.legs[leg].q_index)
-        vi = list(self.legs[leg].v_index)
+        qs, vs = self._q_slices[leg], self._v_slices[leg]
         fid = self.robot.foot_ids[leg]
         lo, hi = self.lower[leg], self.upper[leg]
-        joints = np.clip(np.asarray(initial, dtype=float), lo, hi)
+        joints = np.minimum(np.maximum(np.asarray(initial, dtype=float), lo), hi)
         damp = self._damp
         best_norm, best_joints, best_jac = np.inf, joints, np.zeros((3, 3))
         it = 0
         for it in range(1, self.max_iterations + 1):  # noqa: B007 (reported after the loop)
-            q[qi] = joints
-            jac = pin.computeFrameJacobian(model, data, q, fid, _LWA)[:3, vi]
+            q[qs] = joints
+            jac = pin.computeFrameJacobian(model, data, q, fid, _LWA)[:3, vs]
             err = target - data.oMf[fid].translation
-            norm = float(np.linalg.norm(err))
+            norm = math.sqrt(float(err @ err))
             if norm < best_norm:
                 best_norm, best_joints, best_jac = norm, joints, jac
             elif norm > best_norm + 1e-12:
@@ -121,7 +127,7 @@ class LegIK:
             if blocked.any():  # joints held at a limit: solve with the free joints only
                 free = jac * ~blocked
                 step = free.T @ np.linalg.solve(free @ free.T + damp, err * scale)
-            new = np.clip(joints + step, lo, hi)
+            new = np.minimum(np.maximum(joints + step, lo), hi)
             if float(np.abs(new - joints).max()) < 1e-14:
                 break  # stuck on a limit, or at the closest reachable point
             joints = new
