@@ -69,7 +69,8 @@ class LegIK:
         self.max_step = 0.05  # [m] of foot motion asked of one linearised step
         self._max_step_scale = 1.0
         self._damp = damping**2 * np.eye(3)
-        self._q_slices, self._v_slices = [], []
+        self._q_slices: list[slice] = []
+        self._v_slices: list[slice] = []
         for leg in robot.params.legs:
             for index, out in ((leg.q_index, self._q_slices), (leg.v_index, self._v_slices)):
                 if list(index) != list(range(index[0], index[0] + 3)):

@@ -14,8 +14,6 @@ torques), ``thrust`` (N x n_thrusters x 3, world), ``grf`` (N x n_feet x 3, worl
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from harpy_control.atomic_file import write_atomic
 from harpy_control.exceptions import RecordError
 
 __all__ = ["Record", "REQUIRED_KEYS", "SIGNAL_PREFIX"]
@@ -85,19 +84,9 @@ class Record:
         payload["__header__"] = np.array(json.dumps(header, sort_keys=True))
         payload["__urdf__"] = np.array(self.urdf)
         payload["__scenario__"] = np.array(json.dumps(self.scenario, sort_keys=True))
-        directory = path.parent if str(path.parent) else Path(".")
-        try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-        except OSError as exc:
-            raise RecordError(f"cannot write record '{path}': {exc.strerror}") from exc
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, **payload)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_atomic(
+            path, lambda fh: np.savez_compressed(fh, **payload), "record", RecordError
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> Record:

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from harpy_control.atomic_file import write_atomic
 from harpy_control.record import Record
 
 __all__ = ["SLIP_DISTANCE", "compute_metrics", "write_metrics", "quaternion_to_rpy"]
@@ -163,8 +164,5 @@ def write_metrics(metrics: dict[str, Any], path: str | Path) -> Path:
         k: (None if isinstance(v, float) and not math.isfinite(v) else v)
         for k, v in metrics.items()
     }
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-    tmp.replace(path)
-    return path
+    text = json.dumps(clean, indent=2, sort_keys=True) + "\n"
+    return write_atomic(path, lambda fh: fh.write(text.encode("utf-8")), "metrics")

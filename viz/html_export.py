@@ -18,9 +18,7 @@ from __future__ import annotations
 import base64
 import html
 import logging
-import os
 import re
-import tempfile
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -29,6 +27,7 @@ from typing import Any
 
 import umsgpack
 
+from harpy_control.atomic_file import write_atomic
 from harpy_control.exceptions import HarpyError
 from harpy_control.record import Record
 from viz.animation import DEFAULT_FPS, Replay, build_replay
@@ -155,22 +154,6 @@ def read_html_commands(path: str | Path) -> list[dict[str, Any]]:
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    directory = path.parent if str(path.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    except OSError as exc:
-        raise HarpyError(f"cannot write '{path}': {exc.strerror}") from exc
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def export_html(
     record: Record | Replay,
     path: str | Path,
@@ -210,7 +193,7 @@ def export_html(
             len(replay.frames.keys),
             replay.frames.fps,
         )
-    _write_atomic(path, data)
+    write_atomic(path, lambda fh: fh.write(data), "replay")
     return HtmlExport(
         path=path,
         size_bytes=len(data),

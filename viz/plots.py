@@ -10,13 +10,12 @@ Agg canvas only: no pyplot, no GUI backend, no change to the caller's backend.
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from harpy_control.atomic_file import write_atomic
 from harpy_control.exceptions import HarpyError, RecordError, RobotDescriptionError
 from harpy_control.record import Record
 from harpy_control.robot_description import parse_description
@@ -140,17 +139,4 @@ def save_plot(record: Record, path: str | Path, dpi: int = 100) -> Path:
     fig = plot_record(record)
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
-    directory = path.parent if str(path.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    except OSError as exc:
-        raise HarpyError(f"cannot write plot '{path}': {exc.strerror}") from exc
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(buffer.getvalue())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, lambda fh: fh.write(buffer.getvalue()), "plot")
