@@ -58,6 +58,17 @@ def double_support_split(
     return anchored
 
 
+def _linearise(
+    model: Callable[[np.ndarray], np.ndarray], around: np.ndarray | None, delta: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(x0, model(x0), d model / d x)`` by forward differences; the derivative's last
+    axis is the reference's."""
+    x0 = np.zeros(3) if around is None else np.asarray(around, dtype=float)
+    value = np.asarray(model(x0), dtype=float)
+    columns = [(np.asarray(model(x0 + delta * e), dtype=float) - value) / delta for e in np.eye(3)]
+    return x0, value, np.stack(columns, axis=-1)
+
+
 @dataclass(frozen=True)
 class GRFConstraints:
     """``h(x_w) = J x_w + d >= 0`` at one state.
@@ -97,14 +108,7 @@ class GRFConstraints:
             normal_split: Affine map from the total force to each foot's normal force
                 (e.g. :func:`double_support_split`); ``None``: ``shares * f_z``.
         """
-        x0 = np.zeros(3) if around is None else np.asarray(around, dtype=float)
-        fx = np.asarray(ground_force(x0), dtype=float)
-        G = np.column_stack(
-            [
-                (np.asarray(ground_force(x0 + delta * e), dtype=float) - fx) / delta
-                for e in np.eye(3)
-            ]
-        )
+        x0, fx, G = _linearise(ground_force, around, delta)
         f0 = fx - G @ x0
         rows = [friction_pyramid_rows(mu)]
         offsets = [np.zeros(4)]
@@ -139,12 +143,7 @@ class GRFConstraints:
 
         ``f0`` and ``G`` then hold the total force and its sensitivity.
         """
-        x0 = np.zeros(3) if around is None else np.asarray(around, dtype=float)
-        F = np.asarray(foot_forces(x0), dtype=float)
-        G = np.stack(
-            [(np.asarray(foot_forces(x0 + delta * e), dtype=float) - F) / delta for e in np.eye(3)],
-            axis=2,
-        )  # (n_feet, 3 force, 3 reference)
+        x0, F, G = _linearise(foot_forces, around, delta)  # G: (n_feet, 3 force, 3 ref)
         A = np.vstack([friction_pyramid_rows(mu), [[0.0, 0.0, 1.0]]])
         b = np.array([0.0, 0.0, 0.0, 0.0, -min_normal_force])
         rows, offsets = [], []
