@@ -217,6 +217,11 @@ class WalkingController(Controller):
                 self.kd_vec[vi - 6] = self.kd[kind]
         self.ik_joints = [observation.q[7:][s].copy() for s in self.leg_slices]
         self.leg_jacobians: list[np.ndarray | None] = [None, None]
+        # the latest tick's view, for the ERG's model
+        self.feet_now = observation.foot_position
+        self.feet_force_now = observation.foot_force
+        self._mode, self._stance = "stand", self.gait.first_stance
+        self.support_x = float(observation.foot_position[:, 0].mean())
         self.cycle = -1
         self.touchdown: tuple[np.ndarray, np.ndarray] | None = None
         self.touchdown_load = 0.1 * robot.params.total_mass * robot.params.gravity
