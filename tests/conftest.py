@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +15,19 @@ from sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 URDF = ROOT / "urdf" / "harpy.urdf"
+
+
+def run_harpy(*args: str, cwd: Path, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
+    """Run ``harpy ARGS`` (as ``python -m sim.cli``) in ``cwd``, from this checkout."""
+    return subprocess.run(
+        [sys.executable, "-m", "sim.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+        **kwargs,
+    )
 
 
 @pytest.fixture(scope="session")

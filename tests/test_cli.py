@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import run_harpy
 
 from harpy_control.record import Record
 from sim.metrics import compute_metrics
@@ -15,15 +14,7 @@ from sim.metrics import compute_metrics
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def harpy(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "sim.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
-    )
+harpy = run_harpy
 
 
 @pytest.fixture(scope="module")

@@ -15,14 +15,15 @@ MU_S = 0.6  # the floor's static friction (GroundParams default)
 TOL = 1e-9
 
 
-def run(erg: bool):
-    scenario = load_scenario("erg_stress")
+def run(erg: bool, name: str = "erg_stress", duration: float | None = None):
+    """A built-in scenario of the walking controller and frontal stabiliser, ERG on or off."""
+    scenario = load_scenario(name)
     robot = HarpyModel.load()
     params = dict(scenario.controllers[0].params, erg=erg)
     controllers = [make_controller("walking", params), make_controller("frontal_stabilizer")]
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
-    record = sim.run(q0, v0, scenario.duration, scenario=scenario.raw)
+    record = sim.run(q0, v0, duration or scenario.duration, scenario=scenario.raw)
     return record, compute_metrics(record)
 
 
@@ -67,14 +68,7 @@ def test_with_the_erg_the_feet_stay_in_the_pyramid_and_slide_less(runs) -> None:
 def test_the_erg_also_governs_walking() -> None:
     """In the walk scenario the ERG (with the reference rate fed forward) smooths the jump
     of the body reference at each touchdown and the robot walks on."""
-    scenario = load_scenario("walk")
-    robot = HarpyModel.load()
-    params = dict(scenario.controllers[0].params, erg=True)
-    controllers = [make_controller("walking", params), make_controller("frontal_stabilizer")]
-    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
-    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
-    record = sim.run(q0, v0, 4.0, scenario=scenario.raw)
-    m = compute_metrics(record)
+    record, m = run(True, "walk", 4.0)
     assert record.status == "ok"
     assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
     assert m["min_h_r"] < 0.0  # touchdowns: the reference jumps

@@ -9,11 +9,11 @@ from __future__ import annotations
 import dataclasses
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_harpy
 
 import harpy_control.urdf_validation as urdf_validation
 from harpy_control.exceptions import (
@@ -492,14 +492,7 @@ def test_all_errors_are_robot_description_errors() -> None:
 
 # --------------------------------------------------------------------------- CLI
 def _harpy(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "sim.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    return run_harpy(*args, cwd=cwd, timeout=120)
 
 
 def _assert_one_line_error(proc: subprocess.CompletedProcess[str], *needles: str) -> None:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import umsgpack
+from conftest import run_harpy
 
 from harpy_control import HarpyError, HarpyModel
 from harpy_control.record import SIGNAL_PREFIX, Record
@@ -398,15 +399,7 @@ def test_plot_has_a_panel_per_quantity_and_the_constraints(record, tmp_path) -> 
 
 # ---------------------------------------------------------------- the CLI
 def harpy(*args: str, cwd: Path, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "sim.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
-        **kwargs,
-    )
+    return run_harpy(*args, cwd=cwd, timeout=120, **kwargs)
 
 
 def test_a_run_without_viewing_flags_loads_no_viewer(tmp_path) -> None:

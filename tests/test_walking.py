@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import run_harpy
 
 from harpy_control import HarpyModel
 from harpy_control.bezier_gait import BezierGait
@@ -35,12 +34,9 @@ def walk_controllers(**frontal):
 @pytest.fixture(scope="module")
 def walk_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("walk")
-    proc = subprocess.run(
-        [sys.executable, "-m", "sim.cli", "run", "walk", "--duration", "10",
-         "--metrics", "m.json", "--log", "w.npz"],
-        cwd=out, capture_output=True, text=True, timeout=600,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
-    )  # fmt: skip
+    proc = run_harpy(
+        "run", "walk", "--duration", "10", "--metrics", "m.json", "--log", "w.npz", cwd=out
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads((out / "m.json").read_text()), Record.load(out / "w.npz")
 
@@ -99,11 +95,9 @@ def test_a_longer_thigh_in_the_urdf_still_walks(urdf_text: str) -> None:
 
 def test_the_custom_controller_example_walks_from_the_cli(tmp_path: Path) -> None:
     spec = f"{ROOT / 'examples' / 'custom_controller.py'}:TiltStabilizer"
-    proc = subprocess.run(
-        [sys.executable, "-m", "sim.cli", "run", "walk", "--duration", "3",
-         "--controller", "walking", "--controller", spec, "--metrics", "m.json"],
-        cwd=tmp_path, capture_output=True, text=True, timeout=600,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+    proc = run_harpy(
+        "run", "walk", "--duration", "3", "--controller", "walking", "--controller", spec,
+        "--metrics", "m.json", cwd=tmp_path,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     m = json.loads((tmp_path / "m.json").read_text())
