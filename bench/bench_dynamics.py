@@ -10,33 +10,18 @@ Figures are medians over repeats.
 
 from __future__ import annotations
 
-import argparse
-import json
-import platform
 import statistics
-import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from bench.report import emit, parse_args, per_call_us
 from harpy_control import HarpyModel
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel
 from sim.integrator import rk4_step
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
-
-
-def per_call_us(fn: Callable[[], object], calls: int, repeats: int) -> float:
-    """Median over ``repeats`` of the mean time of one call [us]."""
-    samples = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        samples.append((time.perf_counter() - t0) / calls * 1e6)
-    return statistics.median(samples)
 
 
 def run(repeats: int = 5) -> dict[str, Any]:
@@ -80,32 +65,21 @@ def run(repeats: int = 5) -> dict[str, Any]:
     out["stand_wall_s"] = statistics.median(walls)
     out["stand_sim_s"] = duration
     out["loop_step_us"] = statistics.median(walls) / (duration / scenario.dt) * 1e6
-    out["machine"] = (
-        f"{platform.machine()} {platform.processor() or ''} python {platform.python_version()}"
-    )
     return out
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--json", default=None, help="also write the figures as JSON")
-    args = parser.parse_args(argv)
+    args = parse_args(__doc__, argv, repeats=5)
     res = run(args.repeats)
     rows = [
-        ("one dynamics evaluation", res["dynamics_eval_us"], "us"),
-        ("  kinematics + ground forces", res["contacts_us"], "us"),
-        ("  joint wrenches + ABA", res["acceleration_us"], "us"),
-        ("one RK4 step (4 evaluations)", res["rk4_step_us"], "us"),
-        ("one loop step of `stand` (all in)", res["loop_step_us"], "us"),
-        ("`stand` real-time factor", res["stand_rtf"], "x"),
+        ("one dynamics evaluation", f"{res['dynamics_eval_us']:.2f} us"),
+        ("  kinematics + ground forces", f"{res['contacts_us']:.2f} us"),
+        ("  joint wrenches + ABA", f"{res['acceleration_us']:.2f} us"),
+        ("one RK4 step (4 evaluations)", f"{res['rk4_step_us']:.2f} us"),
+        ("one loop step of `stand` (all in)", f"{res['loop_step_us']:.2f} us"),
+        ("`stand` real-time factor", f"{res['stand_rtf']:.2f} x"),
     ]
-    for name, value, unit in rows:
-        print(f"{name:<36} {value:10.2f} {unit}")
-    print(f"machine: {res['machine']}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(res, fh, indent=2)
+    emit(rows, res, args.json)
 
 
 if __name__ == "__main__":

@@ -11,16 +11,14 @@ an MPC would) and, with its interface overhead, through ``qpsolvers``.
 
 from __future__ import annotations
 
-import argparse
-import json
 import statistics
-import time
 from typing import Any
 
 import numpy as np
 import proxsuite
 import qpsolvers
 
+from bench.report import emit, parse_args, per_call_samples
 from harpy_control.grf_constraints import GRFConstraints, double_support_split
 from harpy_control.reference_governor import ExplicitReferenceGovernor
 
@@ -47,16 +45,6 @@ def standing_constraints() -> tuple[GRFConstraints, np.ndarray, np.ndarray]:
     return cons, body.copy(), body + np.array([0.04, 0.0, 0.0])
 
 
-def per_call(fn, calls: int, repeats: int) -> list[float]:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        out.append((time.perf_counter() - t0) / calls * 1e6)
-    return out
-
-
 def run(repeats: int = 7) -> dict[str, Any]:
     cons, x_w, x_r = standing_constraints()
     J, d = cons.J, cons.d
@@ -78,9 +66,9 @@ def run(repeats: int = 7) -> dict[str, Any]:
         qpsolvers.solve_qp(P, -P @ x_r, G=-J, h=d, solver="proxqp", eps_abs=1e-9)
 
     calls = 2000
-    erg_us = per_call(lambda: erg.update(x_w, x_r, J, d), calls, repeats)
-    qp_us = per_call(proxqp_solve, calls, repeats)
-    qps_us = per_call(qpsolvers_solve, calls // 4, repeats)
+    erg_us = per_call_samples(lambda: erg.update(x_w, x_r, J, d), calls, repeats)
+    qp_us = per_call_samples(proxqp_solve, calls, repeats)
+    qps_us = per_call_samples(qpsolvers_solve, calls // 4, repeats)
     x_star = qp.results.x
     return {
         "rows": int(n_in),
@@ -94,20 +82,17 @@ def run(repeats: int = 7) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--json", default=None)
-    args = parser.parse_args(argv)
+    args = parse_args(__doc__, argv, repeats=7)
     res = run(args.repeats)
     print(f"constraints: {res['rows']} rows on a 3-D reference (Harpy standing, 2 feet)")
-    print(f"{'one ERG update':<42} {res['erg_update_us']:10.1f} us")
-    print(f"{'ProxQP projection, dense, set up once':<42} {res['proxqp_dense_us']:10.1f} us")
-    print(f"{'ProxQP projection through qpsolvers':<42} {res['proxqp_via_qpsolvers_us']:10.1f} us")
-    print(f"{'ratio ProxQP / ERG':<42} {res['ratio_proxqp_to_erg']:10.2f} x")
-    print(f"{'ratio qpsolvers / ERG':<42} {res['ratio_qpsolvers_to_erg']:10.2f} x")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(res, fh, indent=2)
+    rows = [
+        ("one ERG update", f"{res['erg_update_us']:.1f} us"),
+        ("ProxQP projection, dense, set up once", f"{res['proxqp_dense_us']:.1f} us"),
+        ("ProxQP projection through qpsolvers", f"{res['proxqp_via_qpsolvers_us']:.1f} us"),
+        ("ratio ProxQP / ERG", f"{res['ratio_proxqp_to_erg']:.2f} x"),
+        ("ratio qpsolvers / ERG", f"{res['ratio_qpsolvers_to_erg']:.2f} x"),
+    ]
+    emit(rows, res, args.json)
 
 
 if __name__ == "__main__":

@@ -12,14 +12,13 @@ base64, meshcat's viewer inlined, the atomic write. Times are medians over repea
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import statistics
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from bench.report import emit
 from harpy_control import HarpyModel
 from harpy_control.record import Record
 from sim.scenario import load_scenario
@@ -60,9 +59,6 @@ def run(
         "budget_bytes": DEFAULT_BUDGET_BYTES,
         "export_s": statistics.median(exports),
         "scene_and_animation_s": statistics.median(builds),
-        "machine": (
-            f"{platform.machine()} {platform.processor() or ''} python {platform.python_version()}"
-        ),
     }
 
 
@@ -86,12 +82,7 @@ def main(argv: list[str] | None = None) -> None:
         ("  scene and animation", f"{commands / 1e6:.2f} MB"),
         ("size budget", f"{res['budget_bytes'] / 1e6:.2f} MB"),
     ]
-    for name, value in rows:
-        print(f"{name:<36} {value:>20}")
-    print(f"machine: {res['machine']}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(res, fh, indent=2)
+    emit(rows, res, args.json)
 
 
 if __name__ == "__main__":

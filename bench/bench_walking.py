@@ -9,13 +9,11 @@ exactly, as a fraction of the weight, averaged over a step.
 
 from __future__ import annotations
 
-import argparse
-import json
 from typing import Any
 
 import numpy as np
 
-from bench.bench_dynamics import per_call_us
+from bench.report import emit, parse_args, per_call_us
 from harpy_control import HarpyModel
 from harpy_control.bezier_gait import BezierGait
 from harpy_control.controller import Observation
@@ -75,23 +73,19 @@ def run(repeats: int = 5) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--json", default=None)
-    args = parser.parse_args(argv)
+    args = parse_args(__doc__, argv, repeats=5)
     res = run(args.repeats)
     rows = [
-        ("one IK solve, warm (next tick's target)", res["ik_warm_us"], "us"),
-        ("one IK solve, cold", res["ik_cold_us"], "us"),
-        ("one walking tick (gait, 2 IK, VLIP, PD)", res["walking_tick_us"], "us"),
-        ("one frontal stabiliser tick", res["frontal_tick_us"], "us"),
-        ("least thrust/weight, exact VLIP track", res["least_thrust_to_weight_exact_tracking"], ""),
+        ("one IK solve, warm (next tick's target)", f"{res['ik_warm_us']:.1f} us"),
+        ("one IK solve, cold", f"{res['ik_cold_us']:.1f} us"),
+        ("one walking tick (gait, 2 IK, VLIP, PD)", f"{res['walking_tick_us']:.1f} us"),
+        ("one frontal stabiliser tick", f"{res['frontal_tick_us']:.1f} us"),
+        (
+            "least thrust/weight, exact VLIP track",
+            f"{res['least_thrust_to_weight_exact_tracking']:.3f}",
+        ),
     ]
-    for name, value, unit in rows:
-        print(f"{name:<42} {value:10.3f} {unit}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(res, fh, indent=2)
+    emit(rows, res, args.json)
 
 
 if __name__ == "__main__":

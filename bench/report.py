@@ -1,0 +1,49 @@
+"""What every benchmark shares: timing a call, the command line, printing and JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+__all__ = ["MACHINE", "per_call_samples", "per_call_us", "parse_args", "emit"]
+
+MACHINE = f"{platform.machine()} {platform.processor() or ''} python {platform.python_version()}"
+
+
+def per_call_samples(fn: Callable[[], object], calls: int, repeats: int) -> list[float]:
+    """Mean time of one call [us], once per repeat."""
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        samples.append((time.perf_counter() - t0) / calls * 1e6)
+    return samples
+
+
+def per_call_us(fn: Callable[[], object], calls: int, repeats: int) -> float:
+    """Median over ``repeats`` of the mean time of one call [us]."""
+    return statistics.median(per_call_samples(fn, calls, repeats))
+
+
+def parse_args(doc: str | None, argv: list[str] | None, repeats: int) -> argparse.Namespace:
+    """``--repeats N`` and ``--json F`` for a benchmark module with docstring ``doc``."""
+    parser = argparse.ArgumentParser(description=(doc or "").splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=repeats)
+    parser.add_argument("--json", default=None, help="also write the figures as JSON")
+    return parser.parse_args(argv)
+
+
+def emit(rows: Sequence[tuple[str, str]], res: dict[str, Any], json_path: str | None) -> None:
+    """Print ``(label, value)`` rows and the machine; write ``res`` as JSON if asked."""
+    for name, value in rows:
+        print(f"{name:<42} {value:>14}")
+    print(f"machine: {MACHINE}")
+    if json_path:
+        with open(json_path, "w", encoding="utf-8") as fh:
+            json.dump({**res, "machine": MACHINE}, fh, indent=2)
