@@ -4,19 +4,36 @@ Each tick (100 Hz) the two-body dynamics (eq:eom_accel_dp) are linearised about 
 current state and the previous input, discretised with the MPC's step, and condensed over
 the horizon into a QP in the stacked inputs ``U = [u_0, ..., u_{N-1}]``:
 
-    min  sum_{k=1}^{N} e_k^T W_e e_k + sum_{k=0}^{N-1} du_k^T W_u du_k
+    min  sum_{k=1}^{N} e_k^T W e_k + e_N^T P_e e_N + sum_{k=0}^{N-1} du_k^T W_u du_k
     s.t. |u_k| <= u_max,
 
-with ``e = [p_B - p_B,ref, q - q_ref]``, ``du_k = u_k - u_{k-1}`` (``u_{-1}`` the input
-applied last). The paper's two-entry ``W_e = diag(5, 20)`` weighs the body position (both
-components by 5) and the hip angle (20). ``q_ref`` keeps the legs' CoM line leaning
-``q_c`` forward of vertical whatever the torso pitch (``q_ref = -(theta + psi_0 + q_c)``,
-``psi_0`` the leg CoM's angle in the thigh frame): the paper's ``q_ref = theta - q_c`` in
-our sign convention, so the legs do not trail the body at landing.
+with ``du_k = u_k - u_{k-1}`` (``u_{-1}`` the input applied last) and the tracking error
 
-The QP is built once (dense ProxQP, box constraints) and each tick only updated and
-re-solved, warm-started from the shifted previous solution. A failed solve, or one over its
-deadline, applies the shifted previous solution and says so in the result.
+    e = [c - c_ref, phi - q_c, theta - theta_h, c' - c'_ref, phi', theta']
+
+``c`` is the whole robot's CoM, ``phi = -(q + theta + psi_0)`` the lean of the legs' CoM
+line forward of vertical (``psi_0`` its angle in the thigh frame), so ``phi - q_c`` is the
+paper's ``q - q_ref`` with ``q_ref = theta - q_c`` in our sign convention: the legs hold
+their landing lean whatever the torso does. The paper's ``W_e = diag(5, 20)`` weighs the
+position (both components by 5) and that angle (20).
+
+Three departures from the paper's cost, each needed for this robot (measured in
+``tests/test_flight_mpc.py`` and the note of issue 6):
+
+* the CoM is tracked rather than the torso origin: the thrust moves the CoM exactly
+  (``m c'' = u + m g``), while the torso origin also swings with the attitude;
+* velocity rows, a small torso-pitch row about ``theta_h`` (the pitch at which the flight
+  posture hangs balanced under the thrust, :meth:`FlightMPC.hover_pitch`) and rate rows.
+  With the thrust at the torso, above the CoM, the attitude is a pendulum hanging from the
+  thrust point; a 10-step horizon that sees only positions lets it swing without bound;
+* a terminal cost ``P_e``: the discrete Riccati solution of the linearisation at the first
+  tick, so that the 0.1 s horizon behaves like the infinite one (the paper's weights alone
+  produce 0.3 N for a 20 cm error over 10 steps).
+
+The QP is built once (dense ProxQP, box constraints, Hessian scaled to unit magnitude)
+and each tick only updated and re-solved, warm-started from the shifted previous
+solution. A failed solve, or one over its deadline, applies the shifted previous solution
+and says so in the result.
 """
 
 from __future__ import annotations
@@ -28,18 +45,22 @@ from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
+import scipy.linalg
 
 from harpy_control.two_body_model import TwoBodyModel
 
-__all__ = ["BallisticReference", "MPCResult", "FlightMPC"]
+__all__ = ["BallisticReference", "MPCResult", "FlightMPC", "PAPER_W_E", "PAPER_W_U"]
+
+PAPER_W_E = (5.0, 20.0)  # position, hip angle (section IV-A)
+PAPER_W_U = (0.1, 0.1, 0.2)  # du_x, du_z, du_h
 
 
 @dataclass(frozen=True)
 class BallisticReference:
-    """``p_B,ref^{k+1} = p_B,ref^k + dt [a, b sin(2 pi t / T)]`` from ``p_0`` at ``t = 0``.
+    """``p_ref^{k+1} = p_ref^k + dt [a, b sin(2 pi t / T)]`` from ``start`` at ``t = 0``.
 
     Attributes:
-        start: Body position at take-off, world (x, z) [m].
+        start: CoM position at take-off, world (x, z) [m].
         a: Forward speed [m/s].
         b: Vertical speed amplitude [m/s].
         period: ``T`` [s] (the paper: 1.5 s, two gait cycles).
@@ -56,6 +77,14 @@ class BallisticReference:
         return np.array(
             [self.start[0] + self.a * t, self.start[1] + self.b * (1.0 - math.cos(w * t)) / w]
         )
+
+    def velocity(self, t: float) -> np.ndarray:
+        """The reference's rate at flight time ``t`` [m/s]."""
+        return np.array([self.a, self.b * math.sin(2.0 * math.pi * t / self.period)])
+
+    def apex(self) -> float:
+        """Height of the apex above the start [m]."""
+        return self.b * self.period / math.pi
 
 
 @dataclass(frozen=True)
@@ -84,10 +113,14 @@ class FlightMPC:
         model: The two-body pendulum (from the URDF).
         horizon: ``N`` (paper: 10).
         dt: MPC step (paper: 0.01 s).
-        w_e: Weights of ``[p_Bx, p_Bz, q]`` errors.
+        w_e: The paper's ``W_e``: weights of the position and hip-angle errors.
+        w_extra: Weights of ``[theta - theta_h, c'_x, c'_z, phi', theta']`` errors (ours).
         w_u: Weights of ``[du_x, du_z, du_h]``.
+        scale: Factor on ``w_e`` and ``w_extra`` (the paper's absolute scale is lost with
+            its time-step normalisation; ``1e3`` makes 1 cm cost what 0.3 N of change does).
         u_max: Bounds ``|u| <= u_max`` [N, N, N m].
-        q_c: Landing lean of the legs [rad] (paper: 23 deg).
+        q_c: Landing lean of the legs' CoM line [rad] (paper: 23 deg).
+        terminal: Add the Riccati terminal cost.
         deadline_us: A solve slower than this counts as a miss [us].
     """
 
@@ -96,35 +129,68 @@ class FlightMPC:
         model: TwoBodyModel,
         horizon: int = 10,
         dt: float = 0.01,
-        w_e: tuple[float, float, float] = (5.0, 5.0, 20.0),
-        w_u: tuple[float, float, float] = (0.1, 0.1, 0.2),
-        u_max: tuple[float, float, float] = (25.0, 75.0, 60.0),
+        w_e: tuple[float, float] = PAPER_W_E,
+        w_extra: tuple[float, float, float, float, float] = (0.5, 1.0, 1.0, 0.1, 0.1),
+        w_u: tuple[float, float, float] = PAPER_W_U,
+        scale: float = 1e3,
+        u_max: tuple[float, float, float] = (25.0, 75.0, 20.0),
         q_c: float = math.radians(23.0),
+        terminal: bool = True,
         deadline_us: float = 5000.0,
     ) -> None:
+        if horizon < 1 or dt <= 0.0:
+            raise ValueError(f"the MPC needs horizon >= 1 and dt > 0, got {horizon}, {dt}")
         self.model = model
         self.N = int(horizon)
         self.dt = float(dt)
-        self.w_e = np.asarray(w_e, dtype=float)
+        wp, wq = w_e
+        wth, wvx, wvz, wdphi, wdth = w_extra
+        self.w = scale * np.array([wp, wp, wq, wth, wvx, wvz, wdphi, wdth], dtype=float)
         self.w_u = np.asarray(w_u, dtype=float)
         self.u_max = np.asarray(u_max, dtype=float)
         self.q_c = float(q_c)
         self.psi0 = math.atan2(-model.a2[0], -model.a2[1])  # leg CoM angle from straight down
+        self.theta_h = self.hover_pitch(self.q_c)
+        self.terminal = bool(terminal)
         self.deadline_us = float(deadline_us)
         n = 3 * self.N
         self.qp = proxsuite.proxqp.dense.QP(n, 0, 0, True)  # box constraints only
         self.qp.settings.eps_abs = 1e-9
         self._lower = np.tile(-self.u_max, self.N)
         self._upper = np.tile(self.u_max, self.N)
-        self._initialised = False
-        self.plan = np.zeros((self.N, 3))
         # du = D U - d0: differences of consecutive inputs
         D = np.eye(n)
         D[3:, :-3] -= np.eye(n - 3)
-        self._D = D
-        self._Wu = np.diag(np.tile(self.w_u, self.N))
+        self._DWD = D.T @ np.diag(np.tile(self.w_u, self.N)) @ D
+        self._DW0 = (D.T @ np.diag(np.tile(self.w_u, self.N)))[:, :3]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan and the terminal cost (a new flight)."""
+        self._initialised = False
+        self.plan = np.zeros((self.N, 3))
+        self._P: np.ndarray | None = None
 
     # ------------------------------------------------------------------ model
+    def hover_pitch(self, lean: float) -> float:
+        """Torso pitch at which the flight posture, legs leaning ``lean``, hangs balanced:
+        the CoM straight below the thrust point (the torso origin) [rad]."""
+        tb = self.model
+
+        def offset(th: float) -> float:
+            return float(tb.com(np.array([0.0, 0.0, -(th + self.psi0 + lean), th]))[0])
+
+        lo, hi = -0.5 * math.pi, 0.5 * math.pi
+        if offset(lo) * offset(hi) > 0.0:
+            raise ValueError(f"no torso pitch balances a leg lean of {math.degrees(lean):.1f} deg")
+        for _ in range(60):  # bisection: offset is monotonic in the torso pitch
+            mid = 0.5 * (lo + hi)
+            if offset(lo) * offset(mid) <= 0.0:
+                hi = mid
+            else:
+                lo = mid
+        return 0.5 * (lo + hi)
+
     def _linearise(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Discrete ``x+ = A x + B u + c`` about ``(x, u)`` (second-order in ``dt``)."""
         f = self.model.derivative
@@ -138,64 +204,90 @@ class FlightMPC:
         cd = dt * f0 + 0.5 * dt * dt * A @ f0 - Ad @ x - Bd @ u + x
         return Ad, Bd, cd
 
-    def error_map(self) -> tuple[np.ndarray, np.ndarray]:
-        """``e = E x - e_ref``: rows for p_Bx, p_Bz and q - q_ref (q_ref from theta)."""
-        E = np.zeros((3, 8))
-        E[0, 0] = E[1, 1] = 1.0
-        E[2, 2] = 1.0  # q
-        E[2, 3] = 1.0  # + theta  (q - q_ref = q + theta + psi0 + q_c)
-        offset = np.array([0.0, 0.0, self.psi0 + self.q_c])
-        return E, offset
+    def error_map(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``e ~ E x + e0 - r`` about ``x``: the CoM rows linearised, (8, 8) and (8,)."""
+        tb = self.model
+        eps = 1e-7
+        c0 = tb.com(x[:4])
+        J = np.column_stack([(tb.com(x[:4] + eps * e) - c0) / eps for e in np.eye(4)])
+        E = np.zeros((8, 8))
+        E[0:2, :4] = J
+        E[4:6, 4:] = J
+        E[2, 2] = E[2, 3] = -1.0  # phi = -(q + theta + psi0)
+        E[6, 6] = E[6, 7] = -1.0
+        E[3, 3] = E[7, 7] = 1.0
+        e0 = np.zeros(8)
+        e0[0:2] = c0 - J @ x[:4]
+        e0[2] = -self.psi0
+        return E, e0
+
+    def _targets(self, c_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
+        return np.array([c_ref[0], c_ref[1], self.q_c, self.theta_h, v_ref[0], v_ref[1], 0, 0])
 
     # ------------------------------------------------------------------ tick
     def step(
         self,
         x: np.ndarray,
         u_prev: np.ndarray,
-        reference: Callable[[int], np.ndarray],
+        reference: Callable[[int], tuple[np.ndarray, np.ndarray]],
     ) -> MPCResult:
         """Plan from state ``x = [q_dp, q_dp']`` with the last applied input ``u_prev``.
 
         Args:
-            reference: ``k -> p_B,ref`` (x, z) at step ``k = 1..N`` of the horizon [m].
+            reference: ``k -> (c_ref, c'_ref)``, the CoM position [m] and rate [m/s] at
+                step ``k = 1..N`` of the horizon.
         """
         start = time.perf_counter()
         N = self.N
         Ad, Bd, cd = self._linearise(x, u_prev)
-        E, e_off = self.error_map()
-        # condensed prediction: x_k = Phi_k x + sum_j Gam_kj u_j + lam_k
-        Gam = np.zeros((3 * N, 3 * N))
-        rhs = np.zeros(3 * N)  # e_k with U = 0
+        E, e0 = self.error_map(x)
+        if self.terminal and self._P is None:
+            Q = E.T @ np.diag(self.w) @ E
+            P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, np.diag(self.w_u))
+            Einv = np.linalg.inv(E)
+            self._P = Einv.T @ P @ Einv
+        # condensed prediction: e_k = Gam_k U + rhs_k
+        Gam = np.zeros((8 * N, 3 * N))
+        rhs = np.zeros(8 * N)
         xk = x.copy()
-        powers = [np.eye(8)]
-        for _ in range(N):
-            powers.append(Ad @ powers[-1])
-        EB = [E @ powers[i] @ Bd for i in range(N)]
+        EAB = E @ Bd
+        blocks = [EAB]
+        Apow = Ad
+        for _ in range(1, N):
+            blocks.append(E @ Apow @ Bd)
+            Apow = Ad @ Apow
         for k in range(1, N + 1):
             xk = Ad @ xk + cd
-            ref = reference(k)
-            rhs[3 * (k - 1) : 3 * k] = E @ xk + e_off - np.array([ref[0], ref[1], 0.0])
+            c_ref, v_ref = reference(k)
+            rhs[8 * (k - 1) : 8 * k] = E @ xk + e0 - self._targets(c_ref, v_ref)
             for j in range(k):
-                Gam[3 * (k - 1) : 3 * k, 3 * j : 3 * j + 3] = EB[k - 1 - j]
-        We = np.diag(np.tile(self.w_e, N))
-        d0 = np.zeros(3 * N)
-        d0[:3] = u_prev
-        H = Gam.T @ We @ Gam + self._D.T @ self._Wu @ self._D
-        g = Gam.T @ We @ rhs - self._D.T @ self._Wu @ d0
+                Gam[8 * (k - 1) : 8 * k, 3 * j : 3 * j + 3] = blocks[k - 1 - j]
+        W = np.tile(self.w, N)
+        GW = Gam.T * W
+        H = GW @ Gam
+        g = GW @ rhs
+        if self.terminal and self._P is not None:
+            GN, rN = Gam[-8:], rhs[-8:]
+            H += GN.T @ self._P @ GN
+            g += GN.T @ self._P @ rN
+        H += self._DWD
+        g -= self._DW0 @ u_prev
         H = 0.5 * (H + H.T)
+        norm = 1.0 / max(1.0, float(np.abs(H).max()))
+        H *= norm
+        g *= norm
         guess = np.vstack((self.plan[1:], self.plan[-1:])).ravel()  # shifted previous plan
         t_solve = time.perf_counter()
+        self._H, self._g = H, g  # ProxQP may keep views: keep the arrays alive
         if not self._initialised:
-            self._H, self._g = H, g  # ProxQP may keep views: keep the arrays alive
             self.qp.init(H, g, None, None, None, None, None, self._lower, self._upper)
             self._initialised = True
         else:
-            self._H, self._g = H, g
             self.qp.update(H=H, g=g)
         self.qp.solve(guess, None, None)
         solve_us = (time.perf_counter() - t_solve) * 1e6
         status = str(self.qp.results.info.status)
-        ok = status.endswith("PROXQP_SOLVED") and np.all(np.isfinite(self.qp.results.x))
+        ok = status.endswith("PROXQP_SOLVED") and bool(np.all(np.isfinite(self.qp.results.x)))
         if ok and solve_us <= self.deadline_us:
             self.plan = self.qp.results.x.reshape(N, 3).copy()
             status = "solved"
@@ -208,3 +300,7 @@ class FlightMPC:
     def qp_matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """The last QP's ``H`` and ``g`` (for checks against other solvers)."""
         return self._H, self._g
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The QP's box ``lb <= U <= ub``."""
+        return self._lower, self._upper

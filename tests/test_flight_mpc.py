@@ -1,5 +1,5 @@
-"""The flight MPC's QP (section III-C): its solution against other solvers, its model, its
-fallbacks."""
+"""The flight MPC (section III-C): its QP against other solvers, its model, its fallbacks, and
+the closed loop on the two-body pendulum."""
 
 from __future__ import annotations
 
@@ -13,18 +13,55 @@ from harpy_control import HarpyModel
 from harpy_control.flight_mpc import BallisticReference, FlightMPC
 from harpy_control.two_body_model import TwoBodyModel
 
+KNEE = 0.45  # flight knee angle [rad]: nearly straight legs, feet as far forward as they go
+
 
 @pytest.fixture(scope="module")
-def mpc():
-    return FlightMPC(TwoBodyModel.from_robot(HarpyModel.load(), 1.26))
+def model() -> TwoBodyModel:
+    return TwoBodyModel.from_robot(HarpyModel.load(), KNEE)
 
 
-def take_off_state(mpc: FlightMPC) -> np.ndarray:
+def hover_state(mpc: FlightMPC, speed: float = 0.9, theta: float | None = None) -> np.ndarray:
+    """Legs at the landing lean, torso at the balanced pitch (or ``theta``), moving forward."""
+    th = mpc.theta_h if theta is None else theta
     x = np.zeros(8)
     x[1] = 0.7
-    x[2] = -(mpc.psi0 + mpc.q_c)  # legs already at the landing lean
-    x[4:6] = (0.5, 0.3)
+    x[3] = th
+    x[2] = -(mpc.psi0 + mpc.q_c) - th
+    x[4] = speed
     return x
+
+
+def rk4(f, x, u, h):
+    k1 = f(x, u)
+    k2 = f(x + h / 2 * k1, u)
+    k3 = f(x + h / 2 * k2, u)
+    k4 = f(x + h * k3, u)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def fly(mpc: FlightMPC, x: np.ndarray, a: float, b: float, duration: float = 1.5):
+    """Closed loop: the MPC at 1/dt, zero-order hold, RK4 at 0.5 ms on the nonlinear model.
+    Returns the CoM errors [m], the states after each tick, and the statuses."""
+    tb = mpc.model
+    ref = BallisticReference(tuple(tb.com(x[:4])), a, b)
+    u = np.array([0.0, tb.gravity * (tb.m1 + tb.m2), 0.0])
+    errors, states, statuses = [], [], []
+    sub = round(mpc.dt / 5e-4)
+    for i in range(round(duration / mpc.dt)):
+        t = i * mpc.dt
+        res = mpc.step(
+            x,
+            u,
+            lambda k, t=t: (ref.position(t + k * mpc.dt), ref.velocity(t + k * mpc.dt)),
+        )
+        u = res.u
+        statuses.append(res.status)
+        for _ in range(sub):
+            x = rk4(tb.derivative, x, u, 5e-4)
+        errors.append(np.linalg.norm(tb.com(x[:4]) - ref.position(t + mpc.dt)))
+        states.append(x.copy())
+    return np.array(errors), np.array(states), statuses
 
 
 def test_ballistic_reference_integrates_its_rate() -> None:
@@ -32,50 +69,112 @@ def test_ballistic_reference_integrates_its_rate() -> None:
     dt = 1e-4
     p = np.array(ref.start)
     for k in range(int(1.5 / dt)):
-        p = p + dt * np.array([0.9, 0.8 * math.sin(2 * math.pi * k * dt / 1.5)])
+        p = p + dt * ref.velocity(k * dt)
     np.testing.assert_allclose(ref.position(1.5), p, atol=1e-4)
-    assert ref.position(0.75)[1] == pytest.approx(0.7 + 0.8 * 1.5 / math.pi)  # apex
+    assert ref.position(0.75)[1] == pytest.approx(0.7 + ref.apex())
+    assert ref.apex() == pytest.approx(0.8 * 1.5 / math.pi)
+
+
+def test_hover_pitch_puts_the_com_under_the_thrust_point(model) -> None:
+    mpc = FlightMPC(model)
+    th = mpc.theta_h
+    c = model.com(np.array([0.0, 0.0, -(th + mpc.psi0 + mpc.q_c), th]))
+    assert abs(c[0]) < 1e-9 and c[1] < 0.0  # straight below the torso origin
+    # the closed form for small offsets: sum of first moments about the torso origin is zero
+    m1a1 = model.m1 * model.a1[1] + model.m2 * model.hip[1]
+    lever = np.hypot(*model.a2)
+    assert math.sin(th) * -m1a1 == pytest.approx(model.m2 * lever * math.sin(mpc.q_c), rel=1e-9)
+    assert FlightMPC(model, q_c=0.0).theta_h == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("solver", ["quadprog", "daqp", "clarabel"])
-def test_qp_solution_matches_another_solver(mpc, solver: str) -> None:
+def test_qp_solution_matches_another_solver(model, solver: str) -> None:
     if solver not in qpsolvers.available_solvers:
         pytest.skip(f"qpsolvers backend '{solver}' is not installed")
-    x = take_off_state(mpc)
-    ref = BallisticReference((0.0, 0.7), 0.9, 0.8)
+    mpc = FlightMPC(model)
+    x = hover_state(mpc, speed=0.5)
+    x[5] = 0.3
+    ref = BallisticReference(tuple(model.com(x[:4]) + [0.05, 0.0]), 0.9, 0.8)
     u_prev = np.array([0.0, 40.0, 0.0])
-    res = mpc.step(x, u_prev, lambda k: ref.position(k * mpc.dt) + np.array([0.05, 0.0]))
+    res = mpc.step(x, u_prev, lambda k: (ref.position(k * mpc.dt), ref.velocity(k * mpc.dt)))
     assert res.status == "solved"
     H, g = mpc.qp_matrices()
-    other = qpsolvers.solve_qp(H, g, lb=mpc._lower, ub=mpc._upper, solver=solver)
+    lb, ub = mpc.bounds()
+    other = qpsolvers.solve_qp(H, g, lb=lb, ub=ub, solver=solver)
     np.testing.assert_allclose(res.plan.ravel(), other, atol=1e-6)
 
 
-def test_linearisation_predicts_one_step(mpc) -> None:
+def test_linearisation_predicts_one_step(model) -> None:
     """The discrete linear model matches RK4 on the nonlinear model over one 10 ms step, to
     its third-order remainder (measured: 3e-5 in positions and angles, 3.3e-3 in rates)."""
-    tb = mpc.model
-    x = take_off_state(mpc)
+    mpc = FlightMPC(model)
+    x = hover_state(mpc)
     x[6:] = (1.0, -0.5)
     u = np.array([2.0, 45.0, 0.5])
     Ad, Bd, cd = mpc._linearise(x, u)
-    h, xn = 5e-4, x.copy()
+    xn = x.copy()
     for _ in range(20):
-        k1 = tb.derivative(xn, u)
-        k2 = tb.derivative(xn + h / 2 * k1, u)
-        k3 = tb.derivative(xn + h / 2 * k2, u)
-        k4 = tb.derivative(xn + h * k3, u)
-        xn = xn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        xn = rk4(model.derivative, xn, u, 5e-4)
     error = np.abs(Ad @ x + Bd @ u + cd - xn)
     assert error[:4].max() < 1e-3 and error[4:].max() < 1e-2
 
 
-def test_a_missed_deadline_applies_the_shifted_previous_plan() -> None:
-    mpc = FlightMPC(TwoBodyModel.from_robot(HarpyModel.load(), 1.26), deadline_us=0.0)
-    x = take_off_state(mpc)
+def test_error_map_is_the_com_and_leg_lean_to_first_order(model) -> None:
+    mpc = FlightMPC(model)
+    x = hover_state(mpc)
+    E, e0 = mpc.error_map(x)
+    dx = np.zeros(8)
+    dx[2:4] = (0.01, -0.02)
+    dx[6:] = (0.3, 0.1)
+    e = E @ (x + dx) + e0
+    np.testing.assert_allclose(e[:2], model.com(x[:4] + dx[:4]), atol=5e-4)  # O(dx^2)
+    assert e[2] == pytest.approx(-(x[2] + dx[2] + x[3] + dx[3] + mpc.psi0))
+    assert e[6] == pytest.approx(-0.4) and e[7] == pytest.approx(0.1)
+
+
+def test_a_missed_deadline_applies_the_shifted_previous_plan(model) -> None:
+    mpc = FlightMPC(model, deadline_us=0.0)
+    x = hover_state(mpc)
     ref = BallisticReference((0.0, 0.7), 0.9, 0.8)
     mpc.plan = np.tile([1.0, 40.0, 0.0], (mpc.N, 1)) + np.arange(mpc.N)[:, None]
-    res = mpc.step(x, np.array([0.0, 40.0, 0.0]), lambda k: ref.position(k * mpc.dt))
+    res = mpc.step(x, np.array([0.0, 40.0, 0.0]), lambda k: (ref.position(0), ref.velocity(0)))
     assert res.status == "deadline"
     np.testing.assert_allclose(res.u, [2.0, 41.0, 1.0])  # what was planned for this tick
     np.testing.assert_allclose(res.plan[-1], res.plan[-2])
+
+
+def test_closed_loop_tracks_the_ballistic_reference(model) -> None:
+    """From take-off at the reference's speed, legs at the landing lean: the whole jump
+    (a = 0.9, b = 0.8, 1.5 s) on the nonlinear two-body model. Measured: RMS CoM error
+    1.2 mm, largest 2 mm; the legs end within 0.1 deg of q_c."""
+    mpc = FlightMPC(model)
+    errors, states, statuses = fly(mpc, hover_state(mpc), 0.9, 0.8)
+    assert set(statuses) == {"solved"}
+    rms = float(np.sqrt(np.mean(errors**2)))
+    assert rms < 0.005 and errors.max() < 0.01
+    lean = -(states[:, 2] + states[:, 3] + mpc.psi0)
+    assert np.abs(lean - mpc.q_c).max() < math.radians(1.0)
+    assert np.abs(states[:, 3] - mpc.theta_h).max() < math.radians(2.0)
+
+
+def test_closed_loop_brings_the_torso_to_its_balanced_pitch(model) -> None:
+    """Take-off with the torso 15 deg short of its balanced pitch (second jump, a = 1.2,
+    b = 0.3): the MPC swings it there and keeps the reference. Measured: RMS 2.6 cm, largest
+    3.6 cm, overshoot 2.6 deg. (From 40 deg off, upright, the linearisation is too far from
+    the flight and the RMS error is 0.43 m: take-off must start near the balanced pitch.)"""
+    mpc = FlightMPC(model)
+    theta0 = mpc.theta_h - math.radians(15.0)
+    errors, states, _ = fly(mpc, hover_state(mpc, speed=1.2, theta=theta0), 1.2, 0.3)
+    rms = float(np.sqrt(np.mean(errors**2)))
+    assert rms < 0.04
+    assert abs(states[-1, 3] - mpc.theta_h) < math.radians(1.0)
+    assert np.abs(states[:, 3]).max() < mpc.theta_h + math.radians(5.0)
+
+
+def test_paper_cost_alone_cannot_fly_this_robot(model) -> None:
+    """The paper's cost (positions and hip angle only, no terminal cost) on the same jump
+    from an upright torso: the torso spins (measured: 476 deg) and the RMS error is 0.38 m.
+    This is why the cost has the extra rows (see the module docstring)."""
+    mpc = FlightMPC(model, w_extra=(0.0, 0.0, 0.0, 0.0, 0.0), terminal=False)
+    _, states, _ = fly(mpc, hover_state(mpc, theta=0.0), 0.9, 0.8)
+    assert np.abs(states[:, 3]).max() > math.radians(90.0)
