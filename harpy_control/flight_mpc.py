@@ -155,7 +155,7 @@ class FlightMPC:
         self.deadline_us = float(deadline_us)
         n = 3 * self.N
         self.qp = proxsuite.proxqp.dense.QP(n, 0, 0, True)  # box constraints only
-        self.qp.settings.eps_abs = 1e-9
+        self.qp.settings.eps_abs = 1e-12  # H is scaled to unit size: 1e-12 gives 1e-7 in U
         self._lower = np.tile(-self.u_max, self.N)
         self._upper = np.tile(self.u_max, self.N)
         # du = D U - d0: differences of consecutive inputs
@@ -193,11 +193,15 @@ class FlightMPC:
 
     def _linearise(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Discrete ``x+ = A x + B u + c`` about ``(x, u)`` (second-order in ``dt``)."""
-        f = self.model.derivative
-        f0 = f(x, u)
         eps = 1e-6
-        A = np.column_stack([(f(x + eps * e, u) - f0) / eps for e in np.eye(8)])
-        B = np.column_stack([(f(x, u + eps * e) - f0) / eps for e in np.eye(3)])
+        X = np.tile(x, (12, 1))
+        U = np.tile(u, (12, 1))
+        X[1:9] += eps * np.eye(8)
+        U[9:12] += eps * np.eye(3)
+        F = self.model.derivative_batch(X, U)  # one batched call: base, 8 + 3 perturbations
+        f0 = F[0]
+        A = (F[1:9] - f0).T / eps
+        B = (F[9:12] - f0).T / eps
         dt = self.dt
         Ad = np.eye(8) + dt * A + 0.5 * dt * dt * A @ A
         Bd = dt * B + 0.5 * dt * dt * A @ B
@@ -208,8 +212,11 @@ class FlightMPC:
         """``e ~ E x + e0 - r`` about ``x``: the CoM rows linearised, (8, 8) and (8,)."""
         tb = self.model
         eps = 1e-7
-        c0 = tb.com(x[:4])
-        J = np.column_stack([(tb.com(x[:4] + eps * e) - c0) / eps for e in np.eye(4)])
+        Q = np.tile(x[:4], (5, 1))
+        Q[1:] += eps * np.eye(4)
+        C = tb.com_batch(Q)
+        c0 = C[0]
+        J = (C[1:] - c0).T / eps
         E = np.zeros((8, 8))
         E[0:2, :4] = J
         E[4:6, 4:] = J

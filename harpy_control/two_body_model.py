@@ -174,3 +174,64 @@ class TwoBodyModel:
     def derivative(self, x: np.ndarray, udp: np.ndarray) -> np.ndarray:
         """State derivative of ``x = [q_dp, q_dp']`` (8,)."""
         return np.concatenate((x[4:], self.acceleration(x[:4], x[4:], udp)))
+
+    # ------------------------------------------------------------------ batched
+    def derivative_batch(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """:meth:`derivative` of many states at once: ``X`` (n, 8), ``U`` (n, 3) -> (n, 8).
+
+        The same equations on arrays (the MPC's finite-difference linearisation evaluates
+        twelve perturbed states per tick; one batched call replaces twelve)."""
+        q, th, dq, dth = X[:, 2], X[:, 3], X[:, 6], X[:, 7]
+        n = X.shape[0]
+
+        def rot(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+            c, s = np.cos(a), np.sin(a)
+            return np.stack((c * v[0] + s * v[1], -s * v[0] + c * v[1]), axis=1)
+
+        def drot(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+            c, s = np.cos(a), np.sin(a)
+            return np.stack((-s * v[0] + c * v[1], -c * v[0] - s * v[1]), axis=1)
+
+        d1 = drot(th, self.a1)  # (n, 2)
+        d_leg = drot(th + q, self.a2)
+        d2 = drot(th, self.hip) + d_leg
+        # Jacobian columns (n, 2, 4): [e_x, e_z, dq, dtheta]
+        J1 = np.zeros((n, 2, 4))
+        J2 = np.zeros((n, 2, 4))
+        J1[:, 0, 0] = J1[:, 1, 1] = J2[:, 0, 0] = J2[:, 1, 1] = 1.0
+        J1[:, :, 3] = d1
+        J2[:, :, 2] = d_leg
+        J2[:, :, 3] = d2
+        M = self.m1 * np.einsum("nki,nkj->nij", J1, J1) + self.m2 * np.einsum(
+            "nki,nkj->nij", J2, J2
+        )
+        M[:, 3, 3] += self.I1
+        M[:, 2:, 2:] += self.I2
+        g = np.array([0.0, self.gravity])
+        acc1 = -rot(th, self.a1) * (dth**2)[:, None] + g
+        acc2 = (
+            -rot(th, self.hip) * (dth**2)[:, None]
+            - rot(th + q, self.a2) * ((dth + dq) ** 2)[:, None]
+            + g
+        )
+        h = self.m1 * np.einsum("nki,nk->ni", J1, acc1) + self.m2 * np.einsum(
+            "nki,nk->ni", J2, acc2
+        )
+        rhs = -h
+        rhs[:, :3] += U
+        acc = np.linalg.solve(M, rhs[:, :, None])[:, :, 0]
+        return np.concatenate((X[:, 4:], acc), axis=1)
+
+    def com_batch(self, Q: np.ndarray) -> np.ndarray:
+        """:meth:`com` of many configurations: ``Q`` (n, 4) -> (n, 2)."""
+        x, z, q, th = Q.T
+        c, s = np.cos(th), np.sin(th)
+        c2, s2 = np.cos(th + q), np.sin(th + q)
+
+        def rot(c: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return np.stack((c * v[0] + s * v[1], -s * v[0] + c * v[1]), axis=1)
+
+        base = np.stack((x, z), axis=1)
+        c1 = base + rot(c, s, self.a1)
+        cl = base + rot(c, s, self.hip) + rot(c2, s2, self.a2)
+        return (self.m1 * c1 + self.m2 * cl) / (self.m1 + self.m2)

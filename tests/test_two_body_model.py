@@ -104,3 +104,13 @@ def test_total_momentum_follows_newton(setup) -> None:
     x_minus = x - dt * k1
     accel = (com_velocity(x_plus) - com_velocity(x_minus)) / (2 * dt)
     np.testing.assert_allclose(m * accel, u[:2] + np.array([0.0, -m * tb.gravity]), atol=1e-3)
+
+
+def test_batched_dynamics_and_com_equal_the_single_ones() -> None:
+    tb = TwoBodyModel.from_robot(HarpyModel.load(), 0.45)
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(9, 8))
+    U = rng.normal(size=(9, 3)) * 10.0
+    single = np.array([tb.derivative(x, u) for x, u in zip(X, U, strict=True)])
+    np.testing.assert_allclose(tb.derivative_batch(X, U), single, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(tb.com_batch(X[:, :4]), [tb.com(x[:4]) for x in X], atol=1e-15)
