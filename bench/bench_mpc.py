@@ -240,7 +240,7 @@ def run(repeats: int = 3) -> dict[str, Any]:
 
         def ipopt_tick(k: int, x: np.ndarray, u: np.ndarray, ref_fn) -> None:
             nonlocal warm, first_input_diff
-            targets = np.column_stack([probe._targets(*ref_fn(j)) for j in range(1, N + 1)])
+            targets = probe.targets([ref_fn(j) for j in range(1, N + 1)]).T
             p = np.concatenate((x, u, targets.ravel(order="F")))
             if warm is None:
                 warm = np.concatenate((np.tile(x, N + 1), np.tile(u, N)))

@@ -26,9 +26,14 @@ Three departures from the paper's cost, each needed for this robot (measured in
   posture hangs balanced under the thrust, :meth:`FlightMPC.hover_pitch`) and rate rows.
   With the thrust at the torso, above the CoM, the attitude is a pendulum hanging from the
   thrust point; a 10-step horizon that sees only positions lets it swing without bound;
-* a terminal cost ``P_e``: the discrete Riccati solution of the linearisation at the first
-  tick, so that the 0.1 s horizon behaves like the infinite one (the paper's weights alone
-  produce 0.3 N for a 20 cm error over 10 steps).
+* a terminal cost ``P_e``: the discrete Riccati solution of the linearisation at the
+  balanced hover, so that the 0.1 s horizon behaves like the infinite one (the paper's
+  weights alone produce 0.3 N for a 20 cm error over 10 steps);
+* attitude targets that lean with the reference's acceleration (:meth:`FlightMPC.tilt`:
+  the rigid tilt that keeps the thrust line through the CoM, as a quadrotor's attitude
+  follows its acceleration). The paper's ballistic phase has no horizontal acceleration,
+  so there the targets are its own; the take-off and landing phases
+  (:class:`JumpReference`) accelerate and brake.
 
 The QP is built once (dense ProxQP, box constraints, Hessian scaled to unit magnitude)
 and each tick only updated and re-solved, warm-started from the shifted previous
@@ -47,9 +52,17 @@ import numpy as np
 import proxsuite
 import scipy.linalg
 
+from harpy_control.profiles import smoothstep
 from harpy_control.two_body_model import TwoBodyModel
 
-__all__ = ["BallisticReference", "MPCResult", "FlightMPC", "PAPER_W_E", "PAPER_W_U"]
+__all__ = [
+    "BallisticReference",
+    "JumpReference",
+    "MPCResult",
+    "FlightMPC",
+    "PAPER_W_E",
+    "PAPER_W_U",
+]
 
 PAPER_W_E = (5.0, 20.0)  # position, hip angle (section IV-A)
 PAPER_W_U = (0.1, 0.1, 0.2)  # du_x, du_z, du_h
@@ -85,6 +98,88 @@ class BallisticReference:
     def apex(self) -> float:
         """Height of the apex above the start [m]."""
         return self.b * self.period / math.pi
+
+
+@dataclass(frozen=True)
+class JumpReference:
+    """The CoM reference of a whole jump: take-off, the paper's ballistic phase, landing.
+
+    * take-off (``t_takeoff``): from rest at ``start``, the CoM rises by ``rise`` and
+      accelerates smoothly to the forward speed ``a`` (the ballistic phase starts at speed;
+      from rest, its step in velocity cannot be tracked in the air without the thrust,
+      which acts above the CoM, spinning the robot);
+    * ballistic (``period``): :class:`BallisticReference` from where take-off ended;
+    * landing (``t_landing``): the forward speed brakes smoothly to zero while the CoM
+      sinks by ``rise + sink``, ``sink`` below the take-off height, so the feet meet the
+      ground while braking (which tilts the hanging robot legs-forward).
+
+    Attributes:
+        start: CoM at the start of take-off, world (x, z) [m].
+        a, b, period: The ballistic phase's parameters (paper: 0.9, 0.8, 1.5).
+        t_takeoff, rise, t_landing, sink: The added phases [s, m].
+    """
+
+    start: tuple[float, float]
+    a: float
+    b: float
+    period: float = 1.5
+    t_takeoff: float = 0.6
+    rise: float = 0.05
+    t_landing: float = 0.6
+    sink: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("period", "t_takeoff", "t_landing"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"JumpReference.{name} must be positive")
+
+    @property
+    def ballistic(self) -> BallisticReference:
+        x0 = self.start[0] + 0.5 * self.a * self.t_takeoff
+        return BallisticReference((x0, self.start[1] + self.rise), self.a, self.b, self.period)
+
+    @property
+    def duration(self) -> float:
+        return self.t_takeoff + self.period + self.t_landing
+
+    def phase(self, t: float) -> str:
+        """``"takeoff"``, ``"ballistic"``, ``"landing"`` or ``"done"`` at time ``t``."""
+        if t < self.t_takeoff:
+            return "takeoff"
+        if t < self.t_takeoff + self.period:
+            return "ballistic"
+        return "landing" if t < self.duration else "done"
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CoM position [m], velocity [m/s] and acceleration [m/s^2] at time ``t``."""
+        a, x0, z0 = self.a, self.start[0], self.start[1]
+        if t < self.t_takeoff:
+            T = self.t_takeoff
+            F, f, df, ddf = smoothstep(max(t, 0.0) / T)
+            return (
+                np.array([x0 + a * T * F, z0 + self.rise * f]),
+                np.array([a * f, self.rise * df / T]),
+                np.array([a * df / T, self.rise * ddf / T**2]),
+            )
+        ball = self.ballistic
+        tb = t - self.t_takeoff
+        if tb < self.period:
+            w = 2.0 * math.pi / self.period
+            return (
+                ball.position(tb),
+                ball.velocity(tb),
+                np.array([0.0, self.b * w * math.cos(w * tb)]),
+            )
+        T = self.t_landing
+        end = ball.position(self.period)
+        drop = self.rise + self.sink
+        F, f, df, ddf = smoothstep((tb - self.period) / T)
+        u = min(max((tb - self.period) / T, 0.0), 1.0)
+        return (
+            np.array([end[0] + a * T * (u - F), end[1] - drop * f]),
+            np.array([a * (1.0 - f), -drop * df / T]),
+            np.array([-a * df / T, -drop * ddf / T**2]),
+        )
 
 
 @dataclass(frozen=True)
@@ -153,6 +248,7 @@ class FlightMPC:
         self.theta_h = self.hover_pitch(self.q_c)
         self.terminal = bool(terminal)
         self.deadline_us = float(deadline_us)
+        self._P = self._terminal_cost() if self.terminal else None
         n = 3 * self.N
         self.qp = proxsuite.proxqp.dense.QP(n, 0, 0, True)  # box constraints only
         self.qp.settings.eps_abs = 1e-12  # H is scaled to unit size: 1e-12 gives 1e-7 in U
@@ -166,10 +262,29 @@ class FlightMPC:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the previous plan and the terminal cost (a new flight)."""
+        """Forget the previous plan (a new flight)."""
         self._initialised = False
         self.plan = np.zeros((self.N, 3))
-        self._P: np.ndarray | None = None
+
+    def hover_state(self, height: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """The balanced hover: state (legs at ``q_c``, torso at ``theta_h``, at rest) and the
+        input that holds it: ``B_dp u = h_dp`` at rest (the weight, and the hip torque that
+        holds the legs' lean; the pitch row of ``h_dp`` vanishes because it is balanced)."""
+        x = np.zeros(8)
+        x[1] = height
+        x[3] = self.theta_h
+        x[2] = -(self.psi0 + self.q_c) - self.theta_h
+        return x, self.model.bias(x[:4], x[4:])[:3].copy()
+
+    def _terminal_cost(self) -> np.ndarray:
+        """``P_e``: the discrete Riccati solution of the linearisation at the balanced hover,
+        in error coordinates (the horizon's end is near that state in every phase)."""
+        x, u = self.hover_state()
+        Ad, Bd, _ = self._linearise(x, u)
+        E, _ = self.error_map(x)
+        P = scipy.linalg.solve_discrete_are(Ad, Bd, E.T @ np.diag(self.w) @ E, np.diag(self.w_u))
+        Einv = np.linalg.inv(E)
+        return Einv.T @ P @ Einv
 
     # ------------------------------------------------------------------ model
     def hover_pitch(self, lean: float) -> float:
@@ -228,35 +343,57 @@ class FlightMPC:
         e0[2] = -self.psi0
         return E, e0
 
-    def _targets(self, c_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
-        return np.array([c_ref[0], c_ref[1], self.q_c, self.theta_h, v_ref[0], v_ref[1], 0, 0])
+    def tilt(self, a_ref: np.ndarray | None) -> float:
+        """Rigid tilt of the hanging posture that puts the thrust line through the CoM
+        while the CoM accelerates at ``a_ref`` [rad] (positive: nose down, legs back)."""
+        if a_ref is None:
+            return 0.0
+        return math.atan2(float(a_ref[0]), self.model.gravity + float(a_ref[1]))
+
+    def targets(self, refs: list[tuple[np.ndarray, ...]]) -> np.ndarray:
+        """Target error-space state per horizon step, (N, 8): the CoM reference, and the
+        attitude of the balanced posture tilted by the reference's acceleration."""
+        tilts = [self.tilt(r[2] if len(r) > 2 else None) for r in refs]
+        tilts.append(tilts[-1])
+        out = np.zeros((len(refs), 8))
+        for k, r in enumerate(refs):
+            d, rate = tilts[k], (tilts[k + 1] - tilts[k]) / self.dt
+            out[k] = (
+                r[0][0],
+                r[0][1],
+                self.q_c - d,
+                self.theta_h + d,
+                r[1][0],
+                r[1][1],
+                -rate,
+                rate,
+            )
+        return out
 
     # ------------------------------------------------------------------ tick
     def step(
         self,
         x: np.ndarray,
         u_prev: np.ndarray,
-        reference: Callable[[int], tuple[np.ndarray, np.ndarray]],
+        reference: Callable[[int], tuple[np.ndarray, ...]],
     ) -> MPCResult:
         """Plan from state ``x = [q_dp, q_dp']`` with the last applied input ``u_prev``.
 
         Args:
-            reference: ``k -> (c_ref, c'_ref)``, the CoM position [m] and rate [m/s] at
-                step ``k = 1..N`` of the horizon.
+            reference: ``k -> (c_ref, c'_ref)`` or ``(c_ref, c'_ref, c''_ref)``, the CoM
+                position [m], rate [m/s] and, optionally, acceleration [m/s^2] at step
+                ``k = 1..N`` of the horizon. With the acceleration, the attitude targets
+                lean with it (:meth:`tilt`); the paper's ballistic phase has none in x.
         """
         start = time.perf_counter()
         N = self.N
         Ad, Bd, cd = self._linearise(x, u_prev)
         E, e0 = self.error_map(x)
-        if self.terminal and self._P is None:
-            Q = E.T @ np.diag(self.w) @ E
-            P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, np.diag(self.w_u))
-            Einv = np.linalg.inv(E)
-            self._P = Einv.T @ P @ Einv
         # condensed prediction: e_k = Gam_k U + rhs_k
         Gam = np.zeros((8 * N, 3 * N))
         rhs = np.zeros(8 * N)
         xk = x.copy()
+        goal = self.targets([reference(k) for k in range(1, N + 1)])
         EAB = E @ Bd
         blocks = [EAB]
         Apow = Ad
@@ -265,8 +402,7 @@ class FlightMPC:
             Apow = Ad @ Apow
         for k in range(1, N + 1):
             xk = Ad @ xk + cd
-            c_ref, v_ref = reference(k)
-            rhs[8 * (k - 1) : 8 * k] = E @ xk + e0 - self._targets(c_ref, v_ref)
+            rhs[8 * (k - 1) : 8 * k] = E @ xk + e0 - goal[k - 1]
             for j in range(k):
                 Gam[8 * (k - 1) : 8 * k, 3 * j : 3 * j + 3] = blocks[k - 1 - j]
         W = np.tile(self.w, N)

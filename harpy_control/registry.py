@@ -35,6 +35,8 @@ _BUILTIN_MODULES = (
     "harpy_control.standing_controller",
     "harpy_control.walking_controller",
     "harpy_control.frontal_stabilizer",
+    "harpy_control.jump_controller",
+    "harpy_control.supervisor",
 )
 C = TypeVar("C", bound=type[Controller])
 

@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from harpy_control.controller import Command, Controller, Observation
+from harpy_control.inverse_kinematics import LegIK
 from harpy_control.leg_kinematics import sagittal_leg_ik
 from harpy_control.registry import register_controller
 from harpy_control.robot_model import HarpyModel
@@ -28,14 +29,21 @@ from harpy_control.robot_model import HarpyModel
 __all__ = ["StandingController", "standing_posture"]
 
 
-def standing_posture(robot: HarpyModel, foot_height: float, iterations: int = 20) -> np.ndarray:
-    """Joint angles that stand the robot with its whole-body CoM over its feet.
+def standing_posture(
+    robot: HarpyModel,
+    foot_height: float,
+    iterations: int = 20,
+    foot_y: tuple[float, float] | None = None,
+) -> np.ndarray:
+    """Joint angles that stand the robot with its whole-body CoM over its feet, side by side.
 
     Args:
         robot: The model.
         foot_height: Foot height relative to the hip frontal joint P, torso frame [m]
             (negative, e.g. ``-0.60``).
         iterations: Fixed-point iterations on the foot's fore-aft position.
+        foot_y: Lateral foot positions from the centreline, left then right [m]; ``None``
+            keeps the hip frontal joints at zero (feet straight below the hips).
 
     Returns:
         Actuated joint angles [rad], shape (nv - 6,).
@@ -43,13 +51,19 @@ def standing_posture(robot: HarpyModel, foot_height: float, iterations: int = 20
     params = robot.params
     joints = np.zeros(robot.nv - 6)
     foot_x = 0.0
+    ik = LegIK(robot) if foot_y is not None else None
     for _ in range(iterations):
-        for leg in params.legs:
+        for k, leg in enumerate(params.legs):
+            i = leg.v_index[0] - 6
+            if ik is not None and foot_y is not None:
+                target = np.array([leg.l1[0] + foot_x, foot_y[k], leg.l1[2] + foot_height])
+                guess = joints[i : i + 3] if joints[i + 2] else np.array([0.0, -0.8, 1.2])
+                joints[i : i + 3] = ik.solve(k, target, guess).joints
+                continue
             lo = params.lower_limits[leg.v_index[2] - 6]
             hi = params.upper_limits[leg.v_index[2] - 6]
             # target relative to H: remove l_2's x-z part (P -> H)
             sol = sagittal_leg_ik(leg, foot_x - leg.l2[0], foot_height - leg.l2[2], (lo, hi))
-            i = leg.v_index[0] - 6
             joints[i : i + 3] = (0.0, sol.hip, sol.knee)
         q = robot.configuration(joints=joints)
         com, _ = robot.com(q)

@@ -76,8 +76,17 @@ class TwoBodyModel:
     gravity: float
 
     @classmethod
-    def from_robot(cls, robot: HarpyModel, knee: float) -> TwoBodyModel:
-        """Derive the model from the URDF with the knees held at ``knee`` [rad].
+    def from_robot(
+        cls, robot: HarpyModel, knee: float, hip_frontal: tuple[float, float] = (0.0, 0.0)
+    ) -> TwoBodyModel:
+        """Derive the model from the URDF with the knees held at ``knee`` and the hip frontal
+        joints at ``hip_frontal`` (left, right) [rad].
+
+        With the frontal joints at zero the model is exact for the full model held in that
+        posture. Otherwise the hip sagittal axes are tilted by the frontal angles, and the
+        model treats the legs as turning about the torso's y axis (for the 0.18 rad that
+        puts the feet 4 cm either side of the centreline, the hip torque and thrust terms
+        stay within 0.2 % of Pinocchio's, ``tests/test_two_body_model.py``).
 
         Raises:
             MissingRoleError: The legs' hip axes are not aligned in the sagittal plane.
@@ -87,16 +96,22 @@ class TwoBodyModel:
         body1 = model.inertias[1].copy()  # torso (pelvis motors included)
         body2 = pin.Inertia.Zero()
         hips = []
-        for leg in legs:
+        for leg, gamma in zip(legs, hip_frontal, strict=True):
             jf, js, jk = (model.getJointId(n) for n in leg.names)
-            # hip link: fixed to the torso with the frontal joint held at 0
-            body1 += model.jointPlacements[jf].act(model.inertias[jf])
-            # thigh and shank in the thigh (hip sagittal joint) frame, knee held
+            frontal = model.jointPlacements[jf] * pin.SE3(
+                pin.rpy.rpyToMatrix(float(gamma), 0.0, 0.0), np.zeros(3)
+            )
+            # hip link: fixed to the torso with the frontal joint held
+            body1 += frontal.act(model.inertias[jf])
+            # thigh and shank, knee held, in a frame at the hip axis aligned with the torso
             knee_pose = model.jointPlacements[jk] * pin.SE3(
                 pin.rpy.rpyToMatrix(0.0, knee, 0.0), np.zeros(3)
             )
-            body2 += model.inertias[js] + knee_pose.act(model.inertias[jk])
-            hips.append(model.jointPlacements[jf] * model.jointPlacements[js])
+            legs_local = model.inertias[js] + knee_pose.act(model.inertias[jk])
+            hip_pose = frontal * model.jointPlacements[js]
+            aligned = pin.SE3(hip_pose.rotation, np.zeros(3))
+            body2 += aligned.act(legs_local)
+            hips.append(hip_pose)
         hip_xz = [np.array(h.translation)[[0, 2]] for h in hips]
         if np.abs(hip_xz[0] - hip_xz[1]).max() > 1e-9:
             raise MissingRoleError(

@@ -33,6 +33,7 @@ from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait, Gai
 from harpy_control.controller import Command, Controller, Observation
 from harpy_control.grf_constraints import GRFConstraints, double_support_split
 from harpy_control.inverse_kinematics import LegIK
+from harpy_control.profiles import smoothstep
 from harpy_control.reference_governor import ExplicitReferenceGovernor
 from harpy_control.registry import register_controller
 from harpy_control.robot_model import HarpyModel
@@ -227,6 +228,37 @@ class WalkingController(Controller):
         self.touchdown_load = 0.1 * robot.params.total_mass * robot.params.gravity
         self.stance_foot = observation.foot_position[self.gait.first_stance].copy()
         self.n_thrusters = len(robot.thruster_ids)
+        self.start_offset = self._start_offset(observation)
+
+    def _start_offset(self, observation: Observation) -> np.ndarray:
+        """Where each foot is, relative to where the gait's first posture puts it (gait
+        coordinates, (2, 3)): zero when the run starts in :func:`gait_posture`. A walk
+        started from another posture (feet side by side, after a landing) keeps each foot's
+        offset until that foot's first swing, and blends it out during the swing."""
+        robot = self.robot
+        q = observation.q
+        rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        rel0, _, _ = self.gait.targets(0.0)
+        out = np.zeros((2, 3))
+        for k, leg in enumerate(robot.params.legs):
+            local = rot.T @ (observation.foot_position[k] - q[:3])
+            actual = np.array([local[0] - leg.l1[0], local[1], local[2] - leg.l1[2]])
+            out[k] = actual - rel0[k]
+        return out
+
+    def _offset_weights(self, tg: float) -> tuple[np.ndarray, np.ndarray]:
+        """Weight of each foot's start offset, and its rate [1/s], at gait time ``tg``."""
+        period = self.gait.period
+        w, dw = np.ones(2), np.zeros(2)
+        for k in range(2):
+            first_swing = 0 if k != self.gait.first_stance else 1  # the cycle it first swings
+            s = tg / period - first_swing
+            if s >= 1.0:
+                w[k] = 0.0
+            elif s > 0.0:
+                _, f, df, _ = smoothstep(s)
+                w[k], dw[k] = 1.0 - f, -df / period
+        return w, dw
 
     # ------------------------------------------------------------------ schedule
     def _gait_time(self, t: float) -> tuple[float, str]:
@@ -327,6 +359,9 @@ class WalkingController(Controller):
         q, v = observation.q, observation.v
         tg, mode = self._gait_time(observation.t)
         rel, rel_vel, ph = self.gait.targets(tg)
+        w_off, dw_off = self._offset_weights(tg)
+        rel = rel + w_off[:, None] * self.start_offset
+        rel_vel = rel_vel + dw_off[:, None] * self.start_offset
         if mode == "stand":
             rel_vel = np.zeros_like(rel_vel)
         if ph.cycle != self.cycle:  # a new step: the new stance foot is the pivot
@@ -340,6 +375,9 @@ class WalkingController(Controller):
         # body reference x_r from the stance curve: p_B = c - (l_1 + B_st(s))
         leg = robot.params.legs[ph.stance]
         bez, dbez, ddbez = self.gait.stance_curve(ph.s)
+        off = self.start_offset[ph.stance, [0, 2]]
+        bez = bez + w_off[ph.stance] * off
+        dbez = dbez + dw_off[ph.stance] * off
         if mode == "stand":
             dbez, ddbez = np.zeros(2), np.zeros(2)
         x_r = self.stance_foot - np.array([leg.l1[0] + bez[0], 0.0, leg.l1[2] + bez[1]])

@@ -79,6 +79,42 @@ def _forward_speed(x: np.ndarray, walking: np.ndarray, dt: float) -> float:
     return float((x[-1] - x[0]) / (len(x) * dt))
 
 
+def _flight_metrics(record: Record, modes: np.ndarray, dt: float) -> dict[str, Any]:
+    """Jumps: take-offs, time in the air, CoM tracking in the air, landing, the MPC."""
+    signals = record.signals
+    if "flight" not in record.mode_names:
+        return {
+            "jumps": 0,
+            "max_airborne_s": 0.0,
+            "flight_rms_com_error_m": None,
+            "flight_max_com_error_m": None,
+            "landing_min_foot_ahead_m": None,
+            "mpc_solve_us_p50": None,
+            "mpc_solve_us_p99": None,
+            "mpc_tick_us_p50": None,
+            "mpc_fallbacks": None,
+        }
+    flight = modes == record.mode_names.index("flight")
+    contact = (record["foot_surface"] >= 0).any(axis=1)
+    airborne = flight & ~contact
+    edges = np.flatnonzero(np.diff(np.r_[0, airborne.astype(np.int8), 0]))
+    spans = [(a, b) for a, b in zip(edges[::2], edges[1::2], strict=True) if (b - a) * dt > 0.1]
+    err = np.linalg.norm(signals["flight_com"] - signals["flight_com_ref"], axis=1)
+    in_air = err[airborne]
+    landing = signals.get("landing_foot_ahead_m")
+    return {
+        "jumps": len(spans),
+        "max_airborne_s": max(((b - a) * dt for a, b in spans), default=0.0),
+        "flight_rms_com_error_m": float(np.sqrt(np.mean(in_air**2))) if in_air.size else None,
+        "flight_max_com_error_m": float(in_air.max()) if in_air.size else None,
+        "landing_min_foot_ahead_m": _finite_min(landing),
+        "mpc_solve_us_p50": _percentile(signals["mpc_solve_us"][flight], 50),
+        "mpc_solve_us_p99": _percentile(signals["mpc_solve_us"][flight], 99),
+        "mpc_tick_us_p50": _percentile(signals["mpc_tick_us"][flight], 50),
+        "mpc_fallbacks": int(np.nanmax(signals["mpc_fallbacks"])),
+    }
+
+
 def compute_metrics(record: Record) -> dict[str, Any]:
     """Every metric of DESIGN.md "Contracts", plus standing and creep figures."""
     dt = float(record.meta["dt"])
@@ -124,7 +160,11 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "status": record.status,
         "message": record.message,
         "duration_s": duration,
-        "cycles_completed": int(math.floor(duration / period + 1e-9)),
+        "cycles_completed": (
+            int(np.nanmax(signals["cycles_completed"]))
+            if "cycles_completed" in signals
+            else int(math.floor(duration / period + 1e-9))
+        ),
         "fell": record.status == "fell",
         "diverged": record.status == "diverged",
         "max_abs_roll_deg": float(np.degrees(np.abs(rpy[:, 0]).max())),
@@ -149,8 +189,7 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "max_thrust_to_weight": float(thrust_total.max() / weight),
         "torque_limit_steps": int(np.count_nonzero(record["tau_saturated"].any(axis=1))),
         "thrust_limit_steps": int(np.count_nonzero(record["thrust_saturated"].any(axis=1))),
-        "mpc_solve_us_p50": _percentile(signals.get("mpc_solve_us"), 50),
-        "mpc_solve_us_p99": _percentile(signals.get("mpc_solve_us"), 99),
+        **_flight_metrics(record, modes, dt),
         "erg_us_p50": _percentile(signals.get("erg_us"), 50),
         "wall_s": float(record.meta["wall_s"]),
         "rtf": float(record.meta["rtf"]),

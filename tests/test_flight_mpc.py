@@ -178,3 +178,52 @@ def test_paper_cost_alone_cannot_fly_this_robot(model) -> None:
     mpc = FlightMPC(model, w_extra=(0.0, 0.0, 0.0, 0.0, 0.0), terminal=False)
     _, states, _ = fly(mpc, hover_state(mpc, theta=0.0), 0.9, 0.8)
     assert np.abs(states[:, 3]).max() > math.radians(90.0)
+
+
+def test_hover_input_holds_the_balanced_hover(model) -> None:
+    mpc = FlightMPC(model)
+    x, u = mpc.hover_state()
+    np.testing.assert_allclose(model.derivative(x, u), 0.0, atol=1e-9)
+    assert u[1] == pytest.approx(model.gravity * (model.m1 + model.m2))
+
+
+def test_jump_reference_is_smooth_and_its_rates_are_its_derivatives() -> None:
+    from harpy_control.flight_mpc import JumpReference
+
+    ref = JumpReference((0.2, 0.6), 0.9, 0.8)
+    h = 1e-5
+    for t in np.linspace(0.0, ref.duration - 1e-3, 400):
+        p, v, a = ref.state(t)
+        p2, v2, _ = ref.state(t + h)
+        np.testing.assert_allclose((p2 - p) / h, v, atol=1e-3)
+        np.testing.assert_allclose((v2 - v) / h, a, atol=2e-3)
+    for edge in (ref.t_takeoff, ref.t_takeoff + ref.period):
+        before, after = ref.state(edge - 1e-9), ref.state(edge + 1e-9)
+        np.testing.assert_allclose(before[0], after[0], atol=1e-6)  # position
+        np.testing.assert_allclose(before[1], after[1], atol=1e-6)  # velocity
+        # acceleration: continuous forward; upward, the paper's reference itself starts and
+        # ends with b w = 3.35 m/s^2, a step the hanging robot takes through its thrust
+        assert before[2][0] == pytest.approx(after[2][0], abs=1e-6)
+    p0, v0, _ = ref.state(0.0)
+    np.testing.assert_allclose(v0, 0.0, atol=1e-12)
+    _, vb, _ = ref.state(ref.t_takeoff + 0.3)
+    assert vb[0] == pytest.approx(0.9)
+    p_end, v_end, a_end = ref.state(ref.duration)
+    np.testing.assert_allclose(v_end, 0.0, atol=1e-9)
+    assert p_end[1] == pytest.approx(0.6 - ref.sink)
+    assert ref.phase(0.1) == "takeoff" and ref.phase(1.0) == "ballistic"
+    assert ref.phase(ref.duration - 0.1) == "landing" and ref.phase(ref.duration + 1) == "done"
+
+
+def test_smoothstep_integral_and_derivatives_are_consistent() -> None:
+    from harpy_control.profiles import smoothstep
+
+    h = 1e-6
+    for u in np.linspace(0.01, 0.99, 25):
+        F, f, df, ddf = smoothstep(u)
+        F2, f2, df2, _ = smoothstep(u + h)
+        assert (F2 - F) / h == pytest.approx(f, abs=1e-5)
+        assert (f2 - f) / h == pytest.approx(df, abs=1e-5)
+        assert (df2 - df) / h == pytest.approx(ddf, abs=1e-4)
+    assert smoothstep(0.0)[1:] == (0.0, 0.0, 0.0) and smoothstep(1.0)[:2] == (0.5, 1.0)
+    assert smoothstep(1.0)[2:] == (0.0, 0.0)

@@ -13,7 +13,7 @@ RNG = np.random.default_rng(17)
 KNEE = 1.2
 
 
-def full_state(robot: HarpyModel, qdp, vdp, adp):
+def full_state(robot: HarpyModel, qdp, vdp, adp, frontal=(0.0, 0.0)):
     """The full model's q, v, dv/dt for a two-body state (legs parallel, frontal and knee
     held). Base velocities are Pinocchio's (local frame)."""
     x, z, q, th = qdp
@@ -22,9 +22,9 @@ def full_state(robot: HarpyModel, qdp, vdp, adp):
     joints = np.zeros(robot.nv - 6)
     v = np.zeros(robot.nv)
     a = np.zeros(robot.nv)
-    for leg in robot.params.legs:
+    for leg, gamma in zip(robot.params.legs, frontal, strict=True):
         hf, hs, kn = (i - 6 for i in leg.v_index)
-        joints[[hf, hs, kn]] = (0.0, q, KNEE)
+        joints[[hf, hs, kn]] = (gamma, q, KNEE)
         v[6 + hs] = dq
         a[6 + hs] = aq
     q_full = robot.configuration((x, 0.0, z), (0.0, th, 0.0), joints)
@@ -71,6 +71,29 @@ def test_dynamics_equal_the_full_model_restricted_to_flight(setup) -> None:
             proj[i] = s_i @ tau
         expected = tb.mass_matrix(qdp) @ adp + tb.bias(qdp, vdp)
         np.testing.assert_allclose(expected, proj, atol=1e-9)
+
+
+def test_dynamics_with_the_feet_drawn_in_stay_within_two_percent(setup) -> None:
+    """Hip frontal joints at -/+0.18 rad (feet 4 cm either side of the centreline): the
+    sagittal axes tilt and the planar model is an approximation; its generalized forces
+    stay within 2 % of the full model's (largest entry), measured 0.14 %."""
+    robot, _ = setup
+    frontal = (-0.1827, 0.1827)
+    tb = TwoBodyModel.from_robot(robot, KNEE, frontal)
+    model, data = robot.model, robot.model.createData()
+    worst = 0.0
+    for _ in range(10):
+        qdp = np.array([RNG.normal(), 0.7, RNG.uniform(-1, 1), RNG.uniform(-0.5, 0.5)])
+        vdp = RNG.normal(size=4)
+        adp = RNG.normal(size=4) * 3
+        q_full, v, a = full_state(robot, qdp, vdp, adp, frontal)
+        tau = pin.rnea(model, data, q_full, v, a)
+        proj = np.array(
+            [full_state(robot, qdp, e, np.zeros(4), frontal)[1] @ tau for e in np.eye(4)]
+        )
+        expected = tb.mass_matrix(qdp) @ adp + tb.bias(qdp, vdp)
+        worst = max(worst, float(np.abs(expected - proj).max() / np.abs(proj).max()))
+    assert worst < 0.02
 
 
 def test_inputs_act_as_b_dp(setup) -> None:

@@ -1,0 +1,155 @@
+"""The flight stack: the two-body MPC (section III-C) on the full robot.
+
+Each tick (100 Hz) the robot's state is reduced to the two-body pendulum's
+``[p_Bx, p_Bz, q, theta]`` and rates (torso origin, mean hip sagittal angle, torso pitch),
+the MPC plans ``u_dp = [u_x, u_z, u_h]``, and:
+
+* ``u_x, u_z`` go to the thrusters, half each (eq:combined_thruster_force; the frontal
+  stabiliser, running beside this controller, adds its differential part);
+* ``u_h`` goes to the two hip sagittal joints, half each, with a PD on their difference
+  that keeps the legs parallel;
+* the hip frontal and knee joints are held by PD at the flight posture.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from harpy_control.controller import Command, Observation
+from harpy_control.flight_mpc import FlightMPC, JumpReference
+from harpy_control.robot_model import HarpyModel
+from harpy_control.two_body_model import TwoBodyModel
+
+__all__ = ["FlightStack", "two_body_state"]
+
+
+def two_body_state(robot: HarpyModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The two-body pendulum's ``[p_Bx, p_Bz, q, theta, rates]`` of a full state (8,)."""
+    R = pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix()
+    theta = math.atan2(R[0, 2], R[2, 2])
+    lin = R @ v[:3]
+    omega = R @ v[3:6]
+    hips = [leg.v_index[1] for leg in robot.params.legs]
+    hip_q = float(np.mean([q[i + 1] for i in hips]))  # q index = v index + 1 (quaternion)
+    hip_v = float(np.mean([v[i] for i in hips]))
+    return np.array([q[0], q[2], hip_q, theta, lin[0], lin[2], hip_v, omega[1]])
+
+
+class FlightStack:
+    """The MPC and joint holding of one flight (not a plug-in: the supervisor runs it).
+
+    Args:
+        robot: The model.
+        knee: Knee angle held in flight [rad].
+        hip_frontal: Hip frontal angles held in flight, left then right [rad].
+        q_c: Landing lean of the legs [rad].
+        mpc_options: Keyword arguments of :class:`FlightMPC`.
+        kp, kd: Gains of the held joints and of the legs' difference [N m/rad, N m s/rad].
+    """
+
+    def __init__(
+        self,
+        robot: HarpyModel,
+        knee: float,
+        hip_frontal: tuple[float, float],
+        q_c: float,
+        mpc_options: dict[str, Any] | None = None,
+        kp: float = 80.0,
+        kd: float = 2.0,
+    ) -> None:
+        self.robot = robot
+        self.model = TwoBodyModel.from_robot(robot, knee, hip_frontal)
+        self.mpc = FlightMPC(self.model, q_c=q_c, **(mpc_options or {}))
+        self.knee = float(knee)
+        self.hip_frontal = tuple(float(a) for a in hip_frontal)
+        self.kp, self.kd = float(kp), float(kd)
+        self.reference: JumpReference | None = None
+        self.t0 = 0.0
+        self.u = np.zeros(3)
+        self.n_joints = robot.nv - 6
+        self._next_mpc = -np.inf
+        self._last: Any = None
+        self.fallbacks = 0
+
+    def posture(self, hip_sagittal: float) -> np.ndarray:
+        """Joint angles of the flight posture with both hips at ``hip_sagittal`` [rad]."""
+        joints = np.zeros(self.n_joints)
+        for k, leg in enumerate(self.robot.params.legs):
+            f, s, kn = (i - 6 for i in leg.v_index)
+            joints[f], joints[s], joints[kn] = self.hip_frontal[k], hip_sagittal, self.knee
+        return joints
+
+    def hover_hip(self) -> float:
+        """Hip sagittal angle of the balanced flight posture [rad]."""
+        return -(self.mpc.psi0 + self.mpc.q_c) - self.mpc.theta_h
+
+    def start(self, observation: Observation, **reference: float) -> None:
+        """Begin a flight: the jump reference (:class:`JumpReference` keyword arguments
+        but ``start``) starts at the current CoM."""
+        x = two_body_state(self.robot, observation.q, observation.v)
+        self.reference = JumpReference(tuple(self.model.com(x[:4])), **reference)
+        self.t0 = observation.t
+        self.mpc.reset()
+        self._next_mpc = -np.inf
+        weight = self.model.gravity * (self.model.m1 + self.model.m2)
+        self.u = np.array([0.0, weight, 0.0])
+
+    def reference_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CoM position, velocity and acceleration of the reference at time ``t``."""
+        assert self.reference is not None
+        return self.reference.state(t - self.t0)
+
+    def phase(self, t: float) -> str:
+        assert self.reference is not None
+        return self.reference.phase(t - self.t0)
+
+    def step(self, observation: Observation) -> Command:
+        """The joint torques and thrust: the MPC's input, re-planned every ``mpc.dt``
+        (zero-order hold in between), and the joint PD, every call."""
+        robot = self.robot
+        x = two_body_state(robot, observation.q, observation.v)
+        dt = self.mpc.dt
+        t = observation.t
+        if t >= self._next_mpc - 1e-9:
+            self._last = self.mpc.step(x, self.u, lambda k: self.reference_at(t + k * dt))
+            self.u = self._last.u
+            if self._last.status != "solved":
+                self.fallbacks += 1
+            self._next_mpc = t + dt
+        res = self._last
+        u_x, u_z, u_h = self.u
+        n_thr = len(robot.thruster_ids)
+        thrust = np.tile([u_x / n_thr, 0.0, u_z / n_thr], (n_thr, 1))
+        tau = np.zeros(self.n_joints)
+        q, v = observation.q[7:], observation.v[6:]
+        legs = robot.params.legs
+        hips = [leg.v_index[1] - 6 for leg in legs]
+        spread = q[hips[0]] - q[hips[1]]
+        spread_rate = v[hips[0]] - v[hips[1]]
+        for k, leg in enumerate(legs):
+            f, s, kn = (i - 6 for i in leg.v_index)
+            tau[f] = self.kp * (self.hip_frontal[k] - q[f]) - self.kd * v[f]
+            tau[kn] = self.kp * (self.knee - q[kn]) - self.kd * v[kn]
+            sign = 1.0 if k == 0 else -1.0
+            tau[s] = 0.5 * u_h - sign * 0.5 * (self.kp * spread + self.kd * spread_rate)
+        c_ref = self.reference_at(t)[0]
+        com = self.model.com(x[:4])
+        return Command(
+            joint_torques=tau,
+            thrust=thrust,
+            signals={
+                "mpc_u": res.u,
+                "mpc_solve_us": res.solve_us,
+                "mpc_tick_us": res.tick_us,
+                "mpc_ok": float(res.status == "solved"),
+                "mpc_fallbacks": float(self.fallbacks),
+                "flight_com": com,
+                "flight_com_ref": c_ref,
+                "flight_com_error": float(np.linalg.norm(com - c_ref)),
+                "pitch": x[3],
+            },
+        )

@@ -1,0 +1,228 @@
+"""A thruster-assisted jump: crouch, fly the MPC's reference, land, recover.
+
+Phases (recorded as the mode):
+
+* ``stand``: hold the standing posture (feet side by side) until ``start_time``;
+* ``crouch`` (ground, ``t_crouch``): blend the joints into the flight posture (legs
+  parallel, knees at ``knee``, hips at the angle that hangs the legs ``q_c`` forward when
+  the torso is at its balanced pitch). With the feet planted and the thrust keeping the CoM
+  over them, the torso pitches to the balanced flight attitude before leaving the ground:
+  the MPC cannot swing it there in the air without losing the reference
+  (``tests/test_flight_mpc.py``);
+* ``flight``: the :class:`~harpy_control.flight_controller.FlightStack` flies the
+  :class:`~harpy_control.flight_mpc.JumpReference` (take-off, the paper's ballistic phase,
+  braking) until a foot touches down during the landing phase;
+* ``recover`` (ground, ``t_recover``): blend the joints back into the standing posture,
+  with the thrust bringing the CoM over the feet and braking what speed is left;
+* then ``stand`` again (:attr:`JumpController.done` is true).
+
+On the ground the joint PD carries a static feed-forward (gravity, and the weight shared
+by the feet's measured loads) and the thrust balances the CoM over the feet fore and aft,
+as :class:`~harpy_control.standing_controller.StandingController` does.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from harpy_control.controller import Command, Controller, Observation
+from harpy_control.flight_controller import FlightStack
+from harpy_control.profiles import smoothstep
+from harpy_control.registry import register_controller
+from harpy_control.robot_model import HarpyModel
+from harpy_control.standing_controller import standing_posture
+
+__all__ = ["JumpController"]
+
+_KINDS = ("hip_frontal", "hip_sagittal", "knee")
+
+
+@register_controller
+class JumpController(Controller):
+    """One jump from standing (section III-C), and back to standing.
+
+    Args:
+        a, b, period: The ballistic reference (paper: 0.9, 0.8 and 1.5 s).
+        q_c_deg: Landing lean of the legs [deg] (paper: 23).
+        knee: Knee angle held in flight [rad] (nearly straight: the feet as far forward as
+            the leg's geometry allows).
+        foot_y: Lateral foot positions from the centreline when standing [m].
+        foot_height: Standing foot height below the hip frontal joint [m].
+        start_time: When the crouch begins [s].
+        t_crouch, t_recover: Durations of the ground blends [s].
+        t_takeoff, rise, t_landing, sink: The jump reference's added phases.
+        kp, kd: Joint gains per joint kind on the ground [N m/rad, N m s/rad].
+        balance_kp, balance_kd: CoM fore-aft thrust balance on the ground, per unit mass.
+        mpc: Keyword arguments of :class:`~harpy_control.flight_mpc.FlightMPC`.
+        touchdown_force: Normal force that counts as touchdown [N].
+        rate_hz: Controller rate (the MPC re-plans at its own 100 Hz inside) [Hz].
+    """
+
+    name = "jump"
+
+    def __init__(
+        self,
+        a: float = 0.9,
+        b: float = 0.8,
+        period: float = 1.5,
+        q_c_deg: float = 23.0,
+        knee: float = 0.38,
+        foot_y: tuple[float, float] = (0.04, -0.04),
+        foot_height: float = -0.60,
+        start_time: float = 0.0,
+        t_crouch: float = 0.6,
+        t_recover: float = 0.6,
+        t_takeoff: float = 0.6,
+        rise: float = 0.05,
+        t_landing: float = 0.6,
+        sink: float = 0.05,
+        kp: dict[str, float] | None = None,
+        kd: dict[str, float] | None = None,
+        balance_kp: float = 50.0,
+        balance_kd: float = 12.0,
+        mpc: dict[str, Any] | None = None,
+        touchdown_force: float = 5.0,
+        rate_hz: float | None = 1000.0,
+    ) -> None:
+        self.reference = {
+            "a": float(a),
+            "b": float(b),
+            "period": float(period),
+            "t_takeoff": float(t_takeoff),
+            "rise": float(rise),
+            "t_landing": float(t_landing),
+            "sink": float(sink),
+        }
+        self.q_c = math.radians(float(q_c_deg))
+        self.knee = float(knee)
+        self.foot_y = (float(foot_y[0]), float(foot_y[1]))
+        self.foot_height = float(foot_height)
+        self.start_time = float(start_time)
+        self.t_crouch = float(t_crouch)
+        self.t_recover = float(t_recover)
+        self.kp = {"hip_frontal": 80.0, "hip_sagittal": 80.0, "knee": 80.0, **(kp or {})}
+        self.kd = {"hip_frontal": 2.0, "hip_sagittal": 2.0, "knee": 1.0, **(kd or {})}
+        self.balance_kp = float(balance_kp)
+        self.balance_kd = float(balance_kd)
+        self.mpc_options = dict(mpc or {})
+        self.touchdown_force = float(touchdown_force)
+        self.rate_hz = rate_hz
+        if min(self.t_crouch, self.t_recover) <= 0.0:
+            raise ValueError("t_crouch and t_recover must be positive")
+
+    def parameters(self) -> dict[str, Any]:
+        return {
+            **self.reference,
+            "q_c_deg": math.degrees(self.q_c),
+            "knee": self.knee,
+            "foot_y": self.foot_y,
+            "foot_height": self.foot_height,
+            "start_time": self.start_time,
+            "t_crouch": self.t_crouch,
+            "t_recover": self.t_recover,
+            "kp": dict(self.kp),
+            "kd": dict(self.kd),
+            "balance_kp": self.balance_kp,
+            "balance_kd": self.balance_kd,
+            "mpc": self.mpc_options,
+            "touchdown_force": self.touchdown_force,
+            "rate_hz": self.rate_hz,
+        }
+
+    # ------------------------------------------------------------------ set-up
+    def initial_posture(self, robot: HarpyModel) -> np.ndarray:
+        return standing_posture(robot, self.foot_height, foot_y=self.foot_y)
+
+    def reset(self, robot: HarpyModel, observation: Observation) -> None:
+        self.robot = robot
+        self.data = robot.model.createData()
+        self.stand_joints = standing_posture(robot, self.foot_height, foot_y=self.foot_y)
+        frontal = tuple(float(self.stand_joints[leg.v_index[0] - 6]) for leg in robot.params.legs)
+        self.flight = FlightStack(robot, self.knee, frontal, self.q_c, self.mpc_options)
+        self.flight_joints = self.flight.posture(self.flight.hover_hip())
+        n = robot.nv - 6
+        self.kp_vec, self.kd_vec = np.zeros(n), np.zeros(n)
+        for leg in robot.params.legs:
+            for kind, vi in zip(_KINDS, leg.v_index, strict=True):
+                self.kp_vec[vi - 6] = self.kp[kind]
+                self.kd_vec[vi - 6] = self.kd[kind]
+        self.phase = "stand"
+        self.t_phase = observation.t
+        self.blend_from = np.array(observation.q[7:])
+        self.blend_to = np.array(observation.q[7:])
+        self.blend_time = 1e-9
+        self.n_thrusters = len(robot.thruster_ids)
+        self.touchdown_t: float | None = None
+        self.foot_ahead = math.nan  # at touchdown: rearmost foot ahead of the CoM [m]
+        self.done = False
+
+    def start(self, observation: Observation) -> None:
+        """Begin the jump now (the supervisor's entry; otherwise at ``start_time``)."""
+        self._enter("crouch", observation, self.flight_joints, self.t_crouch)
+
+    def _enter(self, phase: str, obs: Observation, target: np.ndarray, duration: float) -> None:
+        self.phase = phase
+        self.t_phase = obs.t
+        self.blend_from = np.array(obs.q[7:])
+        self.blend_to = np.array(target)
+        self.blend_time = duration
+
+    # ------------------------------------------------------------------ ground
+    def _ground(self, obs: Observation, mode: str) -> Command:
+        """Joint PD along the blend, static feed-forward, CoM-over-feet thrust balance."""
+        robot, q, v = self.robot, obs.q, obs.v
+        s = (obs.t - self.t_phase) / self.blend_time
+        _, f, df, _ = smoothstep(s)
+        q_ref = self.blend_from + f * (self.blend_to - self.blend_from)
+        qd_ref = (df / self.blend_time) * (self.blend_to - self.blend_from) if s < 1.0 else 0.0
+        data = self.data
+        tau_ff = pin.computeGeneralizedGravity(robot.model, data, q).copy()
+        loads = np.maximum(obs.foot_force[:, 2], 0.0)
+        if loads.sum() > 1.0:
+            weight = robot.params.total_mass * robot.params.gravity
+            for k, fid in enumerate(robot.foot_ids):
+                jac = pin.computeFrameJacobian(
+                    robot.model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+                )[:3]
+                tau_ff -= (loads[k] / loads.sum()) * weight * jac[2]
+        tau = tau_ff[6:] + self.kp_vec * (q_ref - q[7:]) + self.kd_vec * (qd_ref - v[6:])
+        com, vcom = robot.com(q, v)
+        touching = obs.foot_contact
+        support = obs.foot_position[touching].mean(axis=0) if touching.any() else com
+        offset = float(com[0] - support[0])
+        u_x = -robot.params.total_mass * (self.balance_kp * offset + self.balance_kd * vcom[0])
+        thrust = np.zeros((self.n_thrusters, 3))
+        thrust[:, 0] = u_x / self.n_thrusters
+        signals = {"com_offset_x": offset}
+        if math.isfinite(self.foot_ahead):  # from the first touchdown on
+            signals["landing_foot_ahead_m"] = self.foot_ahead
+        return Command(joint_torques=tau, thrust=thrust, mode=mode, signals=signals)
+
+    # ------------------------------------------------------------------ tick
+    def step(self, observation: Observation) -> Command:
+        obs, t = observation, observation.t
+        if self.phase == "stand" and not self.done and t >= self.start_time:
+            self.start(obs)
+        if self.phase == "crouch" and t - self.t_phase >= self.t_crouch:
+            self.phase = "flight"
+            self.flight.start(obs, **self.reference)
+        if self.phase == "flight":
+            landing = self.flight.phase(t) in ("landing", "done")
+            loaded = obs.foot_force[:, 2].max() > self.touchdown_force
+            if landing and loaded:
+                self.touchdown_t = t
+                com, _ = self.robot.com(obs.q)
+                self.foot_ahead = float(obs.foot_position[:, 0].min() - com[0])
+                self._enter("recover", obs, self.stand_joints, self.t_recover)
+            else:
+                cmd = self.flight.step(obs)
+                cmd.mode = "flight"
+                return cmd
+        if self.phase == "recover" and t - self.t_phase >= self.t_recover:
+            self.phase = "stand"
+            self.done = True
+        return self._ground(obs, self.phase)

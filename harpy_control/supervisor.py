@@ -1,0 +1,197 @@
+"""The mode supervisor: a schedule of walking, standing and jumping, by gait cycle.
+
+A schedule is a list of segments, each a table with a ``mode``:
+
+* ``{"mode": "walk", "steps": n}``: ``n`` steps of the walking stack
+  (:class:`~harpy_control.walking_controller.WalkingController`: gait, IK, joint tracking,
+  VLIP, and the ERG when ``walking = {erg = true}``), started from whatever posture the
+  robot is in (each foot blends from where it is during its first swing);
+* ``{"mode": "stand", "cycles": n}``: quiet standing for ``n`` gait cycles, in the posture
+  the previous segment ended in;
+* ``{"mode": "jump", "a": .., "b": .., "cycles": 2}``: one jump
+  (:class:`~harpy_control.jump_controller.JumpController`: crouch, the flight MPC, landing,
+  recovery); it lasts until the robot stands again, and counts as ``cycles`` cycles (the
+  paper's two for its 1.5 s ballistic phase).
+
+Each segment's controller is reset at the segment's start with the robot's current state,
+so the hand-over never jumps the references: a walk starts from the feet where they are,
+a jump's crouch blends from the current joints, and a stand holds the previous segment's
+last posture. The mode recorded each step is the active controller's (``walk``, ``stand``,
+``crouch``, ``flight``, ``recover``); the signals add the segment index and the cycles
+completed so far.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from harpy_control.controller import Command, Controller, Observation
+from harpy_control.jump_controller import JumpController
+from harpy_control.registry import register_controller
+from harpy_control.robot_model import HarpyModel
+from harpy_control.walking_controller import WalkingController
+
+__all__ = ["ModeSupervisor", "Segment"]
+
+_MODES = ("walk", "stand", "jump")
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """One entry of the schedule."""
+
+    mode: str
+    count: int  # steps (walk) or cycles (stand, jump)
+    params: Mapping[str, Any]
+
+    @classmethod
+    def parse(cls, raw: Mapping[str, Any], index: int) -> Segment:
+        if not isinstance(raw, Mapping) or raw.get("mode") not in _MODES:
+            raise ValueError(
+                f"schedule[{index}]: needs 'mode' = one of {', '.join(_MODES)}, got {raw!r}"
+            )
+        mode = raw["mode"]
+        key = "steps" if mode == "walk" else "cycles"
+        allowed = {"mode", key} | ({"a", "b"} if mode == "jump" else set())
+        unknown = set(raw) - allowed
+        if unknown:
+            raise ValueError(
+                f"schedule[{index}] ({mode}): unknown keys {sorted(unknown)}; "
+                f"allowed: {sorted(allowed)}"
+            )
+        count = raw.get(key, 2 if mode == "jump" else 1)
+        if not isinstance(count, int) or isinstance(count, bool) or count < (mode != "stand"):
+            raise ValueError(f"schedule[{index}] ({mode}): '{key}' must be a whole number >= 1")
+        params = {k: float(raw[k]) for k in ("a", "b") if k in raw}
+        return cls(mode, count, params)
+
+
+@register_controller
+class ModeSupervisor(Controller):
+    """Run a schedule of modes, handing over between the walking and flight stacks.
+
+    Args:
+        schedule: The segments (see the module docstring).
+        cycle_period: Gait cycle [s] (paper: 0.75).
+        walking: Keyword arguments of every walking segment's controller.
+        jump: Keyword arguments of every jump's controller (``a``, ``b`` per segment).
+        rate_hz: Rate of the supervisor and the controllers it runs [Hz].
+    """
+
+    name = "supervisor"
+
+    def __init__(
+        self,
+        schedule: Sequence[Mapping[str, Any]] = ({"mode": "stand", "cycles": 1},),
+        cycle_period: float = 0.75,
+        walking: Mapping[str, Any] | None = None,
+        jump: Mapping[str, Any] | None = None,
+        rate_hz: float | None = 1000.0,
+    ) -> None:
+        if not schedule:
+            raise ValueError("the schedule is empty")
+        self.segments = [Segment.parse(raw, i) for i, raw in enumerate(schedule)]
+        self.cycle_period = float(cycle_period)
+        if not (math.isfinite(self.cycle_period) and self.cycle_period > 0.0):
+            raise ValueError(f"cycle_period = {cycle_period!r} must be positive")
+        self.walking_options = dict(walking or {})
+        self.jump_options = dict(jump or {})
+        for bad in ("steps", "stand_time", "period", "rate_hz"):
+            if bad in self.walking_options:
+                raise ValueError(f"walking.{bad} is set by the supervisor")
+        for bad in ("a", "b", "start_time", "rate_hz"):
+            if bad in self.jump_options:
+                raise ValueError(f"jump.{bad} is set per segment by the supervisor")
+        self.rate_hz = rate_hz
+
+    def parameters(self) -> dict[str, Any]:
+        return {
+            "schedule": [
+                {"mode": s.mode, ("steps" if s.mode == "walk" else "cycles"): s.count, **s.params}
+                for s in self.segments
+            ],
+            "cycle_period": self.cycle_period,
+            "walking": self.walking_options,
+            "jump": self.jump_options,
+            "rate_hz": self.rate_hz,
+        }
+
+    # ------------------------------------------------------------------ set-up
+    def _walking(self, steps: int) -> WalkingController:
+        return WalkingController(
+            steps=steps,
+            stand_time=0.0,
+            period=self.cycle_period,
+            rate_hz=self.rate_hz,
+            **self.walking_options,
+        )
+
+    def _jump(self, params: Mapping[str, Any], start: float) -> JumpController:
+        return JumpController(start_time=start, rate_hz=self.rate_hz, **self.jump_options, **params)
+
+    def initial_posture(self, robot: HarpyModel) -> np.ndarray:
+        first = self.segments[0]
+        if first.mode == "walk":
+            return self._walking(first.count).initial_posture(robot)
+        return self._jump({}, math.inf).initial_posture(robot)
+
+    def reset(self, robot: HarpyModel, observation: Observation) -> None:
+        self.robot = robot
+        self.index = -1
+        self.active: Controller | None = None
+        self.t0 = observation.t
+        self.active_t0 = observation.t
+        self.cycles_done = 0
+        self.finished = False
+        self._next(observation)
+
+    def _next(self, obs: Observation) -> None:
+        """Close the current segment and start the next one at ``obs``."""
+        if 0 <= self.index < len(self.segments):
+            self.cycles_done += self.segments[self.index].count
+        self.index += 1
+        self.t0 = obs.t
+        if self.index >= len(self.segments):
+            self.finished = True  # hold what the last segment ended in
+            return
+        seg = self.segments[self.index]
+        if seg.mode == "walk":
+            self.active = self._walking(seg.count)
+            self.active_t0 = obs.t
+            self.active.reset(self.robot, self._local(obs))
+        elif seg.mode == "jump":
+            self.active = self._jump(seg.params, obs.t)
+            self.active.reset(self.robot, obs)
+        elif self.active is None:  # a stand at the start: hold the initial posture
+            self.active = self._jump({}, math.inf)
+            self.active.reset(self.robot, obs)
+        # a stand after a walk or a jump keeps that controller: it stands when done
+
+    def _local(self, obs: Observation) -> Observation:
+        """``obs`` on the walking controller's clock (its schedule starts at zero)."""
+        return dataclasses.replace(obs, t=obs.t - self.active_t0)
+
+    def _segment_over(self, obs: Observation) -> bool:
+        seg = self.segments[self.index]
+        elapsed = obs.t - self.t0
+        if seg.mode == "jump":
+            assert isinstance(self.active, JumpController)
+            return self.active.done
+        return elapsed >= seg.count * self.cycle_period - 1e-9
+
+    # ------------------------------------------------------------------ tick
+    def step(self, observation: Observation) -> Command:
+        while not self.finished and self._segment_over(observation):
+            self._next(observation)
+        assert self.active is not None
+        walking = isinstance(self.active, WalkingController)
+        cmd = self.active.step(self._local(observation) if walking else observation)
+        seg = min(self.index, len(self.segments) - 1)
+        cmd.signals["segment"] = float(seg)
+        cmd.signals["cycles_completed"] = float(self.cycles_done)
+        return cmd
