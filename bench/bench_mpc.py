@@ -30,7 +30,7 @@ from harpy_control import HarpyModel
 from harpy_control.flight_mpc import BallisticReference, FlightMPC
 from harpy_control.two_body_model import TwoBodyModel
 
-KNEE = 0.45
+KNEE = 0.38  # the jump controller's flight posture
 A, B = 0.9, 0.8
 BACKENDS = ("proxqp", "quadprog", "daqp", "clarabel")
 

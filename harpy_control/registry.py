@@ -126,7 +126,8 @@ def make_controller(spec: str, params: Mapping[str, Any] | None = None) -> Contr
 
     Raises:
         ControllerNotFound: See :func:`resolve_controller`.
-        ScenarioError: The parameters do not fit the controller's constructor.
+        ScenarioError: The parameters do not fit the controller's constructor, or the
+            constructor rejects their values (its ``ValueError``, with the controller named).
     """
     cls = resolve_controller(spec)
     params = dict(params or {})
@@ -135,4 +136,7 @@ def make_controller(spec: str, params: Mapping[str, Any] | None = None) -> Contr
         inspect.signature(cls).bind(**params)
     except TypeError as exc:
         raise ScenarioError(f"controller '{spec}': bad parameters {sorted(params)}: {exc}") from exc
-    return factory(**params)
+    try:
+        return factory(**params)
+    except ValueError as exc:
+        raise ScenarioError(f"controller '{spec}': {exc}") from exc

@@ -188,10 +188,18 @@ class ModeSupervisor(Controller):
     def step(self, observation: Observation) -> Command:
         while not self.finished and self._segment_over(observation):
             self._next(observation)
-        assert self.active is not None
-        walking = isinstance(self.active, WalkingController)
-        cmd = self.active.step(self._local(observation) if walking else observation)
+        cmd = self._step_active(observation)
+        jumping = not self.finished and self.segments[self.index].mode == "jump"
+        if jumping and self._segment_over(observation):
+            # the jump stood up during this tick: hand over now, not a tick later
+            self._next(observation)
+            cmd = self._step_active(observation)
         seg = min(self.index, len(self.segments) - 1)
         cmd.signals["segment"] = float(seg)
         cmd.signals["cycles_completed"] = float(self.cycles_done)
         return cmd
+
+    def _step_active(self, observation: Observation) -> Command:
+        assert self.active is not None
+        walking = isinstance(self.active, WalkingController)
+        return self.active.step(self._local(observation) if walking else observation)

@@ -13,7 +13,7 @@ from harpy_control import HarpyModel
 from harpy_control.flight_mpc import BallisticReference, FlightMPC
 from harpy_control.two_body_model import TwoBodyModel
 
-KNEE = 0.45  # flight knee angle [rad]: nearly straight legs, feet as far forward as they go
+KNEE = 0.38  # flight knee angle [rad] (the jump controller's): nearly straight legs
 
 
 @pytest.fixture(scope="module")
@@ -146,7 +146,7 @@ def test_a_missed_deadline_applies_the_shifted_previous_plan(model) -> None:
 def test_closed_loop_tracks_the_ballistic_reference(model) -> None:
     """From take-off at the reference's speed, legs at the landing lean: the whole jump
     (a = 0.9, b = 0.8, 1.5 s) on the nonlinear two-body model. Measured: RMS CoM error
-    1.2 mm, largest 2 mm; the legs end within 0.1 deg of q_c."""
+    0.4 mm, largest 0.9 mm; the legs and torso stay within 0.01 deg of their targets."""
     mpc = FlightMPC(model)
     errors, states, statuses = fly(mpc, hover_state(mpc), 0.9, 0.8)
     assert set(statuses) == {"solved"}
@@ -159,9 +159,10 @@ def test_closed_loop_tracks_the_ballistic_reference(model) -> None:
 
 def test_closed_loop_brings_the_torso_to_its_balanced_pitch(model) -> None:
     """Take-off with the torso 15 deg short of its balanced pitch (second jump, a = 1.2,
-    b = 0.3): the MPC swings it there and keeps the reference. Measured: RMS 2.6 cm, largest
-    3.6 cm, overshoot 2.6 deg. (From 40 deg off, upright, the linearisation is too far from
-    the flight and the RMS error is 0.43 m: take-off must start near the balanced pitch.)"""
+    b = 0.3): the MPC swings it there and keeps the reference. Measured: RMS 2.0 cm, largest
+    2.8 cm, overshoot 2.7 deg. (From 40 deg off, upright, the linearisation is too far from
+    the flight and the RMS error is 0.42 m: take-off must start near the balanced pitch,
+    which is why the jump controller crouches into it on the ground.)"""
     mpc = FlightMPC(model)
     theta0 = mpc.theta_h - math.radians(15.0)
     errors, states, _ = fly(mpc, hover_state(mpc, speed=1.2, theta=theta0), 1.2, 0.3)
@@ -173,7 +174,7 @@ def test_closed_loop_brings_the_torso_to_its_balanced_pitch(model) -> None:
 
 def test_paper_cost_alone_cannot_fly_this_robot(model) -> None:
     """The paper's cost (positions and hip angle only, no terminal cost) on the same jump
-    from an upright torso: the torso spins (measured: 476 deg) and the RMS error is 0.38 m.
+    from an upright torso: the torso spins (measured: 469 deg) and the RMS error is 0.38 m.
     This is why the cost has the extra rows (see the module docstring)."""
     mpc = FlightMPC(model, w_extra=(0.0, 0.0, 0.0, 0.0, 0.0), terminal=False)
     _, states, _ = fly(mpc, hover_state(mpc, theta=0.0), 0.9, 0.8)

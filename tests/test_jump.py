@@ -1,0 +1,138 @@
+"""A thruster-assisted jump over a box (issue 6): the scenario end to end, the hand-overs,
+the thrust split of eq:combined_thruster_force, and bad schedules."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_harpy
+
+from harpy_control import HarpyModel
+from harpy_control.record import Record
+from harpy_control.registry import make_controller
+from harpy_control.supervisor import ModeSupervisor, Segment
+from harpy_control.walking_controller import WalkingController
+from sim.metrics import compute_metrics
+
+
+@pytest.fixture(scope="module")
+def jump_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("jump")
+    proc = run_harpy("run", "jump", "--metrics", "m.json", "--log", "j.npz", cwd=out)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((out / "m.json").read_text())
+    return metrics, Record.load(out / "j.npz")
+
+
+def test_jump_scenario_meets_the_done_when(jump_run) -> None:
+    m, _ = jump_run
+    assert m["status"] == "ok" and not m["fell"]
+    assert m["jumps"] == 1 and m["max_airborne_s"] > 2.0  # took off and flew the reference
+    assert m["flight_rms_com_error_m"] < 0.05  # measured 0.031
+    assert m["obstacle_contacts"] == 0
+    assert m["landing_min_foot_ahead_m"] >= 0.0  # measured 0.158
+    assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
+    assert m["mpc_fallbacks"] == 0
+    assert m["cycles_completed"] >= 5  # stand 1, jump 2, walk 2
+
+
+def test_the_modes_follow_the_schedule_and_it_walks_on(jump_run) -> None:
+    _, rec = jump_run
+    names = [rec.mode_names[i] for i in rec["mode"]]
+    order = [names[0]] + [b for a, b in zip(names, names[1:], strict=False) if a != b]
+    assert order == ["stand", "crouch", "flight", "recover", "walk", "stand"]
+    walk = np.flatnonzero(np.array(names) == "walk")
+    assert rec["q"][walk[-1], 0] - rec["q"][walk[0], 0] > 0.4  # two steps forward
+    # both feet take a step after landing: each leaves the ground during the walk
+    contact = rec["foot_surface"][walk] >= 0
+    assert (~contact).any(axis=0).all()
+
+
+def test_the_feet_clear_the_box(jump_run) -> None:
+    _, rec = jump_run
+    box = rec.scenario["terrain"]["boxes"][0]
+    x0 = box["center"][0] - box["size"][0] / 2
+    x1 = box["center"][0] + box["size"][0] / 2
+    feet = rec["foot_pos"]
+    over = (feet[:, :, 0] > x0) & (feet[:, :, 0] < x1)
+    assert over.any()
+    assert feet[:, :, 2][over].min() > box["size"][2] + 0.05  # measured 0.12 m above the top
+
+
+def test_flight_thrust_is_the_mpc_input_split_over_the_thrusters(jump_run) -> None:
+    """eq:combined_thruster_force: the thrusters sum to (u_x, u_z), their difference is the
+    frontal stabiliser's; the hip sagittal torques sum to u_h (unsaturated steps)."""
+    _, rec = jump_run
+    flight = rec["mode"] == rec.mode_names.index("flight")
+    ok = flight & ~rec["thrust_saturated"].any(axis=1) & ~rec["tau_saturated"].any(axis=1)
+    assert ok.sum() > 1000
+    u = rec.signals["mpc_u"][ok]
+    total = rec["thrust"][ok].sum(axis=1)
+    np.testing.assert_allclose(total[:, [0, 2]], u[:, :2], atol=1e-9)
+    np.testing.assert_allclose(total[:, 1], 0.0, atol=1e-9)
+    robot = HarpyModel.load()
+    hips = [leg.v_index[1] - 6 for leg in robot.params.legs]
+    np.testing.assert_allclose(rec["tau"][ok][:, hips].sum(axis=1), u[:, 2], atol=1e-9)
+
+
+def test_metrics_recomputed_from_the_record_equal_the_run(jump_run) -> None:
+    m, rec = jump_run
+    again = compute_metrics(rec)
+    for key in ("flight_rms_com_error_m", "landing_min_foot_ahead_m", "jumps", "cycles_completed"):
+        assert again[key] == m[key]
+
+
+def test_a_walk_starts_from_the_feet_side_by_side() -> None:
+    """The start offsets: zero from the gait posture; otherwise each foot keeps its offset
+    until its first swing and blends it out during that swing."""
+    w = WalkingController(steps=3, stand_time=0.0)
+    period = w.gait.period
+    w_off = [w._offset_weights(t)[0] for t in (0.0, 0.5 * period, period, 1.5 * period, 3.0)]
+    swing0 = 1 - w.gait.first_stance
+    stance0 = w.gait.first_stance
+    assert w_off[0][swing0] == 1.0 and 0.0 < w_off[1][swing0] < 1.0 and w_off[2][swing0] == 0.0
+    assert w_off[1][stance0] == 1.0 and 0.0 < w_off[3][stance0] < 1.0 and w_off[4][stance0] == 0
+    h = 1e-6
+    for t in (0.2, 0.9, 1.3):
+        w1, dw = w._offset_weights(t)
+        w2, _ = w._offset_weights(t + h)
+        np.testing.assert_allclose((w2 - w1) / h, dw, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("schedule", "needle"),
+    [
+        ([{"mode": "fly"}], "mode"),
+        ([{"mode": "walk", "steps": 0}], "steps"),
+        ([{"mode": "stand", "cycles": 1, "a": 0.9}], "unknown keys"),
+        ([{"mode": "jump", "a": 0.9, "b": 0.8, "steps": 2}], "unknown keys"),
+        ([], "empty"),
+    ],
+)
+def test_a_bad_schedule_names_the_segment(schedule, needle: str) -> None:
+    with pytest.raises(ValueError, match=needle):
+        ModeSupervisor(schedule=schedule)
+
+
+def test_a_bad_schedule_in_a_scenario_exits_2(tmp_path: Path) -> None:
+    scenario = (Path(__file__).resolve().parent.parent / "sim/scenarios/jump.toml").read_text()
+    bad = scenario.replace('{ mode = "walk", steps = 2 }', '{ mode = "walk", steps = -1 }')
+    (tmp_path / "bad.toml").write_text(bad)
+    proc = run_harpy("run", "bad.toml", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "schedule[2]" in proc.stderr and "steps" in proc.stderr
+
+
+def test_segments_count_cycles() -> None:
+    assert Segment.parse({"mode": "jump", "a": 1.2, "b": 0.3}, 0).count == 2
+    assert Segment.parse({"mode": "stand"}, 0).count == 1
+    sup = make_controller(
+        "supervisor", {"schedule": [{"mode": "walk", "steps": 3}, {"mode": "stand"}]}
+    )
+    assert sup.parameters()["schedule"] == [
+        {"mode": "walk", "steps": 3},
+        {"mode": "stand", "cycles": 1},
+    ]
