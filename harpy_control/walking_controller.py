@@ -36,6 +36,7 @@ from harpy_control.inverse_kinematics import LegIK
 from harpy_control.profiles import smoothstep
 from harpy_control.reference_governor import ExplicitReferenceGovernor
 from harpy_control.registry import register_controller
+from harpy_control.standing_controller import standing_posture
 from harpy_control.robot_model import HarpyModel
 from harpy_control.vlip import VLIP
 
@@ -110,6 +111,9 @@ class WalkingController(Controller):
             is offset by ``(dx, dz)`` [m] (a sharp reference change, for stress tests).
         stand_reference: Body reference while standing: ``"gait"`` (where the gait's
             double-support posture puts it) or ``"support"`` (over the middle of the feet).
+        finish: How the last step ends: ``"gait"`` (the gait's double support, feet apart)
+            or ``"together"`` (a shorter last step that brings the body to rest over the
+            feet side by side, the standing posture a jump crouches from).
         rate_hz: Controller rate [Hz].
     """
 
@@ -137,6 +141,7 @@ class WalkingController(Controller):
         min_normal_force: float = 5.0,
         reference_steps: Sequence[Sequence[float]] = (),
         stand_reference: str = "gait",
+        finish: str = "gait",
         rate_hz: float | None = 1000.0,
     ) -> None:
         self.steps = int(steps)
@@ -160,6 +165,9 @@ class WalkingController(Controller):
         if stand_reference not in ("gait", "support"):
             raise ValueError(f"stand_reference = {stand_reference!r}: 'gait' or 'support'")
         self.stand_reference = stand_reference
+        if finish not in ("gait", "together"):
+            raise ValueError(f"finish = {finish!r}: 'gait' or 'together'")
+        self.finish = finish
         self.rate_hz = rate_hz
 
     def parameters(self) -> dict[str, Any]:
@@ -182,6 +190,7 @@ class WalkingController(Controller):
             "min_normal_force": self.min_normal_force,
             "reference_steps": [list(r) for r in self.reference_steps],
             "stand_reference": self.stand_reference,
+            "finish": self.finish,
             "rate_hz": self.rate_hz,
         }
 
@@ -206,6 +215,7 @@ class WalkingController(Controller):
         self.erg = ExplicitReferenceGovernor(3, alpha=self.erg_alpha, dt=self.erg_every * tick)
         self.ticks = 0
         self.x_w: np.ndarray | None = None
+        self._erg_support: np.ndarray | None = None
         self.erg_signals: dict[str, Any] = {}
         n = robot.nv - 6
         self.kp_vec, self.kd_vec = np.zeros(n), np.zeros(n)
@@ -229,6 +239,7 @@ class WalkingController(Controller):
         self.stance_foot = observation.foot_position[self.gait.first_stance].copy()
         self.n_thrusters = len(robot.thruster_ids)
         self.start_offset = self._start_offset(observation)
+        self.end_offset = self._end_offset() if self.finish == "together" else np.zeros((2, 3))
 
     def _start_offset(self, observation: Observation) -> np.ndarray:
         """Where each foot is, relative to where the gait's first posture puts it (gait
@@ -245,6 +256,29 @@ class WalkingController(Controller):
             actual = np.array([local[0] - leg.l1[0], local[1], local[2] - leg.l1[2]])
             out[k] = actual - rel0[k]
         return out
+
+    def _end_offset(self) -> np.ndarray:
+        """Where the standing posture (feet side by side, the gait's lateral positions, CoM
+        over them) puts each foot, relative to where the gait ends (gait coordinates)."""
+        robot = self.robot
+        joints = standing_posture(
+            robot, float(self.gait.stance.points[0][1]), foot_y=self.gait.foot_y
+        )
+        q = robot.configuration(joints=joints)
+        feet = robot.frame_positions(q, robot.foot_ids)
+        end, _, _ = self.gait.targets(self.steps * self.gait.period)
+        out = np.zeros((2, 3))
+        for k, leg in enumerate(robot.params.legs):
+            actual = np.array([feet[k, 0] - leg.l1[0], feet[k, 1], feet[k, 2] - leg.l1[2]])
+            out[k] = actual - end[k]
+        return out
+
+    def _end_weight(self, tg: float) -> tuple[float, float]:
+        """Weight of the end offsets (both feet, over the last cycle) and its rate [1/s]."""
+        period = self.gait.period
+        _, f, df, _ = smoothstep(tg / period - (self.steps - 1))
+        inside = 0.0 < tg / period - (self.steps - 1) < 1.0
+        return f, (df / period if inside else 0.0)
 
     def _offset_weights(self, tg: float) -> tuple[np.ndarray, np.ndarray]:
         """Weight of each foot's start offset, and its rate [1/s], at gait time ``tg``."""
@@ -322,6 +356,11 @@ class WalkingController(Controller):
         )
         res = self.erg.update(self.x_w, x_r, constraints.J, constraints.d, x_r_rate=v_r)
         self.x_w = res.x_w
+        # a new support set (a step boundary): the feet's measured forces, which anchor the
+        # prediction, belong to the previous one (the foot that just landed carries less
+        # than u_z,min), so no applied reference can satisfy the new set at once
+        changed = self._erg_support is not None and bool(np.any(support != self._erg_support))
+        self._erg_support = support.copy()
         elapsed = (time.perf_counter() - start) * 1e6
         h_r = np.full(_H_ROWS, np.nan)  # fixed size for the record: 5 rows per foot
         h_w = np.full(_H_ROWS, np.nan)
@@ -332,6 +371,7 @@ class WalkingController(Controller):
             "h_w": h_w,
             "erg_branch": float(res.branch.code),
             "erg_us": elapsed,
+            "erg_support_changed": float(changed),
         }
 
     # ------------------------------------------------------------------ tick
@@ -360,8 +400,9 @@ class WalkingController(Controller):
         tg, mode = self._gait_time(observation.t)
         rel, rel_vel, ph = self.gait.targets(tg)
         w_off, dw_off = self._offset_weights(tg)
-        rel = rel + w_off[:, None] * self.start_offset
-        rel_vel = rel_vel + dw_off[:, None] * self.start_offset
+        w_end, dw_end = self._end_weight(tg) if mode == "walk" or tg > 0.0 else (0.0, 0.0)
+        rel = rel + w_off[:, None] * self.start_offset + w_end * self.end_offset
+        rel_vel = rel_vel + dw_off[:, None] * self.start_offset + dw_end * self.end_offset
         if mode == "stand":
             rel_vel = np.zeros_like(rel_vel)
         if ph.cycle != self.cycle:  # a new step: the new stance foot is the pivot
@@ -376,8 +417,9 @@ class WalkingController(Controller):
         leg = robot.params.legs[ph.stance]
         bez, dbez, ddbez = self.gait.stance_curve(ph.s)
         off = self.start_offset[ph.stance, [0, 2]]
-        bez = bez + w_off[ph.stance] * off
-        dbez = dbez + dw_off[ph.stance] * off
+        off_end = self.end_offset[ph.stance, [0, 2]]
+        bez = bez + w_off[ph.stance] * off + w_end * off_end
+        dbez = dbez + dw_off[ph.stance] * off + dw_end * off_end
         if mode == "stand":
             dbez, ddbez = np.zeros(2), np.zeros(2)
         x_r = self.stance_foot - np.array([leg.l1[0] + bez[0], 0.0, leg.l1[2] + bez[1]])

@@ -79,6 +79,26 @@ def _forward_speed(x: np.ndarray, walking: np.ndarray, dt: float) -> float:
     return float((x[-1] - x[0]) / (len(x) * dt))
 
 
+def _erg_metrics(signals: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The ERG's constraint values: of the applied reference (``h_w``) and of the target
+    (``h_r``). ``min_h_w`` leaves out the ERG ticks at a change of the support set (a step
+    boundary), where the measured forces the prediction is anchored to still belong to the
+    previous support; ``min_h_w_all`` keeps them."""
+    h_w, h_r = signals.get("h_w"), signals.get("h_r")
+    changed = signals.get("erg_support_changed")
+    settled = h_w
+    if h_w is not None and changed is not None:
+        settled = h_w[changed == 0.0]
+    return {
+        "min_h_w": _finite_min(settled),
+        "min_h_w_all": _finite_min(h_w),
+        "min_h_r": _finite_min(h_r),
+        "erg_support_changes": (
+            int(np.count_nonzero(np.diff(np.r_[0.0, changed]) > 0)) if changed is not None else None
+        ),
+    }
+
+
 def _flight_metrics(record: Record, modes: np.ndarray, dt: float) -> dict[str, Any]:
     """Jumps: take-offs, time in the air, CoM tracking in the air, landing, the MPC."""
     signals = record.signals
@@ -175,8 +195,7 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "max_base_height_deviation_m": float(np.abs(z - settled).max()),
         "settled_total_grf_z_n": float(grf_z[tail].mean()),
         "weight_n": weight,
-        "min_h_w": _finite_min(signals.get("h_w")),
-        "min_h_r": _finite_min(signals.get("h_r")),
+        **_erg_metrics(signals),
         "slip_events": slips,
         "max_stance_slip_m": slip,
         "obstacle_contacts": obstacle,
