@@ -568,3 +568,27 @@ def test_live_viewer_holds_the_replay_and_stops(record) -> None:
     key = sorted((c["type"], c.get("path", "")) for c in replay.commands())
     assert sorted((c["type"], c.get("path", "")) for c in served) == key
     assert clips_by_path(served).keys() == clips_by_path(replay.commands()).keys()
+
+
+def test_fig5_layout_for_a_run_with_flights(tmp_path) -> None:
+    """A record with a flight phase gets the paper's Fig. 5 layout: the stick diagram over
+    the terrain (a box drawn), the time panels with the flight shaded, the h close-up."""
+    from sim.scenario import load_scenario
+    from sim.simulator import Simulator
+    from viz.plots import plot_fig5, save_plot
+
+    robot = HarpyModel.load()
+    scenario = load_scenario("jump")
+    controllers = scenario.build_controllers()
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    rec = sim.run(q0, v0, 1.6, scenario=scenario.raw)  # stand, crouch, take-off
+    assert "flight" in rec.mode_names
+    fig = plot_fig5(rec)
+    stick = fig.axes[0]
+    assert stick.get_aspect() == 1.0 and len(stick.patches) == 1  # the box
+    assert any(line.get_color() == "C3" for line in stick.get_lines())  # a flight frame
+    shaded = [ax for ax in fig.axes[1:6] if ax.patches]
+    assert len(shaded) == 5  # every time panel shades the flight
+    assert fig.axes[6].texts  # no ERG in this run: the close-up says so
+    assert save_plot(rec, tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
