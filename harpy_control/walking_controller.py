@@ -36,8 +36,8 @@ from harpy_control.inverse_kinematics import LegIK
 from harpy_control.profiles import smoothstep
 from harpy_control.reference_governor import ExplicitReferenceGovernor
 from harpy_control.registry import register_controller
-from harpy_control.standing_controller import standing_posture
 from harpy_control.robot_model import HarpyModel
+from harpy_control.standing_controller import standing_posture
 from harpy_control.vlip import VLIP
 
 __all__ = ["WalkingController", "gait_posture"]

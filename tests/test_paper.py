@@ -82,6 +82,5 @@ def test_the_readme_main_command_is_this_job() -> None:
     readme = (URDF.parent.parent / "README.md").read_text()
     block = readme.split("<!-- ci:main-command -->", 1)[1].split("```")[1]
     assert (
-        "harpy run paper --html replay.html --plot fig5.png --metrics m.json --log run.npz"
-        in block
+        "harpy run paper --html replay.html --plot fig5.png --metrics m.json --log run.npz" in block
     )
