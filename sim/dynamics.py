@@ -15,13 +15,15 @@ kinematics in it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.exceptions import RobotDescriptionError
 from harpy_control.robot_model import HarpyModel
-from sim.ground import GroundModel
+from sim.ground import GroundModel, GroundParams
 from sim.terrain import NO_CONTACT, Terrain
 
 __all__ = ["ContactState", "Dynamics"]
@@ -50,6 +52,28 @@ class ContactState:
     bristle_rate: np.ndarray
 
 
+def _ground_constants(p: GroundParams) -> tuple[float, ...]:
+    """The ground law's constants for :func:`_flat_ground`."""
+    return (p.k, p.d, p.sigma0, p.sigma1, p.mu_v, p.mu_c, p.mu_s - p.mu_c, p.v_s)
+
+
+def _flat_ground(
+    c: tuple[float, ...], depth: float, vx: float, vy: float, vz: float, z1: float, z2: float
+) -> tuple[float, float, float, float, float]:
+    """:meth:`GroundModel.force` on flat ground (normal z, tangents x and y), on scalars, with
+    ``c = _ground_constants(params)``: ``(f_x, f_y, f_z, dz_1, dz_2)``, the same arithmetic
+    in the same order (the Stribeck curve inlined)."""
+    k, d, s0, s1, mu_v, mu_c, dmu, v_s = c
+    fn = k * depth
+    if -vz > 0.0:  # undamped rebound: damping only while going in
+        fn += d * -vz
+    dz1 = vx - s0 * abs(vx) * z1 / (mu_c + dmu * math.exp(-((vx / v_s) ** 2)))
+    dz2 = vy - s0 * abs(vy) * z2 / (mu_c + dmu * math.exp(-((vy / v_s) ** 2)))
+    f1 = -fn * (s0 * z1 + s1 * dz1) - mu_v * vx
+    f2 = -fn * (s0 * z2 + s1 * dz2) - mu_v * vy
+    return f1, f2, fn, dz1, dz2
+
+
 class Dynamics:
     """Forward dynamics of Harpy on a terrain."""
 
@@ -62,6 +86,10 @@ class Dynamics:
         self.n_feet = len(robot.foot_ids)
         frames = self.model.frames
         self._foot_joint = [frames[i].parentJoint for i in robot.foot_ids]
+        if len(set(self._foot_joint)) != len(self._foot_joint):
+            raise RobotDescriptionError(
+                "two feet hang from the same joint: each foot must end its own leg"
+            )
         # Feet and thrusters as (joint, point in joint coordinates); the frames' own
         # rotations do not matter for a point force.
         self._foot_offset = [
@@ -76,6 +104,152 @@ class Dynamics:
         self._tau = np.zeros(self.model.nv)
         self._zero_force = pin.Force.Zero()
         self._touched = sorted(set(self._foot_joint) | set(self._thr_joint))
+        n = self.n_feet
+        self._pos: list[tuple[float, ...]] = [(0.0, 0.0, 0.0)] * n
+        self._vel: list[tuple[float, ...]] = [(0.0, 0.0, 0.0)] * n
+        self._force: list[tuple[float, ...]] = [(0.0, 0.0, 0.0)] * n
+        self._surface: list[int] = [NO_CONTACT] * n
+        self._normal: list[float] = [0.0] * n
+        self._loaded = [True] * n  # whether the foot's joint force may be nonzero
+        self._foot_aligned = [
+            bool(np.allclose(frames[i].placement.rotation, np.eye(3), atol=0.0))
+            for i in robot.foot_ids
+        ]
+        # evaluate() writes the feet's joint forces in place: each needs its own object
+        for j in set(self._foot_joint):
+            self._fext[j] = pin.Force.Zero()
+        self._foot_wrench = [self._fext[j].vector for j in self._foot_joint]
+        self._ground_c = _ground_constants(ground.params)
+        self._release_rate = -1.0 / ground.params.release_time
+        self._thrust_one_joint = len(set(self._thr_joint)) == 1 and self._thr_joint[0] == 1
+        boxes = terrain.boxes
+        self._box_top = max((b.upper[2] for b in boxes), default=-np.inf)
+        self._box_xy = [(b.lower[0], b.lower[1], b.upper[0], b.upper[1]) for b in boxes]
+
+    # ------------------------------------------------------------------ the hot path
+    def evaluate(
+        self, q: np.ndarray, v: np.ndarray, bristle: np.ndarray, tau: np.ndarray, thrust
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(dv/dt, d bristle/dt)`` at ``(q, v, bristle)``: :meth:`contacts` and
+        :meth:`acceleration` fused, on scalars, with nothing allocated but the results.
+
+        Args:
+            tau: Generalized forces, full size ``nv``; the base's six entries are
+                overwritten with the thrust's wrench (a work buffer the caller owns).
+            thrust: World-frame thruster forces, (n_thrusters, 3).
+
+        The foot quantities of the evaluation are kept for :meth:`last_contacts`; the
+        results equal :meth:`contacts` and :meth:`acceleration` to rounding
+        (``tests/test_simulator.py``).
+        """
+        model, data, fext = self.model, self.data, self._fext
+        pin.forwardKinematics(model, data, q, v)
+        ground = self._ground_c
+        zdot: list[float] = []
+        pos, vel, force, surfaces = self._pos, self._vel, self._force, self._surface
+        normal = self._normal
+        bristles = bristle.tolist()
+        for k in range(self.n_feet):
+            fid, j = self.robot.foot_ids[k], self._foot_joint[k]
+            placement = pin.updateFramePlacement(model, data, fid)
+            px, py, pz = placement.translation.tolist()
+            vx, vy, vz = pin.getFrameVelocity(model, data, fid, _LWA).linear.tolist()
+            pos[k] = (px, py, pz)
+            vel[k] = (vx, vy, vz)
+            z1, z2 = bristles[k]
+            surface = NO_CONTACT
+            if pz < self._box_top and self._near_box(px, py, pz):
+                contact = self.terrain.contact((px, py, pz))
+                if contact.surface != NO_CONTACT:
+                    (fx, fy, fz), (dz1, dz2), fn = self.ground.force(contact, vel[k], (z1, z2))
+                    surface = contact.surface
+            elif pz < 0.0:  # flat ground: the normal is z, the tangents x and y
+                surface = 0
+                fx, fy, fz, dz1, dz2 = _flat_ground(ground, -pz, vx, vy, vz, z1, z2)
+            surfaces[k] = surface
+            wrench = self._foot_wrench[k]  # the joint's own force, written in place
+            if surface == NO_CONTACT:
+                rate = self._release_rate
+                zdot += (rate * z1, rate * z2)
+                force[k] = (0.0, 0.0, 0.0)
+                normal[k] = 0.0
+                if self._loaded[k]:
+                    wrench[:] = 0.0
+                    self._loaded[k] = False
+                continue
+            zdot += (dz1, dz2)
+            force[k] = (fx, fy, fz)
+            normal[k] = fn if surface else fz
+            # joint-local spatial force of a world force at the foot: (R^T f, r x R^T f);
+            # the foot frame's rotation is its joint's (checked at construction)
+            rot = (placement if self._foot_aligned[k] else data.oMi[j]).rotation
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
+            lx = r00 * fx + r10 * fy + r20 * fz
+            ly = r01 * fx + r11 * fy + r21 * fz
+            lz = r02 * fx + r12 * fy + r22 * fz
+            rx, ry, rz = self._foot_offset[k]
+            wrench[:] = (lx, ly, lz, ry * lz - rz * ly, rz * lx - rx * lz, rx * ly - ry * lx)
+            self._loaded[k] = True
+        if self._thrust_one_joint:
+            # on the free-flyer root, a local wrench is its generalized force
+            tau[:6] = self.thrust_wrench(q, thrust)
+        else:  # thrusters on several joints (a user's URDF): the general mapping
+            self._thrust_general(thrust)
+        return pin.aba(model, data, q, v, tau, fext), np.array(zdot).reshape(-1, 2)
+
+    def _thrust_general(self, thrust: np.ndarray) -> None:
+        data, fext = self.data, self._fext
+        sums: dict[int, list[float]] = {}
+        for j, (rx, ry, rz), f in zip(self._thr_joint, self._thr_offset, thrust, strict=True):
+            fx, fy, fz = (f @ data.oMi[j].rotation).tolist()
+            w = sums.setdefault(j, [0.0] * 6)
+            w[0] += fx
+            w[1] += fy
+            w[2] += fz
+            w[3] += ry * fz - rz * fy
+            w[4] += rz * fx - rx * fz
+            w[5] += rx * fy - ry * fx
+        for j, w in sums.items():  # in place: the feet's force objects stay the same
+            if j in self._foot_joint:  # a thruster on a foot's joint: add to its force
+                k = self._foot_joint.index(j)
+                fext[j].vector[:] += np.array(w)
+                self._loaded[k] = True  # so the next evaluation clears it
+            else:
+                fext[j].vector[:] = w
+
+    def last_contacts(self, zdot: np.ndarray) -> ContactState:
+        """The foot quantities of the last :meth:`evaluate`, as arrays."""
+        return ContactState(
+            np.array(self._pos),
+            np.array(self._vel),
+            np.array(self._force),
+            np.array(self._normal),
+            np.array(self._surface, dtype=np.int64),
+            zdot,
+        )
+
+    def thrust_wrench(self, q: np.ndarray, thrust: np.ndarray) -> tuple[float, ...]:
+        """The thrusters' world forces as one spatial force on the torso joint (the root),
+        in its local frame; reads the kinematics :meth:`evaluate` just computed at ``q``."""
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self.data.oMi[1].rotation.tolist()
+        fx_, fy_, fz_, mx, my, mz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for (rx, ry, rz), (fx, fy, fz) in zip(self._thr_offset, thrust.tolist(), strict=True):
+            lx = r00 * fx + r10 * fy + r20 * fz
+            ly = r01 * fx + r11 * fy + r21 * fz
+            lz = r02 * fx + r12 * fy + r22 * fz
+            fx_ += lx
+            fy_ += ly
+            fz_ += lz
+            mx += ry * lz - rz * ly
+            my += rz * lx - rx * lz
+            mz += rx * ly - ry * lx
+        return fx_, fy_, fz_, mx, my, mz
+
+    def _near_box(self, px: float, py: float, pz: float) -> bool:
+        for x0, y0, x1, y1 in self._box_xy:
+            if x0 < px < x1 and y0 < py < y1:
+                return True
+        return False
 
     def contacts(self, q: np.ndarray, v: np.ndarray, bristle: np.ndarray) -> ContactState:
         """Run forward kinematics at ``(q, v)`` and compute the ground forces.
@@ -122,26 +296,25 @@ class Dynamics:
         that call left in ``self.data``. A world force ``f`` at a point ``r`` of joint
         ``j`` (joint coordinates) is the joint-local spatial force ``(R^T f, r x R^T f)``.
         """
-        data, fext = self.data, self._fext
-        sums: dict[int, list[float]] = {}
-        for joints, offsets, forces in (
-            (self._foot_joint, self._foot_offset, foot_force),
-            (self._thr_joint, self._thr_offset, thrust),
+        data = self.data
+        for k, (j, (rx, ry, rz), f) in enumerate(
+            zip(self._foot_joint, self._foot_offset, foot_force, strict=True)
         ):
-            for j, (rx, ry, rz), f in zip(joints, offsets, forces, strict=True):
-                fx, fy, fz = (f @ data.oMi[j].rotation).tolist()  # R^T f
-                w = sums.get(j)
-                if w is None:
-                    w = sums[j] = [0.0] * 6
-                w[0] += fx
-                w[1] += fy
-                w[2] += fz
-                w[3] += ry * fz - rz * fy
-                w[4] += rz * fx - rx * fz
-                w[5] += rx * fy - ry * fx
-        for j in self._touched:
-            w = sums.get(j)
-            fext[j] = pin.Force(np.array(w)) if w is not None else self._zero_force
+            fx, fy, fz = (f @ data.oMi[j].rotation).tolist()  # R^T f
+            self._foot_wrench[k][:] = (
+                fx,
+                fy,
+                fz,
+                ry * fz - rz * fy,
+                rz * fx - rx * fz,
+                rx * fy - ry * fx,
+            )
+            self._loaded[k] = True
         tau = self._tau
         tau[6:] = joint_torques
-        return pin.aba(self.model, data, q, v, tau, fext)
+        if self._thrust_one_joint:
+            tau[:6] = self.thrust_wrench(q, thrust)
+        else:
+            tau[:6] = 0.0
+            self._thrust_general(thrust)
+        return pin.aba(self.model, data, q, v, tau, self._fext)
