@@ -5,6 +5,11 @@ A controller has a ``rate_hz`` (``None``: called every simulation step), a
 ``step`` at the controller's rate and holds its command in between (zero-order hold).
 Commands of several controllers are summed. Limits (joint torques, thrust) are enforced
 once, centrally, by the loop, never inside a controller.
+
+A command may also carry :class:`JointTargets`: set-points for the joint servo that the loop
+runs at every simulation step, as a motor driver runs its PD between a controller's
+updates. That keeps a stiff joint PD on the robot's light links stable while the controller
+itself runs at 100-200 Hz.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import numpy as np
 
 from harpy_control.robot_model import HarpyModel
 
-__all__ = ["Observation", "Command", "Controller"]
+__all__ = ["Observation", "JointTargets", "Command", "Controller"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +55,28 @@ class Observation:
             object.__setattr__(self, name, arr)
 
 
+@dataclass(frozen=True)
+class JointTargets:
+    """Set-points of the loop's joint servo, per actuated joint (shape (nv - 6,) each).
+
+    Every simulation step the loop adds ``kp (position + velocity (t - t_cmd) - q) + kd
+    (velocity - q')`` to the command's joint torques, ``t_cmd`` the time of the tick that
+    issued it: the position set-point moves on with its rate between ticks (first-order
+    hold). Joints with ``kp = kd = 0`` are left to the command's torques.
+
+    Attributes:
+        position: Joint set-points [rad].
+        velocity: Joint rate set-points [rad/s].
+        kp: Stiffness [N m/rad].
+        kd: Damping [N m s/rad].
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+
+
 @dataclass
 class Command:
     """One controller's output, held until its next tick.
@@ -60,12 +87,14 @@ class Command:
         signals: Named values the recorder logs (scalars or small arrays).
         mode: Name of the behaviour this command belongs to (``"stand"``, ``"walk"``, ...),
             recorded per step; ``None`` leaves the recorded mode as it was.
+        joint_targets: Set-points for the loop's joint servo, or ``None``.
     """
 
     joint_torques: np.ndarray | None = None
     thrust: np.ndarray | None = None
     signals: dict[str, Any] = field(default_factory=dict)
     mode: str | None = None
+    joint_targets: JointTargets | None = None
 
 
 class Controller(ABC):

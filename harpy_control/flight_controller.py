@@ -8,7 +8,9 @@ the MPC plans ``u_dp = [u_x, u_z, u_h]``, and:
   stabiliser, running beside this controller, adds its differential part);
 * ``u_h`` goes to the two hip sagittal joints, half each, with a PD on their difference
   that keeps the legs parallel;
-* the hip frontal and knee joints are held by PD at the flight posture.
+* the hip frontal and knee joints are held at the flight posture by the loop's joint
+  servo (:class:`~harpy_control.controller.JointTargets`, every simulation step: the
+  shank is too light for a PD held over 10 ms).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.controller import Command, Observation
+from harpy_control.controller import Command, JointTargets, Observation
 from harpy_control.flight_mpc import FlightMPC, JumpReference
 from harpy_control.robot_model import HarpyModel
 from harpy_control.two_body_model import TwoBodyModel
@@ -74,6 +76,13 @@ class FlightStack:
         self._next_mpc = -np.inf
         self._last: Any = None
         self.fallbacks = 0
+        # the loop's servo holds the hip frontal and knee joints (the hips are the MPC's)
+        held = self.posture(0.0)
+        kp, kd = np.zeros(self.n_joints), np.zeros(self.n_joints)
+        for leg in robot.params.legs:
+            for i in (leg.v_index[0] - 6, leg.v_index[2] - 6):
+                kp[i], kd[i] = self.kp, self.kd
+        self._targets = JointTargets(held, np.zeros(self.n_joints), kp, kd)
 
     def posture(self, hip_sagittal: float) -> np.ndarray:
         """Joint angles of the flight posture with both hips at ``hip_sagittal`` [rad]."""
@@ -131,9 +140,7 @@ class FlightStack:
         spread = q[hips[0]] - q[hips[1]]
         spread_rate = v[hips[0]] - v[hips[1]]
         for k, leg in enumerate(legs):
-            f, s, kn = (i - 6 for i in leg.v_index)
-            tau[f] = self.kp * (self.hip_frontal[k] - q[f]) - self.kd * v[f]
-            tau[kn] = self.kp * (self.knee - q[kn]) - self.kd * v[kn]
+            s = leg.v_index[1] - 6
             sign = 1.0 if k == 0 else -1.0
             tau[s] = 0.5 * u_h - sign * 0.5 * (self.kp * spread + self.kd * spread_rate)
         c_ref = self.reference_at(t)[0]
@@ -141,6 +148,7 @@ class FlightStack:
         return Command(
             joint_torques=tau,
             thrust=thrust,
+            joint_targets=self._targets,
             signals={
                 "mpc_u": res.u,
                 "mpc_solve_us": res.solve_us,

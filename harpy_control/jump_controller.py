@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.controller import Command, Controller, Observation
+from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.flight_controller import FlightStack
 from harpy_control.profiles import smoothstep
 from harpy_control.registry import register_controller
@@ -59,7 +59,8 @@ class JumpController(Controller):
         balance_kp, balance_kd: CoM fore-aft thrust balance on the ground, per unit mass.
         mpc: Keyword arguments of :class:`~harpy_control.flight_mpc.FlightMPC`.
         touchdown_force: Normal force that counts as touchdown [N].
-        rate_hz: Controller rate (the MPC re-plans at its own 100 Hz inside) [Hz].
+        rate_hz: Controller rate [Hz]; the MPC re-plans every 10 ms and the joint PD runs
+            in the loop's servo at every simulation step.
     """
 
     name = "jump"
@@ -86,7 +87,7 @@ class JumpController(Controller):
         balance_kd: float = 12.0,
         mpc: dict[str, Any] | None = None,
         touchdown_force: float = 5.0,
-        rate_hz: float | None = 1000.0,
+        rate_hz: float | None = 100.0,
     ) -> None:
         self.reference = {
             "a": float(a),
@@ -189,7 +190,8 @@ class JumpController(Controller):
                     robot.model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
                 )[:3]
                 tau_ff -= (loads[k] / loads.sum()) * weight * jac[2]
-        tau = tau_ff[6:] + self.kp_vec * (q_ref - q[7:]) + self.kd_vec * (qd_ref - v[6:])
+        qd_ref = np.broadcast_to(qd_ref, q_ref.shape).copy()
+        targets = JointTargets(q_ref, qd_ref, self.kp_vec, self.kd_vec)  # the loop's servo
         com, vcom = robot.com(q, v)
         touching = obs.foot_contact
         support = obs.foot_position[touching].mean(axis=0) if touching.any() else com
@@ -200,7 +202,10 @@ class JumpController(Controller):
         signals = {"com_offset_x": offset}
         if math.isfinite(self.foot_ahead):  # from the first touchdown on
             signals["landing_foot_ahead_m"] = self.foot_ahead
-        return Command(joint_torques=tau, thrust=thrust, mode=mode, signals=signals)
+        return Command(
+            joint_torques=tau_ff[6:], thrust=thrust, mode=mode, signals=signals,
+            joint_targets=targets,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ tick
     def step(self, observation: Observation) -> Command:

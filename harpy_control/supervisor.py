@@ -91,7 +91,7 @@ class ModeSupervisor(Controller):
         cycle_period: float = 0.75,
         walking: Mapping[str, Any] | None = None,
         jump: Mapping[str, Any] | None = None,
-        rate_hz: float | None = 1000.0,
+        rate_hz: float | None = 100.0,
     ) -> None:
         if not schedule:
             raise ValueError("the schedule is empty")

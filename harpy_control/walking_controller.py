@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait, GaitPhase
-from harpy_control.controller import Command, Controller, Observation
+from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.grf_constraints import GRFConstraints, double_support_split
 from harpy_control.inverse_kinematics import LegIK
 from harpy_control.profiles import smoothstep
@@ -494,13 +494,15 @@ class WalkingController(Controller):
                 robot.model, data, q, robot.foot_ids[k], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
             )[:3]
             tau_ff -= share[k] * (jac.T @ vl.leg_force)
-        tau = tau_ff[6:] + self.kp_vec * (q_ref - q[7:]) + self.kd_vec * (qd_ref - v[6:])
+        # the joint PD runs in the loop's servo, every simulation step (JointTargets)
+        targets = JointTargets(q_ref, qd_ref, self.kp_vec, self.kd_vec)
 
         thrust = np.zeros((self.n_thrusters, 3))
         if self.use_thrust:
             thrust[:] = vl.thrust / self.n_thrusters  # eq:thruster_walking, central part
         return Command(
-            joint_torques=tau,
+            joint_torques=tau_ff[6:],
+            joint_targets=targets,
             thrust=thrust,
             mode=mode,
             signals={

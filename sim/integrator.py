@@ -24,12 +24,34 @@ Derivative = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np
 def _dexpinv(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
     """``w`` with its free-flyer block mapped by ``dexp^{-1}_{-theta}`` (to second order).
 
-    ``Motion.cross`` is the se(3) Lie bracket ``[theta, w]`` in Pinocchio's layout.
+    The se(3) bracket in Pinocchio's layout (linear, angular), as ``Motion.cross``:
+    ``[(v1, o1), (v2, o2)] = (o1 x v2 + v1 x o2, o1 x o2)``; on scalars (the bracket's
+    Motion objects cost twice as much; ``tests/test_integrator.py`` checks it against
+    ``pin.Motion.cross``).
     """
+    v1x, v1y, v1z, o1x, o1y, o1z = theta[:6].tolist()
+    v2x, v2y, v2z, o2x, o2y, o2z = w[:6].tolist()
+    bvx = o1y * v2z - o1z * v2y + v1y * o2z - v1z * o2y  # b = [theta, w]
+    bvy = o1z * v2x - o1x * v2z + v1z * o2x - v1x * o2z
+    bvz = o1x * v2y - o1y * v2x + v1x * o2y - v1y * o2x
+    box = o1y * o2z - o1z * o2y
+    boy = o1z * o2x - o1x * o2z
+    boz = o1x * o2y - o1y * o2x
+    cvx = o1y * bvz - o1z * bvy + v1y * boz - v1z * boy  # c = [theta, b]
+    cvy = o1z * bvx - o1x * bvz + v1z * box - v1x * boz
+    cvz = o1x * bvy - o1y * bvx + v1x * boy - v1y * box
+    cox = o1y * boz - o1z * boy
+    coy = o1z * box - o1x * boz
+    coz = o1x * boy - o1y * box
     out = w.copy()
-    t = pin.Motion(theta[:6])
-    tb = t.cross(pin.Motion(w[:6]))
-    out[:6] += 0.5 * tb.vector + t.cross(tb).vector / 12.0
+    out[:6] += (
+        0.5 * bvx + cvx / 12.0,
+        0.5 * bvy + cvy / 12.0,
+        0.5 * bvz + cvz / 12.0,
+        0.5 * box + cox / 12.0,
+        0.5 * boy + coy / 12.0,
+        0.5 * boz + coz / 12.0,
+    )
     return out
 
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.controller import Command, Controller, Observation
+from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.exceptions import ScenarioError
 from harpy_control.record import SIGNAL_PREFIX, Record
 from harpy_control.robot_model import HarpyModel
@@ -49,24 +49,51 @@ class SimulationLimits:
 
 
 class _Signals:
-    """Per-step storage of controller signals, allocated on first sight."""
+    """Controller signals, stored when a controller ticks and held (forward-filled) over
+    the steps in between when the record is built: NaN before a signal's first value."""
 
     def __init__(self, n: int) -> None:
         self.n = n
-        self.arrays: dict[str, np.ndarray] = {}
-        self.held: dict[str, np.ndarray] = {}
+        self.updates: dict[str, tuple[list[int], list[np.ndarray]]] = {}
 
-    def update(self, signals: dict[str, Any]) -> None:
+    def update(self, row: int, signals: dict[str, Any]) -> None:
         for key, value in signals.items():
-            self.held[key] = np.asarray(value, dtype=float)
+            rows, values = self.updates.setdefault(key, ([], []))
+            if rows and rows[-1] == row:  # two controllers set it in one step: the last wins
+                values[-1] = np.asarray(value, dtype=float)
+            else:
+                rows.append(row)
+                values.append(np.asarray(value, dtype=float))
 
-    def write(self, row: int) -> None:
-        for key, value in self.held.items():
-            arr = self.arrays.get(key)
-            if arr is None:
-                arr = np.full((self.n, *value.shape), np.nan)
-                self.arrays[key] = arr
-            arr[row] = value
+    def arrays(self, n_rows: int) -> dict[str, np.ndarray]:
+        out = {}
+        for key, (rows, values) in self.updates.items():
+            first = values[0]
+            arr = np.full((n_rows, *first.shape), np.nan)
+            stacked = np.array(values, dtype=float)
+            starts = np.asarray(rows)
+            keep = starts < n_rows
+            starts, stacked = starts[keep], stacked[keep]
+            if starts.size:
+                # the index of the latest update at or before each row
+                idx = np.searchsorted(starts, np.arange(n_rows), side="right") - 1
+                have = idx >= 0
+                arr[have] = stacked[idx[have]]
+            out[key] = arr
+        return out
+
+
+def _servo(
+    tau: np.ndarray, servo: list[tuple[JointTargets, float]], t: float, q: np.ndarray, v: np.ndarray
+) -> np.ndarray:
+    """``tau`` plus the joint servo's PD toward each held set-point (moved on by its rate
+    since the tick that set it), on the state at the step's start."""
+    out = tau.copy()
+    qj, vj = q[7:], v[6:]
+    for targets, t_cmd in servo:
+        ref = targets.position + targets.velocity * (t - t_cmd)
+        out += targets.kp * (ref - qj) + targets.kd * (targets.velocity - vj)
+    return out
 
 
 class Simulator:
@@ -99,6 +126,9 @@ class Simulator:
         self.dt = float(dt)
         self.limits = limits if limits is not None else SimulationLimits()
         self.decimation = [self._decimation(c) for c in self.controllers]
+        # |q_x| + |q_y| of the base quaternion below this cannot be a fall: tilt is at most
+        # 2 asin(sqrt(x^2 + y^2)) <= 2 asin(|x| + |y|); the full check runs only above it
+        self._tilt_quick = math.sin(math.radians(self.limits.max_tilt_deg) / 2.0)
         self.n_joints = robot.nv - 6
         self.n_thrusters = len(robot.thruster_ids)
 
@@ -130,7 +160,28 @@ class Simulator:
                     f"controller '{controller.name}' returned thrust of shape {thrust.shape}, "
                     f"expected ({self.n_thrusters}, 3)"
                 )
-        return Command(tau, thrust, cmd.signals, cmd.mode)
+        targets = cmd.joint_targets
+        if targets is not None:
+            arrays = [
+                np.asarray(getattr(targets, f), dtype=float)
+                for f in ("position", "velocity", "kp", "kd")
+            ]
+            if any(a.shape != (self.n_joints,) for a in arrays):
+                raise ScenarioError(
+                    f"controller '{controller.name}' returned joint_targets whose arrays are "
+                    f"not all of shape ({self.n_joints},)"
+                )
+            if (
+                not all(np.all(np.isfinite(a)) for a in arrays)
+                or (arrays[2] < 0).any()
+                or (arrays[3] < 0).any()
+            ):
+                raise ScenarioError(
+                    f"controller '{controller.name}' returned joint_targets with non-finite "
+                    "values or negative gains"
+                )
+            targets = JointTargets(*arrays)
+        return Command(tau, thrust, cmd.signals, cmd.mode, targets)
 
     def run(
         self,
@@ -171,33 +222,50 @@ class Simulator:
         v = np.array(v0, dtype=float)
         z = np.zeros((nf, 2))
         held = [Command() for _ in self.controllers]
+        held_t = [0.0] * len(self.controllers)
         mode_names: list[str] = []
         mode = 0
         status, message = "ok", ""
         tau = np.zeros(nj)
         thrust = np.zeros((nt, 3))
 
-        def rhs(qs: np.ndarray, vs: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            cs = dyn.contacts(qs, vs, zs.reshape(nf, 2))
-            return dyn.acceleration(qs, vs, tau, thrust, cs.force), cs.bristle_rate
+        tau_full = np.zeros(robot.nv)  # work buffer of Dynamics.evaluate
+        servo: list[tuple[JointTargets, float]] = []  # (targets, time of the tick)
 
-        cs0 = dyn.contacts(q, v, z)
+        def rhs(qs: np.ndarray, vs: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            tau_full[6:] = tau
+            return dyn.evaluate(qs, vs, zs.reshape(nf, 2), tau_full, thrust)
+
+        tau_full[6:] = 0.0
+        a_prev, zd0 = dyn.evaluate(q, v, z, tau_full, thrust)
+        cs0 = dyn.last_contacts(zd0)
         obs0 = Observation(0.0, q, v, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0)
         for c in self.controllers:
             c.reset(robot, obs0)
         wall0 = time.perf_counter()
         rows = 0
         surface = cs0.surface
+        limits = self.limits
+        tau_cmd = np.zeros(nj)  # the held commands' torques, summed (before the servo)
+        tau_sat = np.zeros(nj, dtype=bool)
+        thrust_sat = np.zeros(nt, dtype=bool)
         for i in range(n):
             t = i * dt
-            cs = dyn.contacts(q, v, z)
+            due = [k for k, dec in enumerate(self.decimation) if i % dec == 0]
+            if servo and not due:  # the joint servo on the state at the step's start
+                tau = _servo(tau_cmd, servo, t, q, v)
+                tau_sat = np.abs(tau) > effort
+                tau = np.clip(tau, -effort, effort)
+            tau_full[6:] = tau
+            a1, zd = dyn.evaluate(q, v, z, tau_full, thrust)
+            cs = dyn.last_contacts(zd)
             moved = (cs.surface != surface) & (cs.surface >= 0)
             if moved.any():  # a new surface: its bristles start undeflected
                 z = z.copy()
                 z[moved] = 0.0
-                cs = dyn.contacts(q, v, z)
+                a1, zd = dyn.evaluate(q, v, z, tau_full, thrust)
+                cs = dyn.last_contacts(zd)
             surface = cs.surface
-            due = [k for k, dec in enumerate(self.decimation) if i % dec == 0]
             if due:
                 obs = Observation(t, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0)
                 for k in due:
@@ -224,30 +292,42 @@ class Simulator:
                             ctrl.name,
                             bad,
                         )
-                        cmd = Command(held[k].joint_torques, held[k].thrust, cmd.signals, cmd.mode)
+                        prev = held[k]
+                        cmd = Command(
+                            prev.joint_torques, prev.thrust, cmd.signals, cmd.mode,
+                            prev.joint_targets,
+                        )  # fmt: skip
                     held[k] = cmd
-                    signals.update(cmd.signals)
+                    held_t[k] = t
+                    signals.update(i, cmd.signals)
                     if cmd.mode is not None:
                         if cmd.mode not in mode_names:
                             mode_names.append(cmd.mode)
                         mode = mode_names.index(cmd.mode)
                 if status != "ok":
                     break
-                tau = np.zeros(nj)
+                tau_cmd = np.zeros(nj)
                 thrust = np.zeros((nt, 3))
-                for cmd in held:
+                servo = []
+                for k, cmd in enumerate(held):
                     if cmd.joint_torques is not None:
-                        tau = tau + cmd.joint_torques
+                        tau_cmd = tau_cmd + cmd.joint_torques
                     if cmd.thrust is not None:
                         thrust = thrust + cmd.thrust
-                tau_sat = np.abs(tau) > effort
-                tau = np.clip(tau, -effort, effort)
+                    if cmd.joint_targets is not None:
+                        servo.append((cmd.joint_targets, held_t[k]))
                 norms = np.linalg.norm(thrust, axis=1)
                 thrust_sat = norms > thrust_max
                 if thrust_sat.any():
                     scale = np.where(thrust_sat, thrust_max / np.maximum(norms, 1e-300), 1.0)
                     thrust = thrust * scale[:, None]
-            a1 = dyn.acceleration(q, v, tau, thrust, cs.force)
+                tau = _servo(tau_cmd, servo, t, q, v) if servo else tau_cmd
+                tau_sat = np.abs(tau) > effort
+                tau = np.clip(tau, -effort, effort)
+                # the step's first stage with the new torques and thrust (the kinematics
+                # of the evaluation above are still in the dynamics' data)
+                tau_full[6:] = tau
+                a1 = dyn.acceleration(q, v, tau, thrust, cs.force)
             rec["t"][i] = t
             rec["q"][i] = q
             rec["v"][i] = v
@@ -260,23 +340,21 @@ class Simulator:
             rec["tau_saturated"][i] = tau_sat
             rec["thrust_saturated"][i] = thrust_sat
             rec["mode"][i] = mode
-            signals.write(i)
             rows = i + 1
-            q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, cs.bristle_rate))
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and np.all(np.isfinite(z))):
+            q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
+            if not (np.isfinite(q).all() and np.isfinite(v).all() and np.isfinite(z).all()):
                 status, message = "diverged", f"state became non-finite at t = {t + dt:.4f} s"
                 break
-            speed = float(np.max(np.abs(v)))
-            if speed > self.limits.max_speed:
+            speed = float(np.abs(v).max())
+            if speed > limits.max_speed:
                 status = "diverged"
-                message = (
-                    f"velocity {speed:.3g} exceeds {self.limits.max_speed:g} at t = {t + dt:.4f} s"
-                )
+                message = f"velocity {speed:.3g} exceeds {limits.max_speed:g} at t = {t + dt:.4f} s"
                 break
-            fall = self._fall(q)
-            if fall:
-                status, message = "fell", f"{fall} at t = {t + dt:.4f} s"
-                break
+            if q[2] < limits.fall_height or abs(q[3]) + abs(q[4]) > self._tilt_quick:
+                fall = self._fall(q)
+                if fall:
+                    status, message = "fell", f"{fall} at t = {t + dt:.4f} s"
+                    break
             if progress is not None and (i + 1) % 200 == 0:
                 progress((i + 1) / n)
         wall = time.perf_counter() - wall0
@@ -285,7 +363,7 @@ class Simulator:
         if status != "ok":
             log.warning("run stopped: %s", message)
         arrays = {k: val[:rows] for k, val in rec.items()}
-        arrays.update({SIGNAL_PREFIX + k: val[:rows] for k, val in signals.arrays.items()})
+        arrays.update({SIGNAL_PREFIX + k: val for k, val in signals.arrays(rows).items()})
         sim_time = rows * dt
         meta = {
             "dt": dt,

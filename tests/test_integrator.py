@@ -9,7 +9,7 @@ import pytest
 from harpy_control import HarpyModel
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel
-from sim.integrator import rk4_step
+from sim.integrator import _dexpinv, rk4_step
 from sim.terrain import Terrain
 
 RNG = np.random.default_rng(3)
@@ -138,3 +138,14 @@ def test_simulator_rhs_equals_aba_with_jacobian_transpose_forces(robot: HarpyMod
         gen += robot.generalized_force(q, robot.foot_ids, grf)
         expected = pin.aba(robot.model, robot.model.createData(), q, v, gen)
         np.testing.assert_allclose(a, expected, rtol=1e-10, atol=1e-9)
+
+
+def test_dexpinv_brackets_equal_pinocchio_motion_cross() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        theta, w = rng.normal(size=12), rng.normal(size=12)
+        t = pin.Motion(theta[:6])
+        b = t.cross(pin.Motion(w[:6]))
+        expected = w.copy()
+        expected[:6] += 0.5 * b.vector + t.cross(b).vector / 12.0
+        np.testing.assert_allclose(_dexpinv(theta, w), expected, rtol=1e-14, atol=1e-14)
