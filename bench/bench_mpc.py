@@ -65,9 +65,11 @@ def fly(mpc: FlightMPC, ticks: int, on_tick=None) -> dict[str, Any]:
         def ref_fn(k: int, t: float = t) -> tuple[np.ndarray, np.ndarray]:
             return ref.position(t + k * mpc.dt), ref.velocity(t + k * mpc.dt)
 
+        horizon = ref.horizon(t, mpc.dt, mpc.N)
+
         if on_tick is not None:
             on_tick(i, x, u, ref_fn)
-        res = mpc.step(x, u, ref_fn)
+        res = mpc.step(x, u, horizon)
         u = res.u
         ticks_us.append(res.tick_us)
         solves_us.append(res.solve_us)
@@ -240,7 +242,8 @@ def run(repeats: int = 3) -> dict[str, Any]:
 
         def ipopt_tick(k: int, x: np.ndarray, u: np.ndarray, ref_fn) -> None:
             nonlocal warm, first_input_diff
-            targets = probe.targets([ref_fn(j) for j in range(1, N + 1)]).T
+            rows = [ref_fn(j) for j in range(1, N + 1)]
+            targets = probe.targets(*(np.array([r[i] for r in rows]) for i in range(2))).T
             p = np.concatenate((x, u, targets.ravel(order="F")))
             if warm is None:
                 warm = np.concatenate((np.tile(x, N + 1), np.tile(u, N)))

@@ -124,7 +124,9 @@ class FlightStack:
         dt = self.mpc.dt
         t = observation.t
         if t >= self._next_mpc - 1e-9:
-            self._last = self.mpc.step(x, self.u, lambda k: self.reference_at(t + k * dt))
+            assert self.reference is not None
+            horizon = self.reference.horizon(t - self.t0, dt, self.mpc.N)
+            self._last = self.mpc.step(x, self.u, horizon)
             self.u = self._last.u
             if self._last.status != "solved":
                 self.fallbacks += 1

@@ -95,6 +95,16 @@ class BallisticReference:
         """The reference's rate at flight time ``t`` [m/s]."""
         return np.array([self.a, self.b * math.sin(2.0 * math.pi * t / self.period)])
 
+    def horizon(self, t: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and rates at ``t + k dt``, ``k = 1..n``, (n, 2) each."""
+        ts = t + dt * np.arange(1, n + 1)
+        w = 2.0 * math.pi / self.period
+        pos = np.column_stack(
+            (self.start[0] + self.a * ts, self.start[1] + self.b * (1.0 - np.cos(w * ts)) / w)
+        )
+        vel = np.column_stack((np.full(n, self.a), self.b * np.sin(w * ts)))
+        return pos, vel
+
     def apex(self) -> float:
         """Height of the apex above the start [m]."""
         return self.b * self.period / math.pi
@@ -152,34 +162,39 @@ class JumpReference:
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """CoM position [m], velocity [m/s] and acceleration [m/s^2] at time ``t``."""
+        x, z, vx, vz, ax, az = self.state_tuple(t)
+        return np.array((x, z)), np.array((vx, vz)), np.array((ax, az))
+
+    def horizon(self, t: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference at ``t + k dt``, ``k = 1..n``: positions, velocities and
+        accelerations, (n, 2) each (an MPC's horizon in one call)."""
+        rows = np.array([self.state_tuple(t + k * dt) for k in range(1, n + 1)])
+        return rows[:, 0:2], rows[:, 2:4], rows[:, 4:6]
+
+    def state_tuple(self, t: float) -> tuple[float, float, float, float, float, float]:
+        """:meth:`state` as ``(x, z, x', z', x'', z'')`` scalars."""
         a, x0, z0 = self.a, self.start[0], self.start[1]
         if t < self.t_takeoff:
             T = self.t_takeoff
             F, f, df, ddf = smoothstep(max(t, 0.0) / T)
-            return (
-                np.array([x0 + a * T * F, z0 + self.rise * f]),
-                np.array([a * f, self.rise * df / T]),
-                np.array([a * df / T, self.rise * ddf / T**2]),
-            )
-        ball = self.ballistic
+            rise = self.rise
+            return (x0 + a * T * F, z0 + rise * f, a * f, rise * df / T, a * df / T,
+                    rise * ddf / T**2)  # fmt: skip
         tb = t - self.t_takeoff
+        xb, zb = x0 + 0.5 * a * self.t_takeoff, z0 + self.rise  # where the ballistic starts
+        w = 2.0 * math.pi / self.period
         if tb < self.period:
-            w = 2.0 * math.pi / self.period
-            return (
-                ball.position(tb),
-                ball.velocity(tb),
-                np.array([0.0, self.b * w * math.cos(w * tb)]),
-            )
+            c, s = math.cos(w * tb), math.sin(w * tb)
+            b = self.b
+            return xb + a * tb, zb + b * (1.0 - c) / w, a, b * s, 0.0, b * w * c
         T = self.t_landing
-        end = ball.position(self.period)
+        end_x = xb + a * self.period
+        end_z = zb + self.b * (1.0 - math.cos(w * self.period)) / w
         drop = self.rise + self.sink
-        F, f, df, ddf = smoothstep((tb - self.period) / T)
         u = min(max((tb - self.period) / T, 0.0), 1.0)
-        return (
-            np.array([end[0] + a * T * (u - F), end[1] - drop * f]),
-            np.array([a * (1.0 - f), -drop * df / T]),
-            np.array([-a * df / T, -drop * ddf / T**2]),
-        )
+        F, f, df, ddf = smoothstep(u)
+        return (end_x + a * T * (u - F), end_z - drop * f, a * (1.0 - f), -drop * df / T,
+                -a * df / T, -drop * ddf / T**2)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -258,6 +273,8 @@ class FlightMPC:
         D = np.eye(n)
         D[3:, :-3] -= np.eye(n - 3)
         self._DWD = D.T @ np.diag(np.tile(self.w_u, self.N)) @ D
+        k, j = np.indices((self.N, self.N))
+        self._toeplitz = np.where(k >= j, k - j, self.N)  # block (k, j): E A^(k-j) B
         self._DW0 = (D.T @ np.diag(np.tile(self.w_u, self.N)))[:, :3]
         self.reset()
 
@@ -307,31 +324,46 @@ class FlightMPC:
         return 0.5 * (lo + hi)
 
     def _linearise(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Discrete ``x+ = A x + B u + c`` about ``(x, u)`` (second-order in ``dt``)."""
-        eps = 1e-6
-        X = np.tile(x, (12, 1))
-        U = np.tile(u, (12, 1))
-        X[1:9] += eps * np.eye(8)
-        U[9:12] += eps * np.eye(3)
-        F = self.model.derivative_batch(X, U)  # one batched call: base, 8 + 3 perturbations
-        f0 = F[0]
-        A = (F[1:9] - f0).T / eps
-        B = (F[9:12] - f0).T / eps
+        """Discrete ``x+ = A x + B u + c`` about ``(x, u)`` (second-order in ``dt``).
+
+        The continuous Jacobians are taken from the model's structure: the input enters as
+        ``M^-1 B_dp`` (exact), the rates only through ``h``'s squares of the angular rates
+        (exact), and the configuration through ``q`` and ``theta`` alone (the position does
+        not enter ``M`` or ``h``): two finite differences in one batched call."""
+        tb = self.model
+        eps = 1e-7
+        qh, th, dq, dth = float(x[2]), float(x[3]), float(x[6]), float(x[7])
+        w1, w2 = dth * dth, (dth + dq) ** 2
+        Bu = np.array((u[0], u[1], u[2], 0.0))
+
+        def accel(qh: float, th: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+            M, h0, h1, h2 = tb.mass_bias_terms(qh, th)
+            return np.linalg.solve(M, Bu - h0 - w1 * h1 - w2 * h2), M, h1, h2
+
+        a0, M, h1, h2 = accel(qh, th)
+        Minv = np.linalg.inv(M)
+        A = np.zeros((8, 8))
+        A[:4, 4:] = np.eye(4)
+        A[4:, 2] = (accel(qh + eps, th)[0] - a0) / eps
+        A[4:, 3] = (accel(qh, th + eps)[0] - a0) / eps
+        dh_ddq = (2.0 * (dth + dq)) * h2
+        A[4:, 6] = -Minv @ dh_ddq
+        A[4:, 7] = -Minv @ (2.0 * dth * h1 + dh_ddq)
+        B = np.zeros((8, 3))
+        B[4:] = Minv[:, :3]
+        f0 = np.concatenate((x[4:], a0))
         dt = self.dt
-        Ad = np.eye(8) + dt * A + 0.5 * dt * dt * A @ A
-        Bd = dt * B + 0.5 * dt * dt * A @ B
-        cd = dt * f0 + 0.5 * dt * dt * A @ f0 - Ad @ x - Bd @ u + x
+        AB = A @ B
+        Af0 = A @ f0
+        Ad = np.eye(8) + dt * A + (0.5 * dt * dt) * (A @ A)
+        Bd = dt * B + (0.5 * dt * dt) * AB
+        cd = dt * f0 + (0.5 * dt * dt) * Af0 - Ad @ x - Bd @ u + x
         return Ad, Bd, cd
 
     def error_map(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``e ~ E x + e0 - r`` about ``x``: the CoM rows linearised, (8, 8) and (8,)."""
         tb = self.model
-        eps = 1e-7
-        Q = np.tile(x[:4], (5, 1))
-        Q[1:] += eps * np.eye(4)
-        C = tb.com_batch(Q)
-        c0 = C[0]
-        J = (C[1:] - c0).T / eps
+        c0, J = tb.com_jacobian(x[:4])
         E = np.zeros((8, 8))
         E[0:2, :4] = J
         E[4:6, 4:] = J
@@ -350,24 +382,26 @@ class FlightMPC:
             return 0.0
         return math.atan2(float(a_ref[0]), self.model.gravity + float(a_ref[1]))
 
-    def targets(self, refs: list[tuple[np.ndarray, ...]]) -> np.ndarray:
+    def targets(
+        self, c_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray | None = None
+    ) -> np.ndarray:
         """Target error-space state per horizon step, (N, 8): the CoM reference, and the
         attitude of the balanced posture tilted by the reference's acceleration."""
-        tilts = [self.tilt(r[2] if len(r) > 2 else None) for r in refs]
-        tilts.append(tilts[-1])
-        out = np.zeros((len(refs), 8))
-        for k, r in enumerate(refs):
-            d, rate = tilts[k], (tilts[k + 1] - tilts[k]) / self.dt
-            out[k] = (
-                r[0][0],
-                r[0][1],
-                self.q_c - d,
-                self.theta_h + d,
-                r[1][0],
-                r[1][1],
-                -rate,
-                rate,
-            )
+        n = len(c_ref)
+        if a_ref is None:
+            tilts = np.zeros(n + 1)
+        else:
+            tilts = np.arctan2(a_ref[:, 0], self.model.gravity + a_ref[:, 1])
+            tilts = np.append(tilts, tilts[-1])
+        rate = np.diff(tilts) / self.dt
+        d = tilts[:-1]
+        out = np.empty((n, 8))
+        out[:, 0:2] = c_ref
+        out[:, 2] = self.q_c - d
+        out[:, 3] = self.theta_h + d
+        out[:, 4:6] = v_ref
+        out[:, 6] = -rate
+        out[:, 7] = rate
         return out
 
     # ------------------------------------------------------------------ tick
@@ -375,36 +409,40 @@ class FlightMPC:
         self,
         x: np.ndarray,
         u_prev: np.ndarray,
-        reference: Callable[[int], tuple[np.ndarray, ...]],
+        reference: Callable[[int], tuple[np.ndarray, ...]] | tuple[np.ndarray, ...],
     ) -> MPCResult:
         """Plan from state ``x = [q_dp, q_dp']`` with the last applied input ``u_prev``.
 
         Args:
-            reference: ``k -> (c_ref, c'_ref)`` or ``(c_ref, c'_ref, c''_ref)``, the CoM
-                position [m], rate [m/s] and, optionally, acceleration [m/s^2] at step
-                ``k = 1..N`` of the horizon. With the acceleration, the attitude targets
-                lean with it (:meth:`tilt`); the paper's ballistic phase has none in x.
+            reference: The CoM reference over the horizon, ``k = 1..N``: positions [m],
+                rates [m/s] and, optionally, accelerations [m/s^2] as (N, 2) arrays
+                (e.g. :meth:`JumpReference.horizon`), or a callable ``k -> (c, c'[, c''])``.
+                With the accelerations, the attitude targets lean with them (:meth:`tilt`);
+                the paper's ballistic phase has none in x.
         """
         start = time.perf_counter()
         N = self.N
         Ad, Bd, cd = self._linearise(x, u_prev)
         E, e0 = self.error_map(x)
-        # condensed prediction: e_k = Gam_k U + rhs_k
-        Gam = np.zeros((8 * N, 3 * N))
-        rhs = np.zeros(8 * N)
-        xk = x.copy()
-        goal = self.targets([reference(k) for k in range(1, N + 1)])
-        EAB = E @ Bd
-        blocks = [EAB]
-        Apow = Ad
-        for _ in range(1, N):
-            blocks.append(E @ Apow @ Bd)
-            Apow = Ad @ Apow
-        for k in range(1, N + 1):
-            xk = Ad @ xk + cd
-            rhs[8 * (k - 1) : 8 * k] = E @ xk + e0 - goal[k - 1]
-            for j in range(k):
-                Gam[8 * (k - 1) : 8 * k, 3 * j : 3 * j + 3] = blocks[k - 1 - j]
+        # condensed prediction: e_k = Gam_k U + rhs_k, Gam lower block-Toeplitz in
+        # E A^i B (built by one gather from the N blocks)
+        if callable(reference):
+            rows = [reference(k) for k in range(1, N + 1)]
+            reference = tuple(np.array([r[i] for r in rows]) for i in range(len(rows[0])))
+        goal = self.targets(*reference)
+        # [A^i B | x_i] propagated together: one product per step
+        stack = np.empty((N + 1, 8, 4))
+        stack[0, :, :3] = Bd
+        stack[0, :, 3] = x
+        drift = np.zeros((8, 4))
+        drift[:, 3] = cd
+        for i in range(N):
+            stack[i + 1] = Ad @ stack[i] + drift
+        projected = E @ stack  # (N + 1, 8, 4): E A^i B and E x_i
+        blocks = np.zeros((N + 1, 8, 3))  # the last block stays zero: above the diagonal
+        blocks[:N] = projected[:N, :, :3]
+        rhs = (projected[1:, :, 3] + e0 - goal).ravel()
+        Gam = blocks[self._toeplitz].transpose(0, 2, 1, 3).reshape(8 * N, 3 * N)
         W = np.tile(self.w, N)
         GW = Gam.T * W
         H = GW @ Gam

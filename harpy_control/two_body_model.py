@@ -75,6 +75,14 @@ class TwoBodyModel:
     knee: float
     gravity: float
 
+    @property
+    def _xz(self) -> tuple[tuple[float, float], ...]:
+        return (
+            (float(self.a1[0]), float(self.a1[1])),
+            (float(self.hip[0]), float(self.hip[1])),
+            (float(self.a2[0]), float(self.a2[1])),
+        )
+
     @classmethod
     def from_robot(
         cls, robot: HarpyModel, knee: float, hip_frontal: tuple[float, float] = (0.0, 0.0)
@@ -191,47 +199,115 @@ class TwoBodyModel:
         return np.concatenate((x[4:], self.acceleration(x[:4], x[4:], udp)))
 
     # ------------------------------------------------------------------ batched
+    def mass_bias_batch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`mass_matrix` and :meth:`bias` of many states at once, written out entry by
+        entry (``X`` (n, 8) -> (n, 4, 4), (n, 4))."""
+        q, th, dq, dth = X[:, 2], X[:, 3], X[:, 6], X[:, 7]
+        c1, s1 = np.cos(th), np.sin(th)
+        c2, s2 = np.cos(th + q), np.sin(th + q)
+        (a1x, a1z), (hx, hz), (a2x, a2z) = self.a1, self.hip, self.a2
+        m1, m2, g = self.m1, self.m2, self.gravity
+        # R(a) v = (c vx + s vz, -s vx + c vz); dR/da v = (-s vx + c vz, -c vx - s vz)
+        d1x, d1z = -s1 * a1x + c1 * a1z, -c1 * a1x - s1 * a1z
+        dlx, dlz = -s2 * a2x + c2 * a2z, -c2 * a2x - s2 * a2z
+        dhx, dhz = -s1 * hx + c1 * hz, -c1 * hx - s1 * hz
+        d2x, d2z = dhx + dlx, dhz + dlz
+        n = X.shape[0]
+        M = np.empty((n, 4, 4))
+        M[:, 0, 0] = M[:, 1, 1] = m1 + m2
+        M[:, 0, 1] = M[:, 1, 0] = 0.0
+        M[:, 0, 2] = M[:, 2, 0] = m2 * dlx
+        M[:, 1, 2] = M[:, 2, 1] = m2 * dlz
+        M[:, 0, 3] = M[:, 3, 0] = m1 * d1x + m2 * d2x
+        M[:, 1, 3] = M[:, 3, 1] = m1 * d1z + m2 * d2z
+        M[:, 2, 2] = m2 * (dlx * dlx + dlz * dlz) + self.I2
+        M[:, 2, 3] = M[:, 3, 2] = m2 * (dlx * d2x + dlz * d2z) + self.I2
+        M[:, 3, 3] = m1 * (d1x * d1x + d1z * d1z) + m2 * (d2x * d2x + d2z * d2z) + self.I1 + self.I2
+        w1, w2 = dth * dth, (dth + dq) ** 2
+        # centripetal accelerations -R(a) v w^2, plus gravity on z
+        e1x = -(c1 * a1x + s1 * a1z) * w1
+        e1z = -(-s1 * a1x + c1 * a1z) * w1 + g
+        e2x = -(c1 * hx + s1 * hz) * w1 - (c2 * a2x + s2 * a2z) * w2
+        e2z = -(-s1 * hx + c1 * hz) * w1 - (-s2 * a2x + c2 * a2z) * w2 + g
+        h = np.empty((n, 4))
+        h[:, 0] = m1 * e1x + m2 * e2x
+        h[:, 1] = m1 * e1z + m2 * e2z
+        h[:, 2] = m2 * (dlx * e2x + dlz * e2z)
+        h[:, 3] = m1 * (d1x * e1x + d1z * e1z) + m2 * (d2x * e2x + d2z * e2z)
+        return M, h
+
+    def mass_bias_terms(
+        self, q: float, th: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``M_dp`` and the parts of ``h_dp = h_0 + h_1 theta'^2 + h_2 (theta' + q')^2`` at
+        one configuration, on scalars (the MPC's linearisation calls this three times a
+        tick; :meth:`mass_bias_batch` is the same on arrays)."""
+        c1, s1 = math.cos(th), math.sin(th)
+        c2, s2 = math.cos(th + q), math.sin(th + q)
+        (a1x, a1z), (hx, hz), (a2x, a2z) = self._xz
+        m1, m2, g = self.m1, self.m2, self.gravity
+        d1x, d1z = -s1 * a1x + c1 * a1z, -c1 * a1x - s1 * a1z
+        dlx, dlz = -s2 * a2x + c2 * a2z, -c2 * a2x - s2 * a2z
+        d2x, d2z = -s1 * hx + c1 * hz + dlx, -c1 * hx - s1 * hz + dlz
+        m03, m13 = m1 * d1x + m2 * d2x, m1 * d1z + m2 * d2z
+        m23 = m2 * (dlx * d2x + dlz * d2z) + self.I2
+        M = np.array(
+            (
+                (m1 + m2, 0.0, m2 * dlx, m03),
+                (0.0, m1 + m2, m2 * dlz, m13),
+                (m2 * dlx, m2 * dlz, m2 * (dlx * dlx + dlz * dlz) + self.I2, m23),
+                (
+                    m03,
+                    m13,
+                    m23,
+                    m1 * (d1x * d1x + d1z * d1z) + m2 * (d2x * d2x + d2z * d2z) + self.I1 + self.I2,
+                ),
+            )
+        )
+        # per unit square rate: centripetal accelerations -R(a) v of each CoM
+        r1x, r1z = -(c1 * a1x + s1 * a1z), -(-s1 * a1x + c1 * a1z)
+        rhx, rhz = -(c1 * hx + s1 * hz), -(-s1 * hx + c1 * hz)
+        r2x, r2z = -(c2 * a2x + s2 * a2z), -(-s2 * a2x + c2 * a2z)
+
+        def gen(e1x: float, e1z: float, e2x: float, e2z: float) -> np.ndarray:
+            return np.array(
+                (
+                    m1 * e1x + m2 * e2x,
+                    m1 * e1z + m2 * e2z,
+                    m2 * (dlx * e2x + dlz * e2z),
+                    m1 * (d1x * e1x + d1z * e1z) + m2 * (d2x * e2x + d2z * e2z),
+                )
+            )
+
+        h0 = gen(0.0, g, 0.0, g)
+        h1 = gen(r1x, r1z, rhx, rhz)  # the torso's rate moves body 1 and the hip
+        h2 = gen(0.0, 0.0, r2x, r2z)  # the legs' absolute rate
+        return M, h0, h1, h2
+
+    def rate_terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``h_1, h_2`` with ``h = h_0(q, theta) + h_1 theta'^2 + h_2 (theta' + q')^2`` (4,)
+        each: the velocity-product part of :meth:`bias`, for its exact rate Jacobian."""
+        X = np.zeros((2, 8))
+        X[:, 2:4] = x[2:4]
+        X[0, 7] = 1.0  # theta' = 1, q' = -1: only the first square is one
+        X[0, 6] = -1.0
+        X[1, 6] = 1.0  # q' = 1, theta' = 0: only the second square is one
+        _, h = self.mass_bias_batch(X)
+        _, h0 = self.mass_bias_batch(X[:1] * np.r_[1, 1, 1, 1, 0, 0, 0, 0])
+        return h[0] - h0[0], h[1] - h0[0]
+
+    def com_jacobian(self, qdp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The whole CoM (x, z) and its Jacobian w.r.t. ``(x, z, q, theta)``, (2, 4)."""
+        j1, j2 = self._jacobians(qdp)
+        m = self.m1 + self.m2
+        return self.com(qdp), (self.m1 * j1 + self.m2 * j2) / m
+
     def derivative_batch(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """:meth:`derivative` of many states at once: ``X`` (n, 8), ``U`` (n, 3) -> (n, 8).
 
         The same equations on arrays (the MPC's finite-difference linearisation evaluates
-        twelve perturbed states per tick; one batched call replaces twelve)."""
-        q, th, dq, dth = X[:, 2], X[:, 3], X[:, 6], X[:, 7]
-        n = X.shape[0]
-
-        def rot(a: np.ndarray, v: np.ndarray) -> np.ndarray:
-            c, s = np.cos(a), np.sin(a)
-            return np.stack((c * v[0] + s * v[1], -s * v[0] + c * v[1]), axis=1)
-
-        def drot(a: np.ndarray, v: np.ndarray) -> np.ndarray:
-            c, s = np.cos(a), np.sin(a)
-            return np.stack((-s * v[0] + c * v[1], -c * v[0] - s * v[1]), axis=1)
-
-        d1 = drot(th, self.a1)  # (n, 2)
-        d_leg = drot(th + q, self.a2)
-        d2 = drot(th, self.hip) + d_leg
-        # Jacobian columns (n, 2, 4): [e_x, e_z, dq, dtheta]
-        J1 = np.zeros((n, 2, 4))
-        J2 = np.zeros((n, 2, 4))
-        J1[:, 0, 0] = J1[:, 1, 1] = J2[:, 0, 0] = J2[:, 1, 1] = 1.0
-        J1[:, :, 3] = d1
-        J2[:, :, 2] = d_leg
-        J2[:, :, 3] = d2
-        M = self.m1 * np.einsum("nki,nkj->nij", J1, J1) + self.m2 * np.einsum(
-            "nki,nkj->nij", J2, J2
-        )
-        M[:, 3, 3] += self.I1
-        M[:, 2:, 2:] += self.I2
-        g = np.array([0.0, self.gravity])
-        acc1 = -rot(th, self.a1) * (dth**2)[:, None] + g
-        acc2 = (
-            -rot(th, self.hip) * (dth**2)[:, None]
-            - rot(th + q, self.a2) * ((dth + dq) ** 2)[:, None]
-            + g
-        )
-        h = self.m1 * np.einsum("nki,nk->ni", J1, acc1) + self.m2 * np.einsum(
-            "nki,nk->ni", J2, acc2
-        )
+        its perturbed states in one call)."""
+        M, h = self.mass_bias_batch(X)
         rhs = -h
         rhs[:, :3] += U
         acc = np.linalg.solve(M, rhs[:, :, None])[:, :, 0]

@@ -228,3 +228,29 @@ def test_smoothstep_integral_and_derivatives_are_consistent() -> None:
         assert (df2 - df) / h == pytest.approx(ddf, abs=1e-4)
     assert smoothstep(0.0)[1:] == (0.0, 0.0, 0.0) and smoothstep(1.0)[:2] == (0.5, 1.0)
     assert smoothstep(1.0)[2:] == (0.0, 0.0)
+
+
+def test_structured_linearisation_equals_plain_finite_differences(model) -> None:
+    """The exact input and rate Jacobians and the two configuration differences equal a
+    finite difference of every state and input (central, 1e-6)."""
+    mpc = FlightMPC(model)
+    x = hover_state(mpc)
+    x[4:] = (0.7, -0.3, 1.1, -0.6)
+    u = np.array([3.0, 44.0, -0.8])
+    Ad, Bd, cd = mpc._linearise(x, u)
+    h = 1e-6
+    f = model.derivative
+    A = np.column_stack([(f(x + h * e, u) - f(x - h * e, u)) / (2 * h) for e in np.eye(8)])
+    B = np.column_stack([(f(x, u + h * e) - f(x, u - h * e)) / (2 * h) for e in np.eye(3)])
+    dt = mpc.dt
+    np.testing.assert_allclose(Ad, np.eye(8) + dt * A + 0.5 * dt * dt * A @ A, atol=1e-7)
+    np.testing.assert_allclose(Bd, dt * B + 0.5 * dt * dt * A @ B, atol=1e-9)
+    f0 = f(x, u)
+    c = dt * f0 + 0.5 * dt * dt * A @ f0 - Ad @ x - Bd @ u + x
+    np.testing.assert_allclose(cd, c, atol=1e-7)
+    c0, J = model.com_jacobian(x[:4])
+    Jfd = np.column_stack(
+        [(model.com(x[:4] + h * e) - model.com(x[:4] - h * e)) / (2 * h) for e in np.eye(4)]
+    )
+    np.testing.assert_allclose(J, Jfd, atol=1e-9)
+    np.testing.assert_allclose(c0, model.com(x[:4]))
