@@ -244,8 +244,16 @@ class Simulator:
             c.reset(robot, obs0)
         wall0 = time.perf_counter()
         rows = 0
-        surface = cs0.surface
+        surface = list(cs0.surface)
         limits = self.limits
+        r_t, r_q, r_v, r_tau, r_thrust = rec["t"], rec["q"], rec["v"], rec["tau"], rec["thrust"]
+        r_grf, r_foot, r_surface, r_bristle = (
+            rec["grf"],
+            rec["foot_pos"],
+            rec["foot_surface"],
+            rec["bristle"],
+        )
+        r_tau_sat, r_thrust_sat, r_mode = rec["tau_saturated"], rec["thrust_saturated"], rec["mode"]
         tau_cmd = np.zeros(nj)  # the held commands' torques, summed (before the servo)
         tau_sat = np.zeros(nj, dtype=bool)
         thrust_sat = np.zeros(nt, dtype=bool)
@@ -258,15 +266,16 @@ class Simulator:
                 tau = np.clip(tau, -effort, effort)
             tau_full[6:] = tau
             a1, zd = dyn.evaluate(q, v, z, tau_full, thrust)
-            cs = dyn.last_contacts(zd)
-            moved = (cs.surface != surface) & (cs.surface >= 0)
-            if moved.any():  # a new surface: its bristles start undeflected
-                z = z.copy()
-                z[moved] = 0.0
-                a1, zd = dyn.evaluate(q, v, z, tau_full, thrust)
-                cs = dyn.last_contacts(zd)
-            surface = cs.surface
+            now = dyn._surface
+            if now != surface:
+                moved = [k for k in range(nf) if now[k] >= 0 and now[k] != surface[k]]
+                if moved:  # a new surface: its bristles start undeflected
+                    z = z.copy()
+                    z[moved] = 0.0
+                    a1, zd = dyn.evaluate(q, v, z, tau_full, thrust)
+                surface = list(dyn._surface)
             if due:
+                cs = dyn.last_contacts(zd)
                 obs = Observation(t, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0)
                 for k in due:
                     ctrl = self.controllers[k]
@@ -328,24 +337,24 @@ class Simulator:
                 # of the evaluation above are still in the dynamics' data)
                 tau_full[6:] = tau
                 a1 = dyn.acceleration(q, v, tau, thrust, cs.force)
-            rec["t"][i] = t
-            rec["q"][i] = q
-            rec["v"][i] = v
-            rec["tau"][i] = tau
-            rec["thrust"][i] = thrust
-            rec["grf"][i] = cs.force
-            rec["foot_pos"][i] = cs.position
-            rec["foot_surface"][i] = cs.surface
-            rec["bristle"][i] = z
-            rec["tau_saturated"][i] = tau_sat
-            rec["thrust_saturated"][i] = thrust_sat
-            rec["mode"][i] = mode
+            r_t[i] = t
+            r_q[i] = q
+            r_v[i] = v
+            r_tau[i] = tau
+            r_thrust[i] = thrust
+            r_grf[i] = dyn._force
+            r_foot[i] = dyn._pos
+            r_surface[i] = surface
+            r_bristle[i] = z
+            r_tau_sat[i] = tau_sat
+            r_thrust_sat[i] = thrust_sat
+            r_mode[i] = mode
             rows = i + 1
             q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
-            if not (np.isfinite(q).all() and np.isfinite(v).all() and np.isfinite(z).all()):
+            speed = float(np.abs(v).max())  # NaN if any rate is: then q (from v) may be too
+            if not (math.isfinite(speed) and math.isfinite(float(np.abs(z).max()))):
                 status, message = "diverged", f"state became non-finite at t = {t + dt:.4f} s"
                 break
-            speed = float(np.abs(v).max())
             if speed > limits.max_speed:
                 status = "diverged"
                 message = f"velocity {speed:.3g} exceeds {limits.max_speed:g} at t = {t + dt:.4f} s"
