@@ -2,9 +2,10 @@
 
     python -m bench.bench_dynamics [--repeats N] [--json out.json]
 
-One evaluation is what RK4 calls four times per step: forward kinematics, foot positions
-and velocities, terrain query and ground forces (:meth:`Dynamics.contacts`), then the
-thruster and ground forces as joint wrenches and ABA (:meth:`Dynamics.acceleration`).
+One evaluation is what RK4 calls four times per step, :meth:`Dynamics.evaluate`: forward
+kinematics, foot positions and velocities, terrain query and ground forces, the thruster
+and ground forces as joint wrenches, ABA. Its parts are timed through the two-call path
+that computes the same (:meth:`Dynamics.contacts`, then :meth:`Dynamics.acceleration`).
 Figures are medians over repeats.
 """
 
@@ -36,7 +37,12 @@ def run(repeats: int = 5) -> dict[str, Any]:
     thrust = np.zeros((2, 3))
     cs = dyn.contacts(q, v, z)
 
+    tau_full = np.zeros(robot.nv)
+
     def rhs(qs, vs, zs):
+        return dyn.evaluate(qs, vs, zs, tau_full, thrust)
+
+    def two_calls(qs, vs, zs):
         c = dyn.contacts(qs, vs, zs)
         return dyn.acceleration(qs, vs, tau, thrust, c.force), c.bristle_rate
 
@@ -47,6 +53,7 @@ def run(repeats: int = 5) -> dict[str, Any]:
             lambda: dyn.acceleration(q, v, tau, thrust, cs.force), calls, repeats
         ),
         "dynamics_eval_us": per_call_us(lambda: rhs(q, v, z), calls, repeats),
+        "two_call_eval_us": per_call_us(lambda: two_calls(q, v, z), calls, repeats),
         "rk4_step_us": per_call_us(
             lambda: rk4_step(robot.model, rhs, q, v, z, scenario.dt), calls // 4, repeats
         ),
@@ -72,9 +79,10 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_args(__doc__, argv, repeats=5)
     res = run(args.repeats)
     rows = [
-        ("one dynamics evaluation", f"{res['dynamics_eval_us']:.2f} us"),
-        ("  kinematics + ground forces", f"{res['contacts_us']:.2f} us"),
-        ("  joint wrenches + ABA", f"{res['acceleration_us']:.2f} us"),
+        ("one dynamics evaluation (fused)", f"{res['dynamics_eval_us']:.2f} us"),
+        ("  the same in two calls", f"{res['two_call_eval_us']:.2f} us"),
+        ("    kinematics + ground forces", f"{res['contacts_us']:.2f} us"),
+        ("    joint wrenches + ABA", f"{res['acceleration_us']:.2f} us"),
         ("one RK4 step (4 evaluations)", f"{res['rk4_step_us']:.2f} us"),
         ("one loop step of `stand` (all in)", f"{res['loop_step_us']:.2f} us"),
         ("`stand` real-time factor", f"{res['stand_rtf']:.2f} x"),

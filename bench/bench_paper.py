@@ -1,0 +1,66 @@
+"""Real-time factor of the paper scenario, and how wall time grows with simulated time and dt.
+
+    python -m bench.bench_paper [--repeats N] [--json out.json]
+
+``paper`` with every controller on (RK4 at 0.5 ms; supervisor, walking stack with the ERG,
+flight MPC and frontal stabiliser at 100 Hz; the joint servo every step), from its start
+to its end. Then wall time against simulated time (the first 2, 4 and 8 s of ``paper``) and
+against the step (its first 3 s at dt = 0.25, 0.5 and 1 ms), one run each.
+"""
+
+from __future__ import annotations
+
+import statistics
+from typing import Any
+
+from bench.report import emit, parse_args
+from harpy_control import HarpyModel
+from sim.scenario import load_scenario
+from sim.simulator import Simulator
+
+
+def _run(name: str, duration: float | None = None, dt: float | None = None) -> dict[str, Any]:
+    scenario = load_scenario(name)
+    robot = HarpyModel.load()
+    controllers = scenario.build_controllers()
+    step = scenario.dt if dt is None else dt
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=step)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    record = sim.run(q0, v0, duration or scenario.duration, scenario=scenario.raw)
+    return {"wall_s": record.meta["wall_s"], "rtf": record.meta["rtf"], "status": record.status}
+
+
+def run(repeats: int = 1) -> dict[str, Any]:
+    paper = [_run("paper") for _ in range(max(1, repeats))]
+    res: dict[str, Any] = {
+        "paper_rtf": statistics.median(r["rtf"] for r in paper),
+        "paper_wall_s": statistics.median(r["wall_s"] for r in paper),
+        "paper_status": paper[0]["status"],
+    }
+    res["wall_vs_sim_time"] = {s: _run("paper", duration=s)["wall_s"] for s in (2.0, 4.0, 8.0)}
+    res["wall_vs_dt"] = {
+        dt: _run("walk", duration=3.0, dt=dt)["wall_s"] for dt in (2.5e-4, 5e-4, 1e-3)
+    }
+    return res
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(__doc__, argv, repeats=1)
+    res = run(args.repeats)
+    rows = [
+        ("`paper` real-time factor (all controllers)", f"{res['paper_rtf']:.2f} x"),
+        ("`paper` wall time (17.5 s simulated)", f"{res['paper_wall_s']:.2f} s"),
+    ]
+    rows += [
+        (f"  wall time for the first {s:g} s", f"{w:.2f} s")
+        for s, w in res["wall_vs_sim_time"].items()
+    ]
+    rows += [
+        (f"`walk`, 3 s at dt = {dt * 1e3:g} ms", f"{w:.2f} s")
+        for dt, w in res["wall_vs_dt"].items()
+    ]
+    emit(rows, res, args.json)
+
+
+if __name__ == "__main__":
+    main()
