@@ -39,7 +39,7 @@ def run(repeats: int = 1) -> dict[str, Any]:
     }
     res["wall_vs_sim_time"] = {s: _run("paper", duration=s)["wall_s"] for s in (2.0, 4.0, 8.0)}
     res["wall_vs_dt"] = {
-        dt: _run("walk", duration=3.0, dt=dt)["wall_s"] for dt in (2.5e-4, 5e-4, 1e-3)
+        dt: _run("paper", duration=3.0, dt=dt)["wall_s"] for dt in (2.5e-4, 5e-4, 1e-3)
     }
     return res
 
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> None:
         for s, w in res["wall_vs_sim_time"].items()
     ]
     rows += [
-        (f"`walk`, 3 s at dt = {dt * 1e3:g} ms", f"{w:.2f} s")
+        (f"`paper`, first 3 s at dt = {dt * 1e3:g} ms", f"{w:.2f} s")
         for dt, w in res["wall_vs_dt"].items()
     ]
     emit(rows, res, args.json)
