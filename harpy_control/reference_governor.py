@@ -22,6 +22,7 @@ constraints): a discrete ERG that never overshoots into ``h < 0``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,6 +103,9 @@ class ExplicitReferenceGovernor:
         self.P = np.eye(dim) if P is None else np.asarray(P, dtype=float)
         if self.P.shape != (dim, dim) or np.linalg.eigvalsh(self.P).min() <= 0.0:
             raise ValueError("P must be a symmetric positive-definite matrix of the reference size")
+        self._P_inv = np.linalg.inv(self.P)
+        self._eye = np.eye(dim)
+        self._eye.setflags(write=False)
 
     def lyapunov(self, x_r: np.ndarray, x_w: np.ndarray) -> float:
         e = x_r - x_w
@@ -113,8 +117,8 @@ class ExplicitReferenceGovernor:
         Values within ``tol`` of zero count as on the boundary (feasible): a reference
         left on the boundary by a clipped step is not kicked by its round-off.
         """
-        min_r = float(h_r.min()) if h_r.size else np.inf
-        min_w = float(h_w.min()) if h_w.size else np.inf
+        min_r = min(h_r.tolist(), default=math.inf)
+        min_w = min(h_w.tolist(), default=math.inf)
         if min_w > -self.tol:
             min_w = max(min_w, 0.0)
         a_r = min_w >= 0.0 or min_r >= 0.0
@@ -137,16 +141,20 @@ class ExplicitReferenceGovernor:
         return J[violated]
 
     def _tangent_projector(self, rows: np.ndarray) -> np.ndarray:
-        """P-orthogonal projector on the null space of ``rows``."""
-        if rows.shape[0] == 0:
-            return np.eye(self.dim)
-        _, sv, vt = np.linalg.svd(rows)
-        rank = int(np.sum(sv > 1e-12 * max(1.0, sv[0])))
-        basis = vt[rank:].T  # n_1 ... n_n
-        if basis.shape[1] == 0:
-            return np.zeros((self.dim, self.dim))
-        gram = basis.T @ self.P @ basis
-        return basis @ np.linalg.solve(gram, basis.T @ self.P)
+        """P-orthogonal projector on the null space of ``rows``:
+        ``I - P^-1 A^T (A P^-1 A^T)^+ A`` (one row: a rank-one update; rank-deficient sets
+        through the pseudo-inverse)."""
+        k = rows.shape[0]
+        if k == 0:
+            return self._eye
+        pa = self._P_inv @ rows.T  # (dim, k)
+        gram = rows @ pa
+        if k == 1:
+            g = float(gram[0, 0])
+            if g <= 1e-24:
+                return self._eye
+            return self._eye - np.outer(pa[:, 0], rows[0]) / g
+        return self._eye - pa @ np.linalg.pinv(gram, rcond=1e-12, hermitian=True) @ rows
 
     def velocity(
         self, x_w: np.ndarray, x_r: np.ndarray, J: np.ndarray, d: np.ndarray
@@ -170,11 +178,13 @@ class ExplicitReferenceGovernor:
     def _feasible_fraction(self, h: np.ndarray, J: np.ndarray, step: np.ndarray) -> float:
         """Largest ``tau`` in [0, 1] with ``h + tau J step >= 0`` (for ``h >= 0``); a row
         already on its boundary that the step only grazes (round-off) does not block."""
-        rate = J @ step
-        crossing = rate < -self.tol * float(np.linalg.norm(step))
-        if not crossing.any():
-            return 1.0
-        return max(0.0, min(1.0, float(np.min(-h[crossing] / rate[crossing]))))
+        rate = (J @ step).tolist()
+        limit = -self.tol * math.sqrt(float(step @ step))
+        tau = 1.0
+        for h_k, r_k in zip(h.tolist(), rate, strict=True):
+            if r_k < limit:
+                tau = min(tau, -h_k / r_k)
+        return max(0.0, tau)
 
     def update(
         self,
