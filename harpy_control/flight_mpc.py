@@ -329,23 +329,24 @@ class FlightMPC:
         The continuous Jacobians are taken from the model's structure: the input enters as
         ``M^-1 B_dp`` (exact), the rates only through ``h``'s squares of the angular rates
         (exact), and the configuration through ``q`` and ``theta`` alone (the position does
-        not enter ``M`` or ``h``): two finite differences in one batched call."""
+        not enter ``M`` or ``h``): two forward differences of ``M`` and ``h``, mapped by the
+        one inverse of ``M``."""
         tb = self.model
         eps = 1e-7
         qh, th, dq, dth = float(x[2]), float(x[3]), float(x[6]), float(x[7])
         w1, w2 = dth * dth, (dth + dq) ** 2
         Bu = np.array((u[0], u[1], u[2], 0.0))
-
-        def accel(qh: float, th: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-            M, h0, h1, h2 = tb.mass_bias_terms(qh, th)
-            return np.linalg.solve(M, Bu - h0 - w1 * h1 - w2 * h2), M, h1, h2
-
-        a0, M, h1, h2 = accel(qh, th)
+        M, h0, h1, h2 = tb.mass_bias_terms(qh, th)
         Minv = np.linalg.inv(M)
+        b = Bu - h0 - w1 * h1 - w2 * h2
+        a0 = Minv @ b
         A = np.zeros((8, 8))
         A[:4, 4:] = np.eye(4)
-        A[4:, 2] = (accel(qh + eps, th)[0] - a0) / eps
-        A[4:, 3] = (accel(qh, th + eps)[0] - a0) / eps
+        # d a / d c = M^-1 (d b / d c - (d M / d c) a), M and b differenced, for c = q, theta
+        for col, (dqh, dth_) in ((2, (eps, 0.0)), (3, (0.0, eps))):
+            Mc, h0c, h1c, h2c = tb.mass_bias_terms(qh + dqh, th + dth_)
+            bc = Bu - h0c - w1 * h1c - w2 * h2c
+            A[4:, col] = Minv @ ((bc - b) - (Mc - M) @ a0) / eps
         dh_ddq = (2.0 * (dth + dq)) * h2
         A[4:, 6] = -Minv @ dh_ddq
         A[4:, 7] = -Minv @ (2.0 * dth * h1 + dh_ddq)
@@ -362,8 +363,7 @@ class FlightMPC:
 
     def error_map(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``e ~ E x + e0 - r`` about ``x``: the CoM rows linearised, (8, 8) and (8,)."""
-        tb = self.model
-        c0, J = tb.com_jacobian(x[:4])
+        c0, J = self.model.com_jacobian(x[:4])
         E = np.zeros((8, 8))
         E[0:2, :4] = J
         E[4:6, 4:] = J

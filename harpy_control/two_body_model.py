@@ -297,10 +297,20 @@ class TwoBodyModel:
         return h[0] - h0[0], h[1] - h0[0]
 
     def com_jacobian(self, qdp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The whole CoM (x, z) and its Jacobian w.r.t. ``(x, z, q, theta)``, (2, 4)."""
-        j1, j2 = self._jacobians(qdp)
-        m = self.m1 + self.m2
-        return self.com(qdp), (self.m1 * j1 + self.m2 * j2) / m
+        """The whole CoM (x, z) and its Jacobian w.r.t. ``(x, z, q, theta)``, (2, 4), on
+        scalars."""
+        x, z, q, th = (float(c) for c in qdp)
+        c1, s1 = math.cos(th), math.sin(th)
+        c2, s2 = math.cos(th + q), math.sin(th + q)
+        (a1x, a1z), (hx, hz), (a2x, a2z) = self._xz
+        f1, f2 = self.m1 / (self.m1 + self.m2), self.m2 / (self.m1 + self.m2)
+        # positions R(a) v and their derivatives dR(a) v
+        cx = x + f1 * (c1 * a1x + s1 * a1z) + f2 * (c1 * hx + s1 * hz + c2 * a2x + s2 * a2z)
+        cz = z + f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz - s2 * a2x + c2 * a2z)
+        lx, lz = f2 * (-s2 * a2x + c2 * a2z), f2 * (-c2 * a2x - s2 * a2z)
+        tx = f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz) + lx
+        tz = f1 * (-c1 * a1x - s1 * a1z) + f2 * (-c1 * hx - s1 * hz) + lz
+        return np.array((cx, cz)), np.array(((1.0, 0.0, lx, tx), (0.0, 1.0, lz, tz)))
 
     def derivative_batch(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """:meth:`derivative` of many states at once: ``X`` (n, 8), ``U`` (n, 3) -> (n, 8).
