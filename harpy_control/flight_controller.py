@@ -42,7 +42,8 @@ def two_body_state(robot: HarpyModel, q: np.ndarray, v: np.ndarray) -> np.ndarra
 
 
 class FlightStack:
-    """The MPC and joint holding of one flight (not a plug-in: the supervisor runs it).
+    """The MPC and joint holding of one flight (not a plug-in: the jump controller runs
+    it).
 
     Args:
         robot: The model.
@@ -117,8 +118,9 @@ class FlightStack:
         return self.reference.phase(t - self.t0)
 
     def step(self, observation: Observation) -> Command:
-        """The joint torques and thrust: the MPC's input, re-planned every ``mpc.dt``
-        (zero-order hold in between), and the joint PD, every call."""
+        """The thrust and hip torques: the MPC's input, re-planned every ``mpc.dt``
+        (zero-order hold in between), with the PD on the legs' difference; the held joints'
+        set-points for the loop's servo."""
         robot = self.robot
         x = two_body_state(robot, observation.q, observation.v)
         dt = self.mpc.dt

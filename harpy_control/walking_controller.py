@@ -10,14 +10,18 @@ Each tick:
    targets move with ``x_w``;
 3. the IK (:class:`LegIK`) turns the foot targets into joint angles, and their rates through
    the foot Jacobians;
-4. joint tracking: PD with velocity feed-forward and a static feed-forward (gravity, and the
-   stance leg's share of the VLIP's predicted ground force, ``g(q) - J_st^T f``);
+4. joint tracking: PD with velocity feed-forward, run by the loop's joint servo at every
+   simulation step (:class:`~harpy_control.controller.JointTargets`), and a static
+   feed-forward (gravity, and the stance leg's share of the VLIP's predicted ground force,
+   ``g(q) - J_st^T f``);
 5. the VLIP (eq:model_vlip) gives the central thrust ``u_t,c`` that tracks ``x_w``, split
    over the two thrusters as in eq:thruster_walking; the frontal stabiliser adds the
    differential part when it runs beside this controller.
 
 Schedule: ``stand_time`` seconds of quiet standing in the gait's double-support posture,
-then ``steps`` gait cycles, then standing again.
+then ``steps`` gait cycles, then standing again. A walk that starts elsewhere (feet side by
+side) blends each foot from where it is during its first swing; ``finish = "together"``
+ends with a shorter step that brings the feet side by side.
 """
 
 from __future__ import annotations
