@@ -102,7 +102,8 @@ def _erg_metrics(signals: dict[str, np.ndarray]) -> dict[str, Any]:
 def _flight_metrics(record: Record, modes: np.ndarray, dt: float) -> dict[str, Any]:
     """Jumps: take-offs, time in the air, CoM tracking in the air, landing, the MPC."""
     signals = record.signals
-    if "flight" not in record.mode_names:
+    needed = ("flight_com", "flight_com_ref", "mpc_solve_us", "mpc_tick_us", "mpc_fallbacks")
+    if "flight" not in record.mode_names or any(k not in signals for k in needed):
         return {
             "jumps": 0,
             "max_airborne_s": 0.0,

@@ -60,10 +60,10 @@ class _Signals:
         for key, value in signals.items():
             rows, values = self.updates.setdefault(key, ([], []))
             if rows and rows[-1] == row:  # two controllers set it in one step: the last wins
-                values[-1] = np.asarray(value, dtype=float)
+                values[-1] = np.array(value, dtype=float)  # a copy: the controller may reuse it
             else:
                 rows.append(row)
-                values.append(np.asarray(value, dtype=float))
+                values.append(np.array(value, dtype=float))
 
     def arrays(self, n_rows: int) -> dict[str, np.ndarray]:
         out = {}

@@ -172,3 +172,28 @@ def test_a_run_that_fails_at_its_first_step_still_has_metrics(robot, stand_scena
     m = compute_metrics(record)
     assert record.status == "error" and len(record["t"]) == 0
     assert m["duration_s"] == 0.0 and m["status"] == "error" and "no" in m["message"]
+
+
+def test_signals_are_copied_when_a_controller_reuses_its_array(robot) -> None:
+    """A controller that returns the same array every tick and changes it in place: the
+    record keeps each tick's value, held until the next tick."""
+    from harpy_control.controller import Command, Controller
+    from sim.simulator import Simulator
+
+    class Reuser(Controller):
+        name = "test_reuser"
+        rate_hz = 1000.0
+
+        def reset(self, robot, observation):
+            self.buf = np.zeros(2)
+            self.n = 0
+
+        def step(self, observation):
+            self.n += 1
+            self.buf[:] = (self.n, -self.n)
+            return Command(signals={"buf": self.buf})
+
+    q0 = robot.configuration((0.0, 0.0, 1.5))
+    rec = Simulator(robot, [Reuser()]).run(q0, np.zeros(robot.nv), 0.005)
+    values = rec.signals["buf"][:, 0]
+    np.testing.assert_array_equal(values, [1, 1, 2, 2, 3, 3, 4, 4, 5, 5])
