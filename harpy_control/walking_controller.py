@@ -322,8 +322,11 @@ class WalkingController(Controller):
         jac = self.leg_jacobians[k]
         if jac is None:
             return np.zeros((3, 3))
-        jinv = np.linalg.pinv(jac)
-        return jinv.T @ np.diag(self.kp_vec[self.leg_slices[k]]) @ jinv
+        try:  # square: the inverse (the pseudo-inverse only at a singular posture)
+            jinv = np.linalg.inv(jac)
+        except np.linalg.LinAlgError:
+            jinv = np.linalg.pinv(jac)
+        return (jinv.T * self.kp_vec[self.leg_slices[k]]) @ jinv
 
     def _erg_update(self, p_b, v_b, pivot, x_r, v_r, a_r, share) -> None:
         """One ERG step on the GRF constraints at the current state (eq:erg_constraints)."""
