@@ -131,12 +131,16 @@ class ExplicitReferenceGovernor:
             a_n = 0
         return ERGBranch(a_r, a_t, a_n)
 
-    def _blocking(self, J: np.ndarray, h_r: np.ndarray, h_w: np.ndarray) -> np.ndarray:
+    def _blocking(
+        self, J: np.ndarray, h_r: np.ndarray, h_w: np.ndarray, w_feasible: bool | None = None
+    ) -> np.ndarray:
         """Rows of ``C_r``: violated by ``x_r`` and (when ``x_w`` is feasible) active at
         ``x_w``. The paper takes every row ``x_r`` violates; on a polyhedron where ``x_w``
         has reached only some of them, that null space stalls it off the minimiser."""
         violated = h_r < 0.0
-        if h_w.size and h_w.min() > -self.tol:
+        if w_feasible is None:
+            w_feasible = bool(h_w.size) and float(h_w.min()) > -self.tol
+        if w_feasible:
             violated &= h_w <= self.tol * 10.0
         return J[violated]
 
@@ -178,7 +182,11 @@ class ExplicitReferenceGovernor:
     def _feasible_fraction(self, h: np.ndarray, J: np.ndarray, step: np.ndarray) -> float:
         """Largest ``tau`` in [0, 1] with ``h + tau J step >= 0`` (for ``h >= 0``); a row
         already on its boundary that the step only grazes (round-off) does not block."""
-        rate = (J @ step).tolist()
+        return self._fraction(h, J @ step, step)
+
+    def _fraction(self, h: np.ndarray, rate_arr: np.ndarray, step: np.ndarray) -> float:
+        """:meth:`_feasible_fraction` with the step's rate ``J step`` given."""
+        rate = rate_arr.tolist()
         limit = -self.tol * math.sqrt(float(step @ step))
         tau = 1.0
         for h_k, r_k in zip(h.tolist(), rate, strict=True):
@@ -222,16 +230,18 @@ class ExplicitReferenceGovernor:
         step = self.dt * v
         clipped = False
         new = x_w + step
-        if h_w.size and h_w.min() > -self.tol:
+        rate = J @ step
+        if h_w.size and min(h_w.tolist()) > -self.tol:
             h_w = np.maximum(h_w, 0.0)
-            tau = self._feasible_fraction(h_w, J, step)
+            tau = self._fraction(h_w, rate, step)
             if tau < 1.0:
                 clipped = True
                 boundary = x_w + tau * step
-                h_b = np.maximum(J @ boundary + d, 0.0)  # >= 0 up to round-off
-                blocking = self._blocking(J, h_r, h_b)
+                h_b = np.maximum(h_w + tau * rate, 0.0)  # h is affine: h(x_w + s) = h + J s
+                blocking = self._blocking(J, h_r, h_b, w_feasible=True)
                 slide = self.alpha_t * (self._tangent_projector(blocking) @ (x_r - boundary))
                 rest = (1.0 - tau) * self.dt * slide
-                new = boundary + self._feasible_fraction(h_b, J, rest) * rest
-        h_new = J @ new + d
+                rate_rest = J @ rest
+                new = boundary + self._fraction(h_b, rate_rest, rest) * rest
+        h_new = J @ new + d  # the applied reference's own constraint values
         return ERGStep(new, h_r, h_new, self.lyapunov(x_r, new), br, clipped)
