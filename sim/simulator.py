@@ -237,7 +237,7 @@ class Simulator:
             return dyn.evaluate(qs, vs, zs.reshape(nf, 2), tau_full, thrust)
 
         tau_full[6:] = 0.0
-        a_prev, zd0 = dyn.evaluate(q, v, z, tau_full, thrust)
+        _, zd0 = dyn.evaluate(q, v, z, tau_full, thrust)  # the feet, for the first observation
         cs0 = dyn.last_contacts(zd0)
         obs0 = Observation(0.0, q, v, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0)
         for c in self.controllers:
