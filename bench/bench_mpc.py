@@ -35,19 +35,9 @@ A, B = 0.9, 0.8
 BACKENDS = ("proxqp", "quadprog", "daqp", "clarabel")
 
 
-def _rk4(f, x, u, h):
-    k1 = f(x, u)
-    k2 = f(x + h / 2 * k1, u)
-    k3 = f(x + h / 2 * k2, u)
-    k4 = f(x + h * k3, u)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
 def take_off(mpc: FlightMPC) -> np.ndarray:
-    x = np.zeros(8)
-    x[1] = 0.7
-    x[3] = mpc.theta_h
-    x[2] = -(mpc.psi0 + mpc.q_c) - mpc.theta_h
+    """The balanced hover at 0.7 m, moving at the jump's speed."""
+    x, _ = mpc.hover_state(height=0.7)
     x[4] = A
     return x
 
@@ -75,7 +65,7 @@ def fly(mpc: FlightMPC, ticks: int, on_tick=None) -> dict[str, Any]:
         solves_us.append(res.solve_us)
         statuses.append(res.status)
         for _ in range(round(mpc.dt / 5e-4)):
-            x = _rk4(tb.derivative, x, u, 5e-4)
+            x = tb.rk4_step(x, u, 5e-4)
         errors.append(float(np.linalg.norm(tb.com(x[:4]) - ref.position(t + mpc.dt))))
     return {
         "tick_us": ticks_us,

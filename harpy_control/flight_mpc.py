@@ -273,6 +273,7 @@ class FlightMPC:
         D = np.eye(n)
         D[3:, :-3] -= np.eye(n - 3)
         self._DWD = D.T @ np.diag(np.tile(self.w_u, self.N)) @ D
+        self._W = np.tile(self.w, self.N)
         k, j = np.indices((self.N, self.N))
         self._toeplitz = np.where(k >= j, k - j, self.N)  # block (k, j): E A^(k-j) B
         self._DW0 = (D.T @ np.diag(np.tile(self.w_u, self.N)))[:, :3]
@@ -375,12 +376,12 @@ class FlightMPC:
         e0[2] = -self.psi0
         return E, e0
 
-    def tilt(self, a_ref: np.ndarray | None) -> float:
+    def tilt(self, a_ref: np.ndarray) -> np.ndarray:
         """Rigid tilt of the hanging posture that puts the thrust line through the CoM
-        while the CoM accelerates at ``a_ref`` [rad] (positive: nose down, legs back)."""
-        if a_ref is None:
-            return 0.0
-        return math.atan2(float(a_ref[0]), self.model.gravity + float(a_ref[1]))
+        while the CoM accelerates at ``a_ref`` (..., 2) [rad] (positive: nose down, legs
+        back)."""
+        a_ref = np.asarray(a_ref, dtype=float)
+        return np.arctan2(a_ref[..., 0], self.model.gravity + a_ref[..., 1])
 
     def targets(
         self, c_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray | None = None
@@ -391,7 +392,7 @@ class FlightMPC:
         if a_ref is None:
             tilts = np.zeros(n + 1)
         else:
-            tilts = np.arctan2(a_ref[:, 0], self.model.gravity + a_ref[:, 1])
+            tilts = self.tilt(a_ref)
             tilts = np.append(tilts, tilts[-1])
         rate = np.diff(tilts) / self.dt
         d = tilts[:-1]
@@ -424,13 +425,13 @@ class FlightMPC:
         N = self.N
         Ad, Bd, cd = self._linearise(x, u_prev)
         E, e0 = self.error_map(x)
-        # condensed prediction: e_k = Gam_k U + rhs_k, Gam lower block-Toeplitz in
-        # E A^i B (built by one gather from the N blocks)
         if callable(reference):
             rows = [reference(k) for k in range(1, N + 1)]
             reference = tuple(np.array([r[i] for r in rows]) for i in range(len(rows[0])))
         goal = self.targets(*reference)
-        # [A^i B | x_i] propagated together: one product per step
+        # condensed prediction: e_k = Gam_k U + rhs_k, Gam lower block-Toeplitz in
+        # E A^i B (one gather from the N blocks); [A^i B | x_i] propagated together
+
         stack = np.empty((N + 1, 8, 4))
         stack[0, :, :3] = Bd
         stack[0, :, 3] = x
@@ -443,8 +444,7 @@ class FlightMPC:
         blocks[:N] = projected[:N, :, :3]
         rhs = (projected[1:, :, 3] + e0 - goal).ravel()
         Gam = blocks[self._toeplitz].transpose(0, 2, 1, 3).reshape(8 * N, 3 * N)
-        W = np.tile(self.w, N)
-        GW = Gam.T * W
+        GW = Gam.T * self._W
         H = GW @ Gam
         g = GW @ rhs
         if self.terminal and self._P is not None:

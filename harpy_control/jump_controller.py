@@ -157,7 +157,6 @@ class JumpController(Controller):
         self.blend_to = np.array(observation.q[7:])
         self.blend_time = 1e-9
         self.n_thrusters = len(robot.thruster_ids)
-        self.touchdown_t: float | None = None
         self.foot_ahead = math.nan  # at touchdown: rearmost foot ahead of the CoM [m]
         self.done = False
 
@@ -179,7 +178,7 @@ class JumpController(Controller):
         s = (obs.t - self.t_phase) / self.blend_time
         _, f, df, _ = smoothstep(s)
         q_ref = self.blend_from + f * (self.blend_to - self.blend_from)
-        qd_ref = (df / self.blend_time) * (self.blend_to - self.blend_from) if s < 1.0 else 0.0
+        qd_ref = (df / self.blend_time) * (self.blend_to - self.blend_from)  # 0 once blended
         data = self.data
         tau_ff = pin.computeGeneralizedGravity(robot.model, data, q).copy()
         loads = np.maximum(obs.foot_force[:, 2], 0.0)
@@ -190,7 +189,6 @@ class JumpController(Controller):
                     robot.model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
                 )[:3]
                 tau_ff -= (loads[k] / loads.sum()) * weight * jac[2]
-        qd_ref = np.broadcast_to(qd_ref, q_ref.shape).copy()
         targets = JointTargets(q_ref, qd_ref, self.kp_vec, self.kd_vec)  # the loop's servo
         com, vcom = robot.com(q, v)
         touching = obs.foot_contact
@@ -219,7 +217,6 @@ class JumpController(Controller):
             landing = self.flight.phase(t) in ("landing", "done")
             loaded = obs.foot_force[:, 2].max() > self.touchdown_force
             if landing and loaded:
-                self.touchdown_t = t
                 com, _ = self.robot.com(obs.q)
                 self.foot_ahead = float(obs.foot_position[:, 0].min() - com[0])
                 self._enter("recover", obs, self.stand_joints, self.t_recover)

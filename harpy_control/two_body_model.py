@@ -198,50 +198,22 @@ class TwoBodyModel:
         """State derivative of ``x = [q_dp, q_dp']`` (8,)."""
         return np.concatenate((x[4:], self.acceleration(x[:4], x[4:], udp)))
 
-    # ------------------------------------------------------------------ batched
-    def mass_bias_batch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`mass_matrix` and :meth:`bias` of many states at once, written out entry by
-        entry (``X`` (n, 8) -> (n, 4, 4), (n, 4))."""
-        q, th, dq, dth = X[:, 2], X[:, 3], X[:, 6], X[:, 7]
-        c1, s1 = np.cos(th), np.sin(th)
-        c2, s2 = np.cos(th + q), np.sin(th + q)
-        (a1x, a1z), (hx, hz), (a2x, a2z) = self.a1, self.hip, self.a2
-        m1, m2, g = self.m1, self.m2, self.gravity
-        # R(a) v = (c vx + s vz, -s vx + c vz); dR/da v = (-s vx + c vz, -c vx - s vz)
-        d1x, d1z = -s1 * a1x + c1 * a1z, -c1 * a1x - s1 * a1z
-        dlx, dlz = -s2 * a2x + c2 * a2z, -c2 * a2x - s2 * a2z
-        dhx, dhz = -s1 * hx + c1 * hz, -c1 * hx - s1 * hz
-        d2x, d2z = dhx + dlx, dhz + dlz
-        n = X.shape[0]
-        M = np.empty((n, 4, 4))
-        M[:, 0, 0] = M[:, 1, 1] = m1 + m2
-        M[:, 0, 1] = M[:, 1, 0] = 0.0
-        M[:, 0, 2] = M[:, 2, 0] = m2 * dlx
-        M[:, 1, 2] = M[:, 2, 1] = m2 * dlz
-        M[:, 0, 3] = M[:, 3, 0] = m1 * d1x + m2 * d2x
-        M[:, 1, 3] = M[:, 3, 1] = m1 * d1z + m2 * d2z
-        M[:, 2, 2] = m2 * (dlx * dlx + dlz * dlz) + self.I2
-        M[:, 2, 3] = M[:, 3, 2] = m2 * (dlx * d2x + dlz * d2z) + self.I2
-        M[:, 3, 3] = m1 * (d1x * d1x + d1z * d1z) + m2 * (d2x * d2x + d2z * d2z) + self.I1 + self.I2
-        w1, w2 = dth * dth, (dth + dq) ** 2
-        # centripetal accelerations -R(a) v w^2, plus gravity on z
-        e1x = -(c1 * a1x + s1 * a1z) * w1
-        e1z = -(-s1 * a1x + c1 * a1z) * w1 + g
-        e2x = -(c1 * hx + s1 * hz) * w1 - (c2 * a2x + s2 * a2z) * w2
-        e2z = -(-s1 * hx + c1 * hz) * w1 - (-s2 * a2x + c2 * a2z) * w2 + g
-        h = np.empty((n, 4))
-        h[:, 0] = m1 * e1x + m2 * e2x
-        h[:, 1] = m1 * e1z + m2 * e2z
-        h[:, 2] = m2 * (dlx * e2x + dlz * e2z)
-        h[:, 3] = m1 * (d1x * e1x + d1z * e1z) + m2 * (d2x * e2x + d2z * e2z)
-        return M, h
+    def rk4_step(self, x: np.ndarray, udp: np.ndarray, h: float) -> np.ndarray:
+        """One classical RK4 step of :meth:`derivative` with the input held [s]."""
+        f = self.derivative
+        k1 = f(x, udp)
+        k2 = f(x + 0.5 * h * k1, udp)
+        k3 = f(x + 0.5 * h * k2, udp)
+        k4 = f(x + h * k3, udp)
+        return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
+    # ------------------------------------------------------------------ batched
     def mass_bias_terms(
         self, q: float, th: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``M_dp`` and the parts of ``h_dp = h_0 + h_1 theta'^2 + h_2 (theta' + q')^2`` at
         one configuration, on scalars (the MPC's linearisation calls this three times a
-        tick; :meth:`mass_bias_batch` is the same on arrays)."""
+        tick): the same as :meth:`mass_matrix` and :meth:`bias`, written out."""
         c1, s1 = math.cos(th), math.sin(th)
         c2, s2 = math.cos(th + q), math.sin(th + q)
         (a1x, a1z), (hx, hz), (a2x, a2z) = self._xz
@@ -284,18 +256,6 @@ class TwoBodyModel:
         h2 = gen(0.0, 0.0, r2x, r2z)  # the legs' absolute rate
         return M, h0, h1, h2
 
-    def rate_terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``h_1, h_2`` with ``h = h_0(q, theta) + h_1 theta'^2 + h_2 (theta' + q')^2`` (4,)
-        each: the velocity-product part of :meth:`bias`, for its exact rate Jacobian."""
-        X = np.zeros((2, 8))
-        X[:, 2:4] = x[2:4]
-        X[0, 7] = 1.0  # theta' = 1, q' = -1: only the first square is one
-        X[0, 6] = -1.0
-        X[1, 6] = 1.0  # q' = 1, theta' = 0: only the second square is one
-        _, h = self.mass_bias_batch(X)
-        _, h0 = self.mass_bias_batch(X[:1] * np.r_[1, 1, 1, 1, 0, 0, 0, 0])
-        return h[0] - h0[0], h[1] - h0[0]
-
     def com_jacobian(self, qdp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The whole CoM (x, z) and its Jacobian w.r.t. ``(x, z, q, theta)``, (2, 4), on
         scalars."""
@@ -311,28 +271,3 @@ class TwoBodyModel:
         tx = f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz) + lx
         tz = f1 * (-c1 * a1x - s1 * a1z) + f2 * (-c1 * hx - s1 * hz) + lz
         return np.array((cx, cz)), np.array(((1.0, 0.0, lx, tx), (0.0, 1.0, lz, tz)))
-
-    def derivative_batch(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """:meth:`derivative` of many states at once: ``X`` (n, 8), ``U`` (n, 3) -> (n, 8).
-
-        The same equations on arrays (the MPC's finite-difference linearisation evaluates
-        its perturbed states in one call)."""
-        M, h = self.mass_bias_batch(X)
-        rhs = -h
-        rhs[:, :3] += U
-        acc = np.linalg.solve(M, rhs[:, :, None])[:, :, 0]
-        return np.concatenate((X[:, 4:], acc), axis=1)
-
-    def com_batch(self, Q: np.ndarray) -> np.ndarray:
-        """:meth:`com` of many configurations: ``Q`` (n, 4) -> (n, 2)."""
-        x, z, q, th = Q.T
-        c, s = np.cos(th), np.sin(th)
-        c2, s2 = np.cos(th + q), np.sin(th + q)
-
-        def rot(c: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
-            return np.stack((c * v[0] + s * v[1], -s * v[0] + c * v[1]), axis=1)
-
-        base = np.stack((x, z), axis=1)
-        c1 = base + rot(c, s, self.a1)
-        cl = base + rot(c, s, self.hip) + rot(c2, s2, self.a2)
-        return (self.m1 * c1 + self.m2 * cl) / (self.m1 + self.m2)

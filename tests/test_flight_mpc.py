@@ -23,21 +23,12 @@ def model() -> TwoBodyModel:
 
 def hover_state(mpc: FlightMPC, speed: float = 0.9, theta: float | None = None) -> np.ndarray:
     """Legs at the landing lean, torso at the balanced pitch (or ``theta``), moving forward."""
-    th = mpc.theta_h if theta is None else theta
-    x = np.zeros(8)
-    x[1] = 0.7
-    x[3] = th
-    x[2] = -(mpc.psi0 + mpc.q_c) - th
+    x, _ = mpc.hover_state(height=0.7)
+    if theta is not None:  # the legs keep their lean in the world
+        x[2] += x[3] - theta
+        x[3] = theta
     x[4] = speed
     return x
-
-
-def rk4(f, x, u, h):
-    k1 = f(x, u)
-    k2 = f(x + h / 2 * k1, u)
-    k3 = f(x + h / 2 * k2, u)
-    k4 = f(x + h * k3, u)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def fly(mpc: FlightMPC, x: np.ndarray, a: float, b: float, duration: float = 1.5):
@@ -58,7 +49,7 @@ def fly(mpc: FlightMPC, x: np.ndarray, a: float, b: float, duration: float = 1.5
         u = res.u
         statuses.append(res.status)
         for _ in range(sub):
-            x = rk4(tb.derivative, x, u, 5e-4)
+            x = tb.rk4_step(x, u, 5e-4)
         errors.append(np.linalg.norm(tb.com(x[:4]) - ref.position(t + mpc.dt)))
         states.append(x.copy())
     return np.array(errors), np.array(states), statuses
@@ -114,7 +105,7 @@ def test_linearisation_predicts_one_step(model) -> None:
     Ad, Bd, cd = mpc._linearise(x, u)
     xn = x.copy()
     for _ in range(20):
-        xn = rk4(model.derivative, xn, u, 5e-4)
+        xn = model.rk4_step(xn, u, 5e-4)
     error = np.abs(Ad @ x + Bd @ u + cd - xn)
     assert error[:4].max() < 1e-3 and error[4:].max() < 1e-2
 

@@ -59,7 +59,7 @@ def test_the_feet_clear_the_box(jump_run) -> None:
     feet = rec["foot_pos"]
     over = (feet[:, :, 0] > x0) & (feet[:, :, 0] < x1)
     assert over.any()
-    assert feet[:, :, 2][over].min() > box["size"][2] + 0.05  # measured 0.12 m above the top
+    assert feet[:, :, 2][over].min() > box["size"][2] + 0.05  # measured 0.10 m above the top
 
 
 def test_flight_thrust_is_the_mpc_input_split_over_the_thrusters(jump_run) -> None:

@@ -129,11 +129,15 @@ def test_total_momentum_follows_newton(setup) -> None:
     np.testing.assert_allclose(m * accel, u[:2] + np.array([0.0, -m * tb.gravity]), atol=1e-3)
 
 
-def test_batched_dynamics_and_com_equal_the_single_ones() -> None:
+def test_scalar_mass_and_bias_terms_equal_the_matrix_forms() -> None:
+    """mass_bias_terms (the MPC's) against mass_matrix and bias, with h split by the squares
+    of the rates: h = h_0 + h_1 theta'^2 + h_2 (theta' + q')^2."""
     tb = TwoBodyModel.from_robot(HarpyModel.load(), 0.45)
     rng = np.random.default_rng(3)
-    X = rng.normal(size=(9, 8))
-    U = rng.normal(size=(9, 3)) * 10.0
-    single = np.array([tb.derivative(x, u) for x, u in zip(X, U, strict=True)])
-    np.testing.assert_allclose(tb.derivative_batch(X, U), single, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(tb.com_batch(X[:, :4]), [tb.com(x[:4]) for x in X], atol=1e-15)
+    for _ in range(10):
+        qdp, vdp = rng.normal(size=4), rng.normal(size=4)
+        M, h0, h1, h2 = tb.mass_bias_terms(float(qdp[2]), float(qdp[3]))
+        np.testing.assert_allclose(M, tb.mass_matrix(qdp), rtol=1e-12, atol=1e-14)
+        dq, dth = vdp[2], vdp[3]
+        h = h0 + h1 * dth**2 + h2 * (dth + dq) ** 2
+        np.testing.assert_allclose(h, tb.bias(qdp, vdp), rtol=1e-12, atol=1e-12)
