@@ -31,16 +31,17 @@ def run(repeats: int = 5) -> dict[str, Any]:
     q, v = scenario.initial.state(robot, scenario.ground)
     q[2] -= scenario.initial.drop_height  # feet in contact: the ground model does real work
     v = np.random.default_rng(0).normal(scale=0.05, size=robot.nv)
-    z = np.zeros((2, 2))
+    z = np.zeros(4)  # the bristles, flat as the loop keeps them
     dyn = Dynamics(robot, scenario.terrain, GroundModel(scenario.ground))
     tau = np.zeros(robot.nv - 6)
     thrust = np.zeros((2, 3))
     cs = dyn.contacts(q, v, z)
 
     tau_full = np.zeros(robot.nv)
+    dyn.hold(thrust)
 
     def rhs(qs, vs, zs):
-        return dyn.evaluate(qs, vs, zs, tau_full, thrust)
+        return dyn.evaluate(qs, vs, zs, tau_full)
 
     def two_calls(qs, vs, zs):
         c = dyn.contacts(qs, vs, zs)

@@ -29,6 +29,9 @@ from sim.terrain import NO_CONTACT, Terrain
 __all__ = ["ContactState", "Dynamics"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI_CIVITA[_i, _j, _k], _LEVI_CIVITA[_i, _k, _j] = 1.0, -1.0
 
 
 @dataclass
@@ -81,6 +84,7 @@ class Dynamics:
         self.robot = robot
         self.model = robot.model
         self.data = self.model.createData()
+        self._oMi = self.data.oMi  # the joints' placements (held: the lookup costs)
         self.terrain = terrain
         self.ground = ground
         self.n_feet = len(robot.foot_ids)
@@ -102,11 +106,9 @@ class Dynamics:
         self._fext = pin.StdVec_Force()
         self._fext.extend(pin.Force.Zero() for _ in range(self.model.njoints))
         self._tau = np.zeros(self.model.nv)
-        self._zero_force = pin.Force.Zero()
-        self._touched = sorted(set(self._foot_joint) | set(self._thr_joint))
         n = self.n_feet
         self._pos: list[tuple[float, ...]] = [(0.0, 0.0, 0.0)] * n
-        self._vel: list[tuple[float, ...]] = [(0.0, 0.0, 0.0)] * n
+        self._vel: list[tuple[float, ...] | None] = [(0.0, 0.0, 0.0)] * n
         self._force: list[tuple[float, ...]] = [(0.0, 0.0, 0.0)] * n
         self._surface: list[int] = [NO_CONTACT] * n
         self._normal: list[float] = [0.0] * n
@@ -119,83 +121,126 @@ class Dynamics:
         for j in set(self._foot_joint):
             self._fext[j] = pin.Force.Zero()
         self._foot_wrench = [self._fext[j].vector for j in self._foot_joint]
+        self._foot_loop = list(zip(robot.foot_ids, self._foot_wrench, self._foot_aligned))
         self._ground_c = _ground_constants(ground.params)
         self._release_rate = -1.0 / ground.params.release_time
         self._thrust_one_joint = len(set(self._thr_joint)) == 1 and self._thr_joint[0] == 1
         boxes = terrain.boxes
         self._box_top = max((b.upper[2] for b in boxes), default=-np.inf)
         self._box_xy = [(b.lower[0], b.lower[1], b.upper[0], b.upper[1]) for b in boxes]
+        self.hold(np.zeros((len(robot.thruster_ids), 3)))
 
     # ------------------------------------------------------------------ the hot path
+    def hold(self, thrust: np.ndarray) -> None:
+        """Hold world-frame thruster forces ``(n_thrusters, 3)`` for the evaluations that
+        follow (a zero-order hold, as the simulation loop's between controller ticks).
+
+        On the free-flyer root, the thrusters' wrench in the root's frame is linear in its
+        rotation ``R``: ``(R^T F, sum_i r_i x R^T f_i)`` with ``F = sum_i f_i``, so it is
+        kept as the (6, 9) map ``W`` with ``wrench = W vec(R)`` (``vec`` column by column),
+        one product per evaluation.
+        """
+        thrust = np.array(thrust, dtype=float)
+        self._thrust = thrust
+        if not self._thrust_one_joint:
+            return
+        offsets = np.array(self._thr_offset, dtype=float).reshape(-1, 3)
+        # (R^T f)_b = sum_a R[a, b] f_a: column b of R, entries 3 b .. 3 b + 2 of vec(R)
+        local = np.zeros((len(thrust), 3, 9))  # per thruster: R^T f_i = local[i] @ vec(R)
+        for b in range(3):
+            local[:, b, 3 * b : 3 * b + 3] = thrust
+        W = np.zeros((6, 9))
+        W[:3] = local.sum(axis=0)
+        W[3:] = np.einsum("cde,id,iej->cj", _LEVI_CIVITA, offsets, local)
+        self._thrust_map = W
+
     def evaluate(
-        self, q: np.ndarray, v: np.ndarray, bristle: np.ndarray, tau: np.ndarray, thrust
+        self, q: np.ndarray, v: np.ndarray, bristle: np.ndarray, tau: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(dv/dt, d bristle/dt)`` at ``(q, v, bristle)``: :meth:`contacts` and
-        :meth:`acceleration` fused, on scalars, with nothing allocated but the results.
+        """``(dv/dt, d bristle/dt)`` at ``(q, v, bristle)`` with the :meth:`hold` thrust:
+        :meth:`contacts` and :meth:`acceleration` fused, on scalars, with nothing allocated
+        but the results.
 
         Args:
+            bristle: Bristle deflections, flat ``(2 n_feet,)`` (or ``(n_feet, 2)``).
             tau: Generalized forces, full size ``nv``; the base's six entries are
                 overwritten with the thrust's wrench (a work buffer the caller owns).
-            thrust: World-frame thruster forces, (n_thrusters, 3).
+
+        Returns:
+            The acceleration and the bristle rates, flat ``(2 n_feet,)``.
 
         The foot quantities of the evaluation are kept for :meth:`last_contacts`; the
         results equal :meth:`contacts` and :meth:`acceleration` to rounding
-        (``tests/test_simulator.py``).
+        (``tests/test_dynamics.py``).
         """
-        model, data, fext = self.model, self.data, self._fext
+        model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v)
         ground = self._ground_c
         zdot: list[float] = []
         pos, vel, force, surfaces = self._pos, self._vel, self._force, self._surface
-        normal = self._normal
-        bristles = bristle.tolist()
-        for k in range(self.n_feet):
-            fid, j = self.robot.foot_ids[k], self._foot_joint[k]
+        normal, loaded = self._normal, self._loaded
+        bristles = bristle.ravel().tolist()
+        for k, (fid, wrench, aligned) in enumerate(self._foot_loop):
             placement = pin.updateFramePlacement(model, data, fid)
             px, py, pz = placement.translation.tolist()
-            vx, vy, vz = pin.getFrameVelocity(model, data, fid, _LWA).linear.tolist()
             pos[k] = (px, py, pz)
-            vel[k] = (vx, vy, vz)
-            z1, z2 = bristles[k]
+            z1, z2 = bristles[2 * k], bristles[2 * k + 1]
             surface = NO_CONTACT
-            if pz < self._box_top and self._near_box(px, py, pz):
+            near_box = False
+            if pz < self._box_top:  # over a box's footprint: the terrain's own query
+                for x0, y0, x1, y1 in self._box_xy:
+                    if x0 < px < x1 and y0 < py < y1:
+                        near_box = True
+                        break
+            if near_box:
                 contact = self.terrain.contact((px, py, pz))
                 if contact.surface != NO_CONTACT:
+                    vx, vy, vz = pin.getFrameVelocity(model, data, fid, _LWA).linear.tolist()
+                    vel[k] = (vx, vy, vz)
                     (fx, fy, fz), (dz1, dz2), fn = self.ground.force(contact, vel[k], (z1, z2))
                     surface = contact.surface
             elif pz < 0.0:  # flat ground: the normal is z, the tangents x and y
+                vx, vy, vz = pin.getFrameVelocity(model, data, fid, _LWA).linear.tolist()
+                vel[k] = (vx, vy, vz)
                 surface = 0
                 fx, fy, fz, dz1, dz2 = _flat_ground(ground, -pz, vx, vy, vz, z1, z2)
             surfaces[k] = surface
-            wrench = self._foot_wrench[k]  # the joint's own force, written in place
             if surface == NO_CONTACT:
+                vel[k] = None  # a free foot's velocity only if asked (last_contacts)
                 rate = self._release_rate
                 zdot += (rate * z1, rate * z2)
                 force[k] = (0.0, 0.0, 0.0)
                 normal[k] = 0.0
-                if self._loaded[k]:
-                    wrench[:] = 0.0
-                    self._loaded[k] = False
+                if loaded[k]:
+                    wrench[:] = 0.0  # the joint's own force, written in place
+                    loaded[k] = False
                 continue
             zdot += (dz1, dz2)
             force[k] = (fx, fy, fz)
             normal[k] = fn if surface else fz
             # joint-local spatial force of a world force at the foot: (R^T f, r x R^T f);
             # the foot frame's rotation is its joint's (checked at construction)
-            rot = (placement if self._foot_aligned[k] else data.oMi[j]).rotation
+            rot = (placement if aligned else self._oMi[self._foot_joint[k]]).rotation
             (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
             lx = r00 * fx + r10 * fy + r20 * fz
             ly = r01 * fx + r11 * fy + r21 * fz
             lz = r02 * fx + r12 * fy + r22 * fz
             rx, ry, rz = self._foot_offset[k]
             wrench[:] = (lx, ly, lz, ry * lz - rz * ly, rz * lx - rx * lz, rx * ly - ry * lx)
-            self._loaded[k] = True
+            loaded[k] = True
+        return self.accelerate(q, v, tau), np.array(zdot)
+
+    def accelerate(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """ABA at ``(q, v)`` with the ground forces of the last :meth:`evaluate` (at the
+        same state: it reads the kinematics left in ``self.data``) and the :meth:`hold`
+        thrust; ``tau[:6]`` is overwritten with the thrust's root wrench."""
         if self._thrust_one_joint:
             # on the free-flyer root, a local wrench is its generalized force
-            tau[:6] = self.thrust_wrench(q, thrust)
+            tau[:6] = self._thrust_map.dot(self._oMi[1].rotation.T.reshape(9))  # vec(R)
         else:  # thrusters on several joints (a user's URDF): the general mapping
-            self._thrust_general(thrust)
-        return pin.aba(model, data, q, v, tau, fext), np.array(zdot).reshape(-1, 2)
+            tau[:6] = 0.0
+            self._thrust_general(self._thrust)
+        return pin.aba(self.model, self.data, q, v, tau, self._fext)
 
     def _thrust_general(self, thrust: np.ndarray) -> None:
         data, fext = self.data, self._fext
@@ -218,19 +263,25 @@ class Dynamics:
                 fext[j].vector[:] = w
 
     def last_contacts(self, zdot: np.ndarray) -> ContactState:
-        """The foot quantities of the last :meth:`evaluate`, as arrays."""
+        """The foot quantities of the last :meth:`evaluate`, as arrays (right after it:
+        a free foot's velocity is read from the kinematics it left)."""
+        for k, fid in enumerate(self.robot.foot_ids):
+            if self._vel[k] is None:
+                velocity = pin.getFrameVelocity(self.model, self.data, fid, _LWA).linear
+                self._vel[k] = tuple(velocity.tolist())
         return ContactState(
             np.array(self._pos),
             np.array(self._vel),
             np.array(self._force),
             np.array(self._normal),
             np.array(self._surface, dtype=np.int64),
-            zdot,
+            np.asarray(zdot).reshape(-1, 2),
         )
 
     def thrust_wrench(self, q: np.ndarray, thrust: np.ndarray) -> tuple[float, ...]:
         """The thrusters' world forces as one spatial force on the torso joint (the root),
-        in its local frame; reads the kinematics :meth:`evaluate` just computed at ``q``."""
+        in its local frame, thruster by thruster (the two-call path's; :meth:`hold` keeps
+        the same as a linear map); reads the kinematics computed at ``q``."""
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self.data.oMi[1].rotation.tolist()
         fx_, fy_, fz_, mx, my, mz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for (rx, ry, rz), (fx, fy, fz) in zip(self._thr_offset, thrust.tolist(), strict=True):
@@ -245,20 +296,16 @@ class Dynamics:
             mz += rx * ly - ry * lx
         return fx_, fy_, fz_, mx, my, mz
 
-    def _near_box(self, px: float, py: float, pz: float) -> bool:
-        for x0, y0, x1, y1 in self._box_xy:
-            if x0 < px < x1 and y0 < py < y1:
-                return True
-        return False
-
     def contacts(self, q: np.ndarray, v: np.ndarray, bristle: np.ndarray) -> ContactState:
-        """Run forward kinematics at ``(q, v)`` and compute the ground forces.
+        """Run forward kinematics at ``(q, v)`` and compute the ground forces (bristles
+        ``(n_feet, 2)`` or flat).
 
         Leaves the kinematics in ``self.data`` for :meth:`acceleration` at the same state.
         """
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v)
         n = self.n_feet
+        bristle = np.asarray(bristle).reshape(n, 2)
         pos = np.empty((n, 3))
         vel = np.empty((n, 3))
         force = np.zeros((n, 3))

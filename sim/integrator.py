@@ -21,8 +21,9 @@ Derivative = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np
 """``f(q, v, z) -> (dv/dt, dz/dt)``."""
 
 
-def _dexpinv(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``w`` with its free-flyer block mapped by ``dexp^{-1}_{-theta}`` (to second order).
+def _dexpinv(theta: np.ndarray, w: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """``scale`` times ``w`` with its free-flyer block mapped by ``dexp^{-1}_{-theta}`` (to
+    second order).
 
     The se(3) bracket in Pinocchio's layout (linear, angular), as ``Motion.cross``:
     ``[(v1, o1), (v2, o2)] = (o1 x v2 + v1 x o2, o1 x o2)``; on scalars (the bracket's
@@ -43,14 +44,14 @@ def _dexpinv(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
     cox = o1y * boz - o1z * boy
     coy = o1z * box - o1x * boz
     coz = o1x * boy - o1y * box
-    out = w.copy()
-    out[:6] += (
-        0.5 * bvx + cvx / 12.0,
-        0.5 * bvy + cvy / 12.0,
-        0.5 * bvz + cvz / 12.0,
-        0.5 * box + cox / 12.0,
-        0.5 * boy + coy / 12.0,
-        0.5 * boz + coz / 12.0,
+    out = scale * w
+    out[:6] = (
+        scale * (v2x + 0.5 * bvx + cvx / 12.0),
+        scale * (v2y + 0.5 * bvy + cvy / 12.0),
+        scale * (v2z + 0.5 * bvz + cvz / 12.0),
+        scale * (o2x + 0.5 * box + cox / 12.0),
+        scale * (o2y + 0.5 * boy + coy / 12.0),
+        scale * (o2z + 0.5 * boz + coz / 12.0),
     )
     return out
 
@@ -75,24 +76,25 @@ def rk4_step(
 
     Returns:
         ``(q, v, z)`` after the step.
+
+    The stage increments ``theta_i = c_i dt k_i`` are formed directly (``k_1 = v``,
+    ``k_i = dexp^{-1}(theta_{i-1}, v_i)``), so that the update
+    ``dt/6 (k_1 + 2 k_2 + 2 k_3 + k_4)`` is ``(theta_2 + 2 theta_3 + theta_4) / 3 + dt/6 k_4``.
     """
     a1, zd1 = f(q, v, z) if first is None else first
-    k1 = v
     h = 0.5 * dt
-    th2 = h * k1
+    integrate = pin.integrate
+    th2 = h * v
     v2 = v + h * a1
-    a2, zd2 = f(pin.integrate(model, q, th2), v2, z + h * zd1)
-    k2 = _dexpinv(th2, v2)
-    th3 = h * k2
+    a2, zd2 = f(integrate(model, q, th2), v2, z + h * zd1)
+    th3 = _dexpinv(th2, v2, h)
     v3 = v + h * a2
-    a3, zd3 = f(pin.integrate(model, q, th3), v3, z + h * zd2)
-    k3 = _dexpinv(th3, v3)
-    th4 = dt * k3
+    a3, zd3 = f(integrate(model, q, th3), v3, z + h * zd2)
+    th4 = _dexpinv(th3, v3, dt)
     v4 = v + dt * a3
-    a4, zd4 = f(pin.integrate(model, q, th4), v4, z + dt * zd3)
-    k4 = _dexpinv(th4, v4)
+    a4, zd4 = f(integrate(model, q, th4), v4, z + dt * zd3)
     s = dt / 6.0
-    q_next = pin.integrate(model, q, s * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-    v_next = v + s * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-    z_next = z + s * (zd1 + 2.0 * zd2 + 2.0 * zd3 + zd4)
+    q_next = integrate(model, q, (th2 + 2.0 * th3 + th4) / 3.0 + _dexpinv(th4, v4, s))
+    v_next = v + s * (a1 + 2.0 * (a2 + a3) + a4)
+    z_next = z + s * (zd1 + 2.0 * (zd2 + zd3) + zd4)
     return q_next, v_next, z_next

@@ -83,17 +83,27 @@ class _Signals:
         return out
 
 
-def _servo(
-    tau: np.ndarray, servo: list[tuple[JointTargets, float]], t: float, q: np.ndarray, v: np.ndarray
-) -> np.ndarray:
-    """``tau`` plus the joint servo's PD toward each held set-point (moved on by its rate
-    since the tick that set it), on the state at the step's start."""
-    out = tau.copy()
-    qj, vj = q[7:], v[6:]
+def _servo_terms(
+    tau_cmd: np.ndarray, servo: list[tuple[JointTargets, float]], t_tick: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The held torques plus the joint servo's PD toward each held set-point (moved on by
+    its rate since the tick that set it), as the affine law the loop evaluates every step:
+    ``tau(t) = c0 + (t - t_tick) c1 - K q_j - D v_j`` with
+
+        c0 = tau_cmd + sum_i kp_i (p_i + r_i (t_tick - t_i)) + kd_i r_i,
+        c1 = sum_i kp_i r_i,   K = sum_i kp_i,   D = sum_i kd_i
+
+    for set-points ``p_i``, rates ``r_i`` and gains held since ``t_i``: the sum of
+    ``kp_i (p_i + r_i (t - t_i) - q_j) + kd_i (r_i - v_j)``, regrouped."""
+    c0 = np.array(tau_cmd, dtype=float)
+    c1, K, D = np.zeros_like(c0), np.zeros_like(c0), np.zeros_like(c0)
     for targets, t_cmd in servo:
-        ref = targets.position + targets.velocity * (t - t_cmd)
-        out += targets.kp * (ref - qj) + targets.kd * (targets.velocity - vj)
-    return out
+        c0 += targets.kp * (targets.position + targets.velocity * (t_tick - t_cmd))
+        c0 += targets.kd * targets.velocity
+        c1 += targets.kp * targets.velocity
+        K += targets.kp
+        D += targets.kd
+    return c0, c1, K, D
 
 
 class Simulator:
@@ -202,25 +212,24 @@ class Simulator:
         n = max(1, int(round(duration / dt)))
         nf, nt, nj = dyn.n_feet, self.n_thrusters, self.n_joints
         rec = {
-            "t": np.zeros(n),
             "q": np.zeros((n, robot.nq)),
             "v": np.zeros((n, robot.nv)),
             "tau": np.zeros((n, nj)),
-            "thrust": np.zeros((n, nt, 3)),
             "grf": np.zeros((n, nf, 3)),
             "foot_pos": np.zeros((n, nf, 3)),
             "foot_surface": np.zeros((n, nf), dtype=np.int64),
             "bristle": np.zeros((n, nf, 2)),
             "tau_saturated": np.zeros((n, nj), dtype=bool),
-            "thrust_saturated": np.zeros((n, nt), dtype=bool),
-            "mode": np.zeros(n, dtype=np.int64),
         }
+        # what changes only at controller ticks is stored then and forward-filled
+        held_rec = _Signals(n)
         signals = _Signals(n)
         effort = robot.params.effort_limits
+        neg_effort = -effort
         thrust_max = robot.params.thrust_limits
         q = np.array(q0, dtype=float)
         v = np.array(v0, dtype=float)
-        z = np.zeros((nf, 2))
+        z = np.zeros(2 * nf)  # bristle deflections, foot by foot
         held = [Command() for _ in self.controllers]
         held_t = [0.0] * len(self.controllers)
         mode_names: list[str] = []
@@ -228,16 +237,18 @@ class Simulator:
         status, message = "ok", ""
         tau = np.zeros(nj)
         thrust = np.zeros((nt, 3))
+        dyn.hold(thrust)
+        evaluate = dyn.evaluate
 
-        tau_full = np.zeros(robot.nv)  # work buffer of Dynamics.evaluate
-        servo: list[tuple[JointTargets, float]] = []  # (targets, time of the tick)
+        tau_full = np.zeros(robot.nv)  # work buffer of Dynamics.evaluate; [6:] the torques
+        servo_on = False  # the servo's affine law (_servo_terms) since the last tick
+        c0 = c1 = gain_p = gain_d = np.zeros(nj)
+        t_tick = 0.0
 
         def rhs(qs: np.ndarray, vs: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            tau_full[6:] = tau
-            return dyn.evaluate(qs, vs, zs.reshape(nf, 2), tau_full, thrust)
+            return evaluate(qs, vs, zs, tau_full)
 
-        tau_full[6:] = 0.0
-        _, zd0 = dyn.evaluate(q, v, z, tau_full, thrust)  # the feet, for the first observation
+        _, zd0 = evaluate(q, v, z, tau_full)  # the feet, for the first observation
         cs0 = dyn.last_contacts(zd0)
         obs0 = Observation(0.0, q, v, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0)
         for c in self.controllers:
@@ -246,38 +257,43 @@ class Simulator:
         rows = 0
         surface = list(cs0.surface)
         limits = self.limits
-        r_t, r_q, r_v, r_tau, r_thrust = rec["t"], rec["q"], rec["v"], rec["tau"], rec["thrust"]
-        r_grf, r_foot, r_surface, r_bristle = (
+        max_speed2 = limits.max_speed**2
+        r_q, r_v, r_tau, r_grf, r_foot, r_surface = (
+            rec["q"],
+            rec["v"],
+            rec["tau"],
             rec["grf"],
             rec["foot_pos"],
             rec["foot_surface"],
-            rec["bristle"],
         )
-        r_tau_sat, r_thrust_sat, r_mode = rec["tau_saturated"], rec["thrust_saturated"], rec["mode"]
-        tau_cmd = np.zeros(nj)  # the held commands' torques, summed (before the servo)
+        r_bristle, r_tau_sat = rec["bristle"].reshape(n, 2 * nf), rec["tau_saturated"]
         tau_sat = np.zeros(nj, dtype=bool)
-        thrust_sat = np.zeros(nt, dtype=bool)
+        decimation = self.decimation
+        next_due = 0  # the next step at which some controller ticks
         for i in range(n):
             t = i * dt
-            due = [k for k, dec in enumerate(self.decimation) if i % dec == 0]
-            if servo and not due:  # the joint servo on the state at the step's start
-                tau = _servo(tau_cmd, servo, t, q, v)
-                tau_sat = np.abs(tau) > effort
-                tau = np.clip(tau, -effort, effort)
-            tau_full[6:] = tau
-            a1, zd = dyn.evaluate(q, v, z, tau_full, thrust)
+            due = i == next_due
+            if servo_on and not due:  # the joint servo on the state at the step's start
+                raw = c0 + (t - t_tick) * c1 - gain_p * q[7:] - gain_d * v[6:]
+                tau = np.minimum(np.maximum(raw, neg_effort), effort)
+                tau_sat = tau != raw
+                tau_full[6:] = tau
+            a1, zd = evaluate(q, v, z, tau_full)
             now = dyn._surface
             if now != surface:
                 moved = [k for k in range(nf) if now[k] >= 0 and now[k] != surface[k]]
                 if moved:  # a new surface: its bristles start undeflected
                     z = z.copy()
-                    z[moved] = 0.0
-                    a1, zd = dyn.evaluate(q, v, z, tau_full, thrust)
+                    for k in moved:
+                        z[2 * k : 2 * k + 2] = 0.0
+                    a1, zd = evaluate(q, v, z, tau_full)
                 surface = list(dyn._surface)
             if due:
                 cs = dyn.last_contacts(zd)
                 obs = Observation(t, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0)
-                for k in due:
+                for k, dec in enumerate(decimation):
+                    if i % dec:
+                        continue
                     ctrl = self.controllers[k]
                     try:
                         cmd = self._check_command(ctrl, ctrl.step(obs))
@@ -315,6 +331,7 @@ class Simulator:
                         mode = mode_names.index(cmd.mode)
                 if status != "ok":
                     break
+                next_due = min((i // dec + 1) * dec for dec in decimation)
                 tau_cmd = np.zeros(nj)
                 thrust = np.zeros((nt, 3))
                 servo = []
@@ -330,35 +347,39 @@ class Simulator:
                 if thrust_sat.any():
                     scale = np.where(thrust_sat, thrust_max / np.maximum(norms, 1e-300), 1.0)
                     thrust = thrust * scale[:, None]
-                tau = _servo(tau_cmd, servo, t, q, v) if servo else tau_cmd
-                tau_sat = np.abs(tau) > effort
-                tau = np.clip(tau, -effort, effort)
-                # the step's first stage with the new torques and thrust (the kinematics
-                # of the evaluation above are still in the dynamics' data)
+                dyn.hold(thrust)
+                t_tick, servo_on = t, bool(servo)
+                c0, c1, gain_p, gain_d = _servo_terms(tau_cmd, servo, t)
+                raw = c0 - gain_p * q[7:] - gain_d * v[6:]
+                tau = np.minimum(np.maximum(raw, neg_effort), effort)
+                tau_sat = tau != raw
                 tau_full[6:] = tau
-                a1 = dyn.acceleration(q, v, tau, thrust, cs.force)
-            r_t[i] = t
+                held_rec.update(i, {"thrust": thrust, "thrust_saturated": thrust_sat, "mode": mode})
+                # the step's first stage with the new torques and thrust (the kinematics
+                # and ground forces of the evaluation above are still in the dynamics)
+                a1 = dyn.accelerate(q, v, tau_full)
             r_q[i] = q
             r_v[i] = v
             r_tau[i] = tau
-            r_thrust[i] = thrust
             r_grf[i] = dyn._force
             r_foot[i] = dyn._pos
             r_surface[i] = surface
             r_bristle[i] = z
             r_tau_sat[i] = tau_sat
-            r_thrust_sat[i] = thrust_sat
-            r_mode[i] = mode
             rows = i + 1
             q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
-            speed = float(np.abs(v).max())  # NaN if any rate is: then q (from v) may be too
-            if not (math.isfinite(speed) and math.isfinite(float(np.abs(z).max()))):
-                status, message = "diverged", f"state became non-finite at t = {t + dt:.4f} s"
-                break
-            if speed > limits.max_speed:
-                status = "diverged"
-                message = f"velocity {speed:.3g} exceeds {limits.max_speed:g} at t = {t + dt:.4f} s"
-                break
+            # |v| <= max_speed implies every rate within it, and finite (NaN fails both)
+            if not (v @ v <= max_speed2 and math.isfinite(z @ z)):
+                speed = float(np.abs(v).max())  # NaN if any rate is: then q (from v) may be too
+                if not (math.isfinite(speed) and np.isfinite(z).all()):
+                    status, message = "diverged", f"state became non-finite at t = {t + dt:.4f} s"
+                    break
+                if speed > limits.max_speed:
+                    status = "diverged"
+                    message = (
+                        f"velocity {speed:.3g} exceeds {limits.max_speed:g} at t = {t + dt:.4f} s"
+                    )
+                    break
             if q[2] < limits.fall_height or abs(q[3]) + abs(q[4]) > self._tilt_quick:
                 fall = self._fall(q)
                 if fall:
@@ -372,6 +393,11 @@ class Simulator:
         if status != "ok":
             log.warning("run stopped: %s", message)
         arrays = {k: val[:rows] for k, val in rec.items()}
+        arrays["t"] = np.arange(rows) * dt
+        filled = held_rec.arrays(rows)
+        arrays["thrust"] = filled.get("thrust", np.zeros((rows, nt, 3)))
+        arrays["thrust_saturated"] = filled.get("thrust_saturated", np.zeros((rows, nt))) > 0.5
+        arrays["mode"] = filled.get("mode", np.zeros(rows)).astype(np.int64)
         arrays.update({SIGNAL_PREFIX + k: val for k, val in signals.arrays(rows).items()})
         sim_time = rows * dt
         meta = {

@@ -1,0 +1,83 @@
+"""The fused evaluation against the two-call path and against the Jacobian transpose."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from harpy_control import HarpyModel
+from sim.dynamics import Dynamics
+from sim.ground import GroundModel
+from sim.terrain import Box, Terrain
+
+RNG = np.random.default_rng(11)
+BOX = Box(center=(0.05, 0.0, 0.02), size=(0.3, 0.6, 0.04), name="step")
+
+
+def state(robot: HarpyModel, height: float, rpy=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """The standing posture with its feet at ``height`` below their resting height (so
+    ``height > 0`` presses them into the ground), random rates."""
+    q = robot.configuration((0.0, 0.0, 0.0), rpy, [0.0, 0.35, -0.7, 0.0, 0.35, -0.7])
+    feet = robot.frame_positions(q, robot.foot_ids)
+    q[2] = -float(feet[:, 2].min()) - height
+    return q, RNG.normal(scale=0.3, size=robot.nv)
+
+
+@pytest.mark.parametrize(
+    ("terrain", "height", "touching"),
+    [
+        (Terrain(), 0.002, {0}),  # both feet on the ground
+        (Terrain(), -0.3, {-1}),  # airborne: the free feet's velocities are read lazily
+        (Terrain([BOX]), -0.038, {1}),  # on the box (its top is 4 cm up)
+    ],
+)
+def test_fused_evaluation_equals_the_two_call_path(robot, terrain, height, touching) -> None:
+    dyn = Dynamics(robot, terrain, GroundModel())
+    for _ in range(5):
+        q, v = state(robot, height, RNG.normal(scale=0.005, size=3))
+        bristle = RNG.normal(scale=1e-4, size=(2, 2))
+        joint_tau = RNG.normal(scale=2.0, size=robot.nv - 6)
+        thrust = RNG.normal(scale=10.0, size=(2, 3))
+        tau = np.zeros(robot.nv)
+        tau[6:] = joint_tau
+        dyn.hold(thrust)
+        a, zdot = dyn.evaluate(q, v, bristle.ravel(), tau)
+        fused = dyn.last_contacts(zdot)
+
+        cs = dyn.contacts(q, v, bristle)
+        assert set(cs.surface.tolist()) == touching
+        a2 = dyn.acceleration(q, v, joint_tau, thrust, cs.force)
+        np.testing.assert_allclose(a, a2, rtol=1e-12, atol=1e-10)
+        for name in ("position", "velocity", "force", "normal_force", "bristle_rate"):
+            np.testing.assert_allclose(
+                getattr(fused, name), getattr(cs, name), rtol=1e-13, atol=1e-14, err_msg=name
+            )
+        np.testing.assert_array_equal(fused.surface, cs.surface)
+
+
+def test_held_thrust_map_is_the_jacobian_transpose(robot) -> None:
+    """ABA with the held thrust equals ABA with ``sum_i J_i^T f_i`` added to the joint
+    forces (eq:generalized_forces, the thrusters' frame Jacobians), for any rotation."""
+    dyn = Dynamics(robot, Terrain(), GroundModel())
+    model, data = robot.model, robot.model.createData()
+    for _ in range(10):
+        q, v = state(robot, -1.0, RNG.uniform(-np.pi, np.pi, size=3))
+        thrust = RNG.normal(scale=10.0, size=(2, 3))
+        dyn.hold(thrust)
+        a, _ = dyn.evaluate(q, v, np.zeros(4), np.zeros(robot.nv))
+        tau = robot.generalized_force(q, robot.thruster_ids, thrust)
+        expected = pin.aba(model, data, q, v, tau)
+        np.testing.assert_allclose(a, expected, rtol=1e-12, atol=1e-10)
+
+
+def test_hold_copies_the_thrust(robot) -> None:
+    """Changing the caller's array after ``hold`` changes nothing: the hold is a copy."""
+    dyn = Dynamics(robot, Terrain(), GroundModel())
+    q, v = state(robot, -1.0)
+    thrust = np.full((2, 3), 5.0)
+    dyn.hold(thrust)
+    a, _ = dyn.evaluate(q, v, np.zeros(4), np.zeros(robot.nv))
+    thrust[:] = 0.0
+    a2, _ = dyn.evaluate(q, v, np.zeros(4), np.zeros(robot.nv))
+    np.testing.assert_array_equal(a, a2)
