@@ -181,8 +181,10 @@ class Dynamics:
         normal, loaded = self._normal, self._loaded
         bristles = bristle.ravel().tolist()
         for k, (fid, wrench, aligned) in enumerate(self._foot_loop):
-            placement = pin.updateFramePlacement(model, data, fid)
-            px, py, pz = placement.translation.tolist()
+            # the foot frame's placement, rotation and position in one read
+            (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = (
+                pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
+            )
             pos[k] = (px, py, pz)
             z1, z2 = bristles[2 * k], bristles[2 * k + 1]
             surface = NO_CONTACT
@@ -218,10 +220,11 @@ class Dynamics:
             zdot += (dz1, dz2)
             force[k] = (fx, fy, fz)
             normal[k] = fn if surface else fz
-            # joint-local spatial force of a world force at the foot: (R^T f, r x R^T f);
-            # the foot frame's rotation is its joint's (checked at construction)
-            rot = (placement if aligned else self._oMi[self._foot_joint[k]]).rotation
-            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
+            # joint-local spatial force of a world force at the foot: (R^T f, r x R^T f),
+            # R the joint's rotation: the foot frame's when they are aligned
+            if not aligned:
+                rot = self._oMi[self._foot_joint[k]].rotation
+                (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
             lx = r00 * fx + r10 * fy + r20 * fz
             ly = r01 * fx + r11 * fy + r21 * fz
             lz = r02 * fx + r12 * fy + r22 * fz

@@ -56,6 +56,28 @@ def test_fused_evaluation_equals_the_two_call_path(robot, terrain, height, touch
         np.testing.assert_array_equal(fused.surface, cs.surface)
 
 
+def test_a_rotated_foot_frame_uses_its_joints_rotation(urdf_text) -> None:
+    """A user's URDF may turn the foot frame against its joint: the point force must
+    still be mapped with the joint's rotation."""
+    turned = urdf_text.replace(
+        '<origin xyz="0 0 -0.36" rpy="0 0 0"/>', '<origin xyz="0 0 -0.36" rpy="0.4 -0.7 1.1"/>'
+    )
+    assert turned != urdf_text
+    robot = HarpyModel(turned)
+    dyn = Dynamics(robot, Terrain(), GroundModel())
+    assert not any(dyn._foot_aligned)
+    q, v = state(robot, 0.002)
+    tau = np.zeros(robot.nv)
+    dyn.hold(np.zeros((2, 3)))
+    a, _ = dyn.evaluate(q, v, np.zeros(4), tau)
+    cs = dyn.contacts(q, v, np.zeros(4))
+    assert (cs.surface == 0).all()
+    # the feet's forces through their frame Jacobians (eq:generalized_forces)
+    feet_tau = robot.generalized_force(q, robot.foot_ids, cs.force)
+    expected = pin.aba(robot.model, robot.model.createData(), q, v, feet_tau)
+    np.testing.assert_allclose(a, expected, rtol=1e-12, atol=1e-9)
+
+
 def test_held_thrust_map_is_the_jacobian_transpose(robot) -> None:
     """ABA with the held thrust equals ABA with ``sum_i J_i^T f_i`` added to the joint
     forces (eq:generalized_forces, the thrusters' frame Jacobians), for any rotation."""
