@@ -29,9 +29,6 @@ from sim.terrain import NO_CONTACT, Terrain
 __all__ = ["ContactState", "Dynamics"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_LEVI_CIVITA = np.zeros((3, 3, 3))
-for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-    _LEVI_CIVITA[_i, _j, _k], _LEVI_CIVITA[_i, _k, _j] = 1.0, -1.0
 
 
 @dataclass
@@ -103,6 +100,8 @@ class Dynamics:
         self._thr_offset = [
             tuple(frames[i].placement.translation.tolist()) for i in robot.thruster_ids
         ]
+        skews = [pin.skew(np.array(r)) for r in self._thr_offset]
+        self._thr_skew = np.array(skews).reshape(-1, 3, 3)  # r_i x, per thruster
         self._fext = pin.StdVec_Force()
         self._fext.extend(pin.Force.Zero() for _ in range(self.model.njoints))
         self._tau = np.zeros(self.model.nv)
@@ -121,7 +120,9 @@ class Dynamics:
         for j in set(self._foot_joint):
             self._fext[j] = pin.Force.Zero()
         self._foot_wrench = [self._fext[j].vector for j in self._foot_joint]
-        self._foot_loop = list(zip(robot.foot_ids, self._foot_wrench, self._foot_aligned))
+        self._foot_loop = list(
+            zip(robot.foot_ids, self._foot_wrench, self._foot_aligned, strict=True)
+        )
         self._ground_c = _ground_constants(ground.params)
         self._release_rate = -1.0 / ground.params.release_time
         self._thrust_one_joint = len(set(self._thr_joint)) == 1 and self._thr_joint[0] == 1
@@ -144,14 +145,13 @@ class Dynamics:
         self._thrust = thrust
         if not self._thrust_one_joint:
             return
-        offsets = np.array(self._thr_offset, dtype=float).reshape(-1, 3)
         # (R^T f)_b = sum_a R[a, b] f_a: column b of R, entries 3 b .. 3 b + 2 of vec(R)
         local = np.zeros((len(thrust), 3, 9))  # per thruster: R^T f_i = local[i] @ vec(R)
         for b in range(3):
             local[:, b, 3 * b : 3 * b + 3] = thrust
-        W = np.zeros((6, 9))
+        W = np.empty((6, 9))
         W[:3] = local.sum(axis=0)
-        W[3:] = np.einsum("cde,id,iej->cj", _LEVI_CIVITA, offsets, local)
+        W[3:] = (self._thr_skew @ local).sum(axis=0)  # r_i x R^T f_i
         self._thrust_map = W
 
     def evaluate(
@@ -199,7 +199,9 @@ class Dynamics:
                 if contact.surface != NO_CONTACT:
                     vx, vy, vz = pin.getFrameVelocity(model, data, fid, _LWA).linear.tolist()
                     vel[k] = (vx, vy, vz)
-                    (fx, fy, fz), (dz1, dz2), fn = self.ground.force(contact, vel[k], (z1, z2))
+                    (fx, fy, fz), (dz1, dz2), fn = self.ground.force(
+                        contact, (vx, vy, vz), (z1, z2)
+                    )
                     surface = contact.surface
             elif pz < 0.0:  # flat ground: the normal is z, the tangents x and y
                 vx, vy, vz = pin.getFrameVelocity(model, data, fid, _LWA).linear.tolist()
