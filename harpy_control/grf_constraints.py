@@ -10,8 +10,10 @@ eq:erg_constraints on the ground force the tracking law demands from the support
 The friction rows are the same for every foot sharing the force in proportion. At a given
 state the prediction is affine in the applied reference ``x_w``, ``f = f_0 + G x_w``, so the
 constraints are ``h = J x_w + d`` with ``J = A G`` and ``d = A f_0 - b``; ``G`` and ``f_0``
-are read off the model itself around the current applied reference (exact for an affine
-model; the local piece when a thrust budget makes it piecewise affine).
+are given in closed form (:meth:`GRFConstraints.from_affine_feet`, the walking controller's
+way) or read off the model itself by finite differences around the current applied
+reference (exact for an affine model; the local slope when a binding thrust budget curves
+it).
 """
 
 from __future__ import annotations
@@ -21,7 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["GRFConstraints", "double_support_split", "friction_pyramid_rows"]
+__all__ = [
+    "GRFConstraints",
+    "double_support_split",
+    "double_support_split_matrix",
+    "friction_pyramid_rows",
+]
 
 
 def friction_pyramid_rows(mu: float) -> np.ndarray:
@@ -29,31 +36,40 @@ def friction_pyramid_rows(mu: float) -> np.ndarray:
     return np.array([[-1.0, 0.0, mu], [1.0, 0.0, mu], [0.0, -1.0, mu], [0.0, 1.0, mu]], dtype=float)
 
 
+def double_support_split_matrix(body: np.ndarray, feet: np.ndarray) -> np.ndarray | None:
+    """The linear map ``S`` (2, 3) from a total ground force ``f`` to each foot's normal
+    force, by statics in the sagittal plane: the feet's forces (sharing one tangential ratio)
+    have no moment about the body, ``sum_k (x_k - x_B) f_kz = -h f_x`` with
+    ``sum_k f_kz = f_z`` (``h`` the body's height above the feet). A fore-aft push unloads
+    the rear foot: the map predicts tipping. ``None`` when the feet are not apart fore-aft
+    (the split is then undetermined)."""
+    dx = feet[:, 0] - body[0]
+    h = float(body[2] - feet[:, 2].mean())
+    if len(feet) != 2 or abs(dx[0] - dx[1]) < 1e-3:
+        return None
+    front = np.array([-h, 0.0, -dx[1]]) / (dx[0] - dx[1])
+    return np.array([front, np.array([0.0, 0.0, 1.0]) - front])
+
+
 def double_support_split(
     body: np.ndarray,
     feet: np.ndarray,
     measured: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Callable[[np.ndarray], np.ndarray] | None:
-    """Each foot's normal force for a total ground force ``f``, by statics in the sagittal
-    plane: the feet's forces (sharing one tangential ratio) have no moment about the body,
-    ``sum_k (x_k - x_B) f_kz = -h f_x`` with ``sum_k f_kz = f_z`` (``h`` the body's height
-    above the feet). A fore-aft push unloads the rear foot: the map predicts tipping.
-    ``None`` when the feet are not apart fore-aft (the split is then undetermined)."""
-    dx = feet[:, 0] - body[0]
-    h = float(body[2] - feet[:, 2].mean())
-    if len(feet) != 2 or abs(dx[0] - dx[1]) < 1e-3:
+    """Each foot's normal force for a total ground force ``f``: the map of
+    :func:`double_support_split_matrix` as a function, anchored, when ``measured`` gives
+    the measured total force and normal forces, to them (the split of the change from the
+    measured total added to the measured normal forces). ``None`` when the feet are not
+    apart fore-aft."""
+    S = double_support_split_matrix(body, feet)
+    if S is None:
         return None
-
-    def split(f: np.ndarray) -> np.ndarray:
-        f0 = (-h * f[0] - dx[1] * f[2]) / (dx[0] - dx[1])
-        return np.array([f0, f[2] - f0])
-
     if measured is None:
-        return split
+        return S.dot  # f -> S f
     f_meas, n_meas = (np.asarray(a, dtype=float) for a in measured)
 
     def anchored(f: np.ndarray) -> np.ndarray:
-        return n_meas + split(f - f_meas)
+        return n_meas + S @ (f - f_meas)
 
     return anchored
 
@@ -138,22 +154,44 @@ class GRFConstraints:
         around: np.ndarray | None = None,
         delta: float = 1e-4,
     ) -> GRFConstraints:
-        """Per-foot constraints from a model ``x_w -> (n_feet, 3)`` of each foot's force:
-        for each support foot, its friction pyramid and ``f_kz >= u_z,min``.
+        """Per-foot constraints from a model ``x_w -> (n_feet, 3)`` of each foot's force,
+        linearised by finite differences around ``around``: :meth:`from_affine_feet`."""
+        x0, F, G = _linearise(foot_forces, around, delta)
+        return cls.from_affine_feet(F, G, x0, mu, min_normal_force, support)
+
+    @classmethod
+    def from_affine_feet(
+        cls,
+        F: np.ndarray,
+        G: np.ndarray,
+        x0: np.ndarray,
+        mu: float,
+        min_normal_force: float,
+        support: np.ndarray,
+    ) -> GRFConstraints:
+        """Per-foot constraints from each foot's affine force model
+        ``f_k(x_w) = F_k + G_k (x_w - x0)``: for each support foot, its friction pyramid and
+        ``f_kz >= u_z,min``.
+
+        Args:
+            F: Each foot's force at ``x0`` (n_feet, 3) [N].
+            G: Its Jacobian with respect to the applied reference (n_feet, 3 force, 3 ref)
+                [N/m].
+            x0: The applied reference the model is taken about [m].
+            mu: Friction coefficient the controller assumes.
+            min_normal_force: ``u_z,min`` per support foot [N].
+            support: Which feet are in support (n_feet,) bool.
 
         ``f0`` and ``G`` then hold the total force and its sensitivity.
         """
-        x0, F, G = _linearise(foot_forces, around, delta)  # G: (n_feet, 3 force, 3 ref)
         A = np.vstack([friction_pyramid_rows(mu), [[0.0, 0.0, 1.0]]])
         b = np.array([0.0, 0.0, 0.0, 0.0, -min_normal_force])
-        rows, offsets = [], []
-        for k in np.flatnonzero(support):
-            rows.append(A @ G[k])
-            offsets.append(A @ (F[k] - G[k] @ x0) + b)
+        at_zero = F - G @ x0  # each foot's force at x_w = 0
+        feet = np.flatnonzero(support)
         total_g = G.sum(axis=0)
         return cls(
-            J=np.vstack(rows) if rows else np.zeros((0, 3)),
-            d=np.concatenate(offsets) if offsets else np.zeros(0),
+            J=(A @ G[feet]).reshape(-1, 3),
+            d=(at_zero[feet] @ A.T + b).reshape(-1),
             f0=F.sum(axis=0) - total_g @ x0,
             G=total_g,
         )

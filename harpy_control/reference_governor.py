@@ -18,6 +18,11 @@ with the switching gains of eq:erg_update_alpha. ``Pi_N`` is the P-orthogonal pr
 ``v_r + v_t``. The law is integrated at the controller's rate by explicit Euler, and a step
 that starts feasible is shortened, if needed, to end on the boundary (exact for affine
 constraints): a discrete ERG that never overshoots into ``h < 0``.
+
+The problems are tiny (Harpy's: 10 rows on a 3-D reference), so an update's cost is numpy's
+per-call overhead: the law's logic runs on Python floats (the constraint values as lists),
+the projector is applied to its one vector instead of being formed, and products are
+``ndarray.dot`` (the same BLAS call and result as ``@``, at half the dispatch cost).
 """
 
 from __future__ import annotations
@@ -71,6 +76,15 @@ class ERGStep:
     clipped: bool
 
 
+# every branch, made once (ERGBranch is immutable): the update returns one of them
+_BRANCHES = {
+    (a_r, a_t, a_n): ERGBranch(a_r, a_t, a_n)
+    for a_r in (False, True)
+    for a_t in (False, True)
+    for a_n in (-1, 0, 1)
+}
+
+
 class ExplicitReferenceGovernor:
     """ERG for ``J x + d >= 0``.
 
@@ -103,13 +117,14 @@ class ExplicitReferenceGovernor:
         self.P = np.eye(dim) if P is None else np.asarray(P, dtype=float)
         if self.P.shape != (dim, dim) or np.linalg.eigvalsh(self.P).min() <= 0.0:
             raise ValueError("P must be a symmetric positive-definite matrix of the reference size")
-        self._P_inv = np.linalg.inv(self.P)
-        self._eye = np.eye(dim)
-        self._eye.setflags(write=False)
+        # None for the identity (the default, the paper's): products with P and P^-1 are
+        # then copies, skipped
+        identity = np.array_equal(self.P, np.eye(dim))
+        self._P_inv: np.ndarray | None = None if identity else np.linalg.inv(self.P)
 
     def lyapunov(self, x_r: np.ndarray, x_w: np.ndarray) -> float:
         e = x_r - x_w
-        return float(e @ self.P @ e)
+        return float(e.dot(e)) if self._P_inv is None else float(e.dot(self.P).dot(e))
 
     def branch(self, h_r: np.ndarray, h_w: np.ndarray) -> ERGBranch:
         """The switching gains of eq:erg_update_alpha for these constraint values.
@@ -117,8 +132,11 @@ class ExplicitReferenceGovernor:
         Values within ``tol`` of zero count as on the boundary (feasible): a reference
         left on the boundary by a clipped step is not kicked by its round-off.
         """
-        min_r = min(h_r.tolist(), default=math.inf)
-        min_w = min(h_w.tolist(), default=math.inf)
+        inf = math.inf
+        return self._branch(min(h_r.tolist(), default=inf), min(h_w.tolist(), default=inf))
+
+    def _branch(self, min_r: float, min_w: float) -> ERGBranch:
+        """:meth:`branch` from the smallest constraint values, ``min h_r`` and ``min h_w``."""
         if min_w > -self.tol:
             min_w = max(min_w, 0.0)
         a_r = min_w >= 0.0 or min_r >= 0.0
@@ -129,69 +147,78 @@ class ExplicitReferenceGovernor:
             a_n = -1
         else:
             a_n = 0
-        return ERGBranch(a_r, a_t, a_n)
+        return _BRANCHES[a_r, a_t, a_n]
 
-    def _blocking(
-        self, J: np.ndarray, h_r: np.ndarray, h_w: np.ndarray, w_feasible: bool | None = None
-    ) -> np.ndarray:
-        """Rows of ``C_r``: violated by ``x_r`` and (when ``x_w`` is feasible) active at
-        ``x_w``. The paper takes every row ``x_r`` violates; on a polyhedron where ``x_w``
-        has reached only some of them, that null space stalls it off the minimiser."""
-        violated = h_r < 0.0
-        if w_feasible is None:
-            w_feasible = bool(h_w.size) and float(h_w.min()) > -self.tol
-        if w_feasible:
-            violated &= h_w <= self.tol * 10.0
-        return J[violated]
+    def _blocking(self, violated: list[int], h_w: list[float]) -> list[int]:
+        """Rows of ``C_r`` from a feasible ``x_w``: of the rows ``x_r`` violates, those
+        active at ``x_w``. The paper takes every row ``x_r`` violates; on a polyhedron where
+        ``x_w`` has reached only some of them, that null space stalls it off the minimiser."""
+        active = self.tol * 10.0
+        return [k for k in violated if h_w[k] <= active]
 
-    def _tangent_projector(self, rows: np.ndarray) -> np.ndarray:
-        """P-orthogonal projector on the null space of ``rows``:
-        ``I - P^-1 A^T (A P^-1 A^T)^+ A`` (one row: a rank-one update; rank-deficient sets
-        through the pseudo-inverse)."""
-        k = rows.shape[0]
-        if k == 0:
-            return self._eye
-        pa = self._P_inv @ rows.T  # (dim, k)
-        gram = rows @ pa
-        if k == 1:
-            g = float(gram[0, 0])
+    def _tangent(self, J: np.ndarray, blocking: list[int], e: np.ndarray) -> np.ndarray:
+        """``Pi_N e``: the P-orthogonal projection of ``e`` on the null space of the rows
+        ``A = J[blocking]``, ``e - P^-1 A^T (A P^-1 A^T)^+ A e``. Applied to ``e`` rather than
+        formed as a matrix (it is used once); no rows: ``e`` itself (``Pi_N = I``); one row:
+        a rank-one update; rank-deficient sets through the pseudo-inverse."""
+        if not blocking:
+            return e
+        if len(blocking) == 1:
+            row = J[blocking[0]]
+            pa = row if self._P_inv is None else self._P_inv.dot(row)
+            g = float(row.dot(pa))
             if g <= 1e-24:
-                return self._eye
-            return self._eye - np.outer(pa[:, 0], rows[0]) / g
-        return self._eye - pa @ np.linalg.pinv(gram, rcond=1e-12, hermitian=True) @ rows
+                return e
+            return e - pa * (float(row.dot(e)) / g)
+        rows = J[blocking]
+        pa = rows.T if self._P_inv is None else self._P_inv.dot(rows.T)  # (dim, k)
+        gram = rows.dot(pa)
+        return e - pa.dot(np.linalg.pinv(gram, rcond=1e-12, hermitian=True).dot(rows.dot(e)))
 
     def velocity(
         self, x_w: np.ndarray, x_r: np.ndarray, J: np.ndarray, d: np.ndarray
     ) -> tuple[np.ndarray, ERGBranch, np.ndarray, np.ndarray]:
         """``x_w'`` (eq:erg_update) and the branch, ``h_r`` and ``h_w`` it was taken from."""
-        h_r = J @ x_r + d
-        h_w = J @ x_w + d
-        br = self.branch(h_r, h_w)
-        e = x_r - x_w
-        v = np.zeros(self.dim)
-        if br.alpha_r:
-            v += self.alpha_r * e
-        if br.alpha_t:
-            v += self.alpha_t * (self._tangent_projector(self._blocking(J, h_r, h_w)) @ e)
-        if br.alpha_n:
-            k = int(np.argmin(h_w))
-            row = J[k] / max(float(np.linalg.norm(J[k])), 1e-300)
-            v += br.alpha_n * self.alpha_n * row * float(row @ e)
+        h_r = J.dot(x_r) + d
+        h_w = J.dot(x_w) + d
+        h_r_list = h_r.tolist()
+        v, br = self._velocity(x_r - x_w, J, h_r_list, h_w.tolist(), _violated(h_r_list))
         return v, br, h_r, h_w
 
-    def _feasible_fraction(self, h: np.ndarray, J: np.ndarray, step: np.ndarray) -> float:
-        """Largest ``tau`` in [0, 1] with ``h + tau J step >= 0`` (for ``h >= 0``); a row
-        already on its boundary that the step only grazes (round-off) does not block."""
-        return self._fraction(h, J @ step, step)
+    def _velocity(
+        self,
+        e: np.ndarray,
+        J: np.ndarray,
+        h_r: list[float],
+        h_w: list[float],
+        violated: list[int],
+    ) -> tuple[np.ndarray, ERGBranch]:
+        """:meth:`velocity` for ``e = x_r - x_w``, from the constraint values as lists (the
+        law's logic runs on a few floats, where numpy's per-call cost would dominate) and
+        the rows ``x_r`` violates."""
+        min_w = min(h_w, default=math.inf)
+        br = self._branch(min(h_r, default=math.inf), min_w)
+        v = self.alpha_r * e if br.alpha_r else np.zeros(self.dim)
+        if br.alpha_t:
+            # C_r: from a feasible x_w the violated rows active at x_w, else all violated
+            w_feasible = bool(h_w) and min_w > -self.tol
+            blocking = self._blocking(violated, h_w) if w_feasible else violated
+            v += self.alpha_t * self._tangent(J, blocking, e)
+        if br.alpha_n:
+            k = h_w.index(min_w)  # argmin h_w
+            row = J[k] / max(math.sqrt(float(J[k].dot(J[k]))), 1e-300)
+            v += br.alpha_n * self.alpha_n * row * float(row.dot(e))
+        return v, br
 
-    def _fraction(self, h: np.ndarray, rate_arr: np.ndarray, step: np.ndarray) -> float:
-        """:meth:`_feasible_fraction` with the step's rate ``J step`` given."""
-        rate = rate_arr.tolist()
-        limit = -self.tol * math.sqrt(float(step @ step))
+    def _fraction(self, h: list[float], rate: list[float], step: np.ndarray) -> float:
+        """Largest ``tau`` in [0, 1] with ``h + tau rate >= 0`` (for ``h >= 0``) where
+        ``rate = J step``; a row already on its boundary that the step only grazes
+        (round-off) does not block."""
+        limit = -self.tol * math.sqrt(float(step.dot(step)))
         tau = 1.0
-        for h_k, r_k in zip(h.tolist(), rate, strict=True):
-            if r_k < limit:
-                tau = min(tau, -h_k / r_k)
+        for h_k, r_k in zip(h, rate, strict=True):
+            if r_k < limit and -h_k / r_k < tau:
+                tau = -h_k / r_k
         return max(0.0, tau)
 
     def update(
@@ -220,28 +247,41 @@ class ExplicitReferenceGovernor:
         """
         x_w = np.asarray(x_w, dtype=float)
         x_r = np.asarray(x_r, dtype=float)
-        if x_r_rate is not None and np.any(x_r_rate):
+        if x_r_rate is not None and np.asarray(x_r_rate).any():
             carry = self.dt * np.asarray(x_r_rate, dtype=float)
-            h_now = J @ x_w + d
-            if h_now.size and h_now.min() > -self.tol:
-                carry = self._feasible_fraction(np.maximum(h_now, 0.0), J, carry) * carry
+            h_now = (J.dot(x_w) + d).tolist()
+            if h_now and min(h_now) > -self.tol:
+                carry = self._fraction(_clamped(h_now), J.dot(carry).tolist(), carry) * carry
             x_w = x_w + carry
-        v, br, h_r, h_w = self.velocity(x_w, x_r, J, d)
+        h_r = J.dot(x_r) + d
+        h_w = J.dot(x_w) + d
+        h_r_list, h_w_list = h_r.tolist(), h_w.tolist()
+        violated = _violated(h_r_list)
+        v, br = self._velocity(x_r - x_w, J, h_r_list, h_w_list, violated)
         step = self.dt * v
         clipped = False
         new = x_w + step
-        rate = J @ step
-        if h_w.size and min(h_w.tolist()) > -self.tol:
-            h_w = np.maximum(h_w, 0.0)
-            tau = self._fraction(h_w, rate, step)
+        if h_w_list and min(h_w_list) > -self.tol:
+            h_w_list = _clamped(h_w_list)
+            rate = J.dot(step).tolist()
+            tau = self._fraction(h_w_list, rate, step)
             if tau < 1.0:
                 clipped = True
                 boundary = x_w + tau * step
-                h_b = np.maximum(h_w + tau * rate, 0.0)  # h is affine: h(x_w + s) = h + J s
-                blocking = self._blocking(J, h_r, h_b, w_feasible=True)
-                slide = self.alpha_t * (self._tangent_projector(blocking) @ (x_r - boundary))
-                rest = (1.0 - tau) * self.dt * slide
-                rate_rest = J @ rest
-                new = boundary + self._fraction(h_b, rate_rest, rest) * rest
-        h_new = J @ new + d  # the applied reference's own constraint values
+                # h is affine: h(x_w + s) = h + J s
+                h_b = _clamped([h + tau * r for h, r in zip(h_w_list, rate, strict=True)])
+                tangent = self._tangent(J, self._blocking(violated, h_b), x_r - boundary)
+                rest = (1.0 - tau) * self.dt * (self.alpha_t * tangent)
+                new = boundary + self._fraction(h_b, J.dot(rest).tolist(), rest) * rest
+        h_new = J.dot(new) + d  # the applied reference's own constraint values
         return ERGStep(new, h_r, h_new, self.lyapunov(x_r, new), br, clipped)
+
+
+def _violated(h: list[float]) -> list[int]:
+    """Indices of the rows with ``h < 0``."""
+    return [k for k, h_k in enumerate(h) if h_k < 0.0]
+
+
+def _clamped(h: list[float]) -> list[float]:
+    """``max(h, 0)`` per row: a feasible value's round-off below zero counts as zero."""
+    return [h_k if h_k > 0.0 else 0.0 for h_k in h]

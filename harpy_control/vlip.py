@@ -98,6 +98,60 @@ class VLIP:
         Every output is affine in ``(x_ref, v_ref, a_ref)`` at a given state (piecewise
         affine when the thrust budget binds).
         """
+        a, force, r, lam, raw, scale = self._law(p, v, c, x_ref, v_ref, a_ref)
+        thrust = raw * scale
+        return VLIPCommand(
+            acceleration=a,
+            thrust=thrust,
+            leg_force=force - thrust,
+            lam=lam,
+            leg_length_accel=float(r @ a),
+        )
+
+    def leg_force_jacobian(
+        self,
+        p: np.ndarray,
+        v: np.ndarray,
+        c: np.ndarray,
+        x_ref: np.ndarray,
+        v_ref: np.ndarray,
+        a_ref: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The predicted leg force (:meth:`command`'s) and its Jacobian (3, 3) with respect to
+        the position reference ``x_ref``, in closed form: the ERG's constraints need the
+        force's sensitivity, which finite differences would get from four evaluations.
+
+        With the demand ``F`` (``dF/dx_ref = m diag(mask kp)``) and the thrust before the
+        budget ``T = (I - r r^T / |r|^2) B``, whose basis ``B`` is ``F`` (``"demand"``) or
+        independent of ``x_ref`` (``"feedforward"``), the leg force is ``F - s T``; where
+        the budget binds, ``s = b / |T|`` and ``d(s T) = s (I - t t^T) dT`` (``t = T / |T|``).
+        The exact derivative at ``x_ref`` (the force is affine in ``x_ref``, except where the
+        budget binds: it curves there).
+        """
+        _, force, r, _, raw, scale = self._law(p, v, c, x_ref, v_ref, a_ref)
+        leg = force - raw * scale
+        d_force = np.diag(self.mass * self.mask * self.kp)
+        if self.thrust_from == "feedforward":
+            return leg, d_force  # the thrust does not depend on x_ref
+        r2 = float(r @ r)
+        d_raw = d_force - np.outer(r, r @ d_force) / r2 if r2 > 1e-12 else d_force
+        if scale < 1.0:
+            t = raw / float(np.linalg.norm(raw))
+            d_raw = scale * (d_raw - np.outer(t, t @ d_raw))
+        return leg, d_force - d_raw
+
+    def _law(
+        self,
+        p: np.ndarray,
+        v: np.ndarray,
+        c: np.ndarray,
+        x_ref: np.ndarray,
+        v_ref: np.ndarray,
+        a_ref: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, float]:
+        """The tracking law's terms ``(a, F, r, lambda, T, s)``: the demanded acceleration
+        and force, the leg, its multiplier, the thrust before the budget and the budget's
+        scale on it (1 where it does not bind: the thrust is ``s T`` either way)."""
         m = self.mask
         a = m * (a_ref + self.kp * (x_ref - p) + self.kd * (v_ref - v))
         force = m * (self.mass * (a - self.g))
@@ -107,15 +161,8 @@ class VLIP:
         lam = float(basis @ r) / r2 if r2 > 1e-12 else 0.0
         thrust = basis - lam * r
         size = float(np.linalg.norm(thrust))
-        if size > self.thrust_budget:
-            thrust = thrust * (self.thrust_budget / size)
-        return VLIPCommand(
-            acceleration=a,
-            thrust=thrust,
-            leg_force=force - thrust,
-            lam=lam,
-            leg_length_accel=float(r @ a),
-        )
+        scale = self.thrust_budget / size if size > self.thrust_budget else 1.0
+        return a, force, r, lam, thrust, scale
 
     def ground_force(
         self,

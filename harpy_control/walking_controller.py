@@ -35,7 +35,7 @@ import pinocchio as pin
 
 from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait, GaitPhase
 from harpy_control.controller import Command, Controller, JointTargets, Observation
-from harpy_control.grf_constraints import GRFConstraints, double_support_split
+from harpy_control.grf_constraints import GRFConstraints, double_support_split_matrix
 from harpy_control.inverse_kinematics import LegIK
 from harpy_control.profiles import smoothstep
 from harpy_control.reference_governor import ExplicitReferenceGovernor
@@ -333,35 +333,15 @@ class WalkingController(Controller):
         start = time.perf_counter()
         if self.x_w is None:
             self.x_w = x_r.copy()
-        x0 = self.x_w
-        mask = self.vlip.mask
+        x_w = self.x_w
         # support feet: both while standing; the stance foot alone while walking (the other
         # must be free to lift off and to land)
         support = share > 0.0 if self._mode == "stand" else np.arange(2) == self._stance
-        stiff = [mask[:, None] * self._leg_stiffness(k) * mask[None, :] for k in range(2)]
-        share = np.where(support, share, 0.0)
-        share = share / share.sum() if share.sum() > 0.0 else support / max(support.sum(), 1)
-        vlip0 = self.vlip.command(p_b, v_b, pivot, x0, v_r, a_r).leg_force
-        measured = self.feet_force_now
-        split = None
-        if support.all():  # double support: normal forces by statics (load transfer)
-            split = double_support_split(p_b, self.feet_now, (measured.sum(axis=0), measured[:, 2]))
-
-        def foot_forces(x: np.ndarray) -> np.ndarray:
-            # anchored to the measured forces: the change a different applied reference
-            # would make, from the VLIP's leg force (shared by load) and each leg's joint PD
-            d_vlip = self.vlip.command(p_b, v_b, pivot, x, v_r, a_r).leg_force - vlip0
-            out = measured.copy()
-            for k in range(2):
-                out[k] += share[k] * d_vlip + stiff[k] @ (x - x0)
-            if split is not None:
-                out[:, 2] = split(out.sum(axis=0))
-            return out
-
-        constraints = GRFConstraints.from_feet(
-            foot_forces, self.mu, self.min_normal_force, support, around=x0
+        forces, jacobians = self._foot_force_model(p_b, v_b, pivot, x_w, v_r, a_r, share, support)
+        constraints = GRFConstraints.from_affine_feet(
+            forces, jacobians, x_w, self.mu, self.min_normal_force, support
         )
-        res = self.erg.update(self.x_w, x_r, constraints.J, constraints.d, x_r_rate=v_r)
+        res = self.erg.update(x_w, x_r, constraints.J, constraints.d, x_r_rate=v_r)
         self.x_w = res.x_w
         # a new support set (a step boundary): the feet's measured forces, which anchor the
         # prediction, belong to the previous one (the foot that just landed carries less
@@ -380,6 +360,41 @@ class WalkingController(Controller):
             "erg_us": elapsed,
             "erg_support_changed": float(changed),
         }
+
+    def _foot_force_model(
+        self,
+        p_b: np.ndarray,
+        v_b: np.ndarray,
+        pivot: np.ndarray,
+        x_w: np.ndarray,
+        v_r: np.ndarray,
+        a_r: np.ndarray,
+        share: np.ndarray,
+        support: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Each foot's predicted force as an affine function of the applied reference, about
+        the current one ``x_w``: its value (2, 3) there and its Jacobian (2, 3, 3), in closed
+        form.
+
+        Anchored to the measured forces (the value is them): the change a different applied
+        reference would make, from the VLIP's leg force (shared by load between the support
+        feet) and each leg's joint PD; in double support the normal forces by statics
+        (:func:`double_support_split_matrix`, the load transfer). The model is affine in the
+        reference (but for a binding thrust budget's curvature): this is what finite
+        differences of it gave, without their four evaluations.
+        """
+        mask = self.vlip.mask
+        share = np.where(support, share, 0.0)
+        share = share / share.sum() if share.sum() > 0.0 else support / max(support.sum(), 1)
+        _, d_leg = self.vlip.leg_force_jacobian(p_b, v_b, pivot, x_w, v_r, a_r)
+        jacobians = np.stack(
+            [share[k] * d_leg + mask[:, None] * self._leg_stiffness(k) * mask for k in range(2)]
+        )
+        if support.all():  # double support: normal forces by statics (load transfer)
+            split = double_support_split_matrix(p_b, self.feet_now)
+            if split is not None:
+                jacobians[:, 2] = split @ jacobians.sum(axis=0)
+        return self.feet_force_now, jacobians
 
     # ------------------------------------------------------------------ tick
     def _early_touchdown(

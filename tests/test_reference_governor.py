@@ -104,3 +104,89 @@ def test_the_plus_normal_branch_moves_toward_feasibility() -> None:
     v, br, h_r, h_w = erg.velocity(x_w, x_r, J, d)
     assert br == ERGBranch(False, True, 1)
     assert float(J[0] @ v) > 0.0
+
+
+def plain_update(erg, x_w, x_r, J, d, x_r_rate=None):
+    """The ERG step written plainly, numpy throughout and the projector formed as a matrix
+    (the algorithm as first written): ``(x_w, branch, clipped)``."""
+    dim, tol, dt = len(x_w), erg.tol, erg.dt
+    P_inv, eye = np.linalg.inv(erg.P), np.eye(dim)
+
+    def fraction(h, step):
+        rate = J @ step
+        moving = rate < -tol * np.linalg.norm(step)
+        return max(0.0, float(np.min(-h[moving] / rate[moving], initial=1.0)))
+
+    def projector(h_r, h_w):
+        blocking = h_r < 0.0
+        if h_w.size and h_w.min() > -tol:
+            blocking &= h_w <= 10.0 * tol
+        rows = J[blocking]
+        pa = P_inv @ rows.T
+        gram = rows @ pa
+        if len(rows) == 0 or (len(rows) == 1 and gram[0, 0] <= 1e-24):
+            return eye
+        return eye - pa @ np.linalg.pinv(gram, rcond=1e-12, hermitian=True) @ rows
+
+    if x_r_rate is not None and np.any(x_r_rate):
+        carry = dt * x_r_rate
+        h = J @ x_w + d
+        if h.size and h.min() > -tol:
+            carry = fraction(np.maximum(h, 0.0), carry) * carry
+        x_w = x_w + carry
+    h_r, h_w = J @ x_r + d, J @ x_w + d
+    br = erg.branch(h_r, h_w)
+    e = x_r - x_w
+    v = np.zeros(dim)
+    if br.alpha_r:
+        v += erg.alpha_r * e
+    if br.alpha_t:
+        v += erg.alpha_t * projector(h_r, h_w) @ e
+    if br.alpha_n:
+        row = J[np.argmin(h_w)] / np.linalg.norm(J[np.argmin(h_w)])
+        v += br.alpha_n * erg.alpha_n * row * (row @ e)
+    step = dt * v
+    new, clipped = x_w + step, False
+    if h_w.size and h_w.min() > -tol:
+        h_w = np.maximum(h_w, 0.0)
+        tau = fraction(h_w, step)
+        if tau < 1.0:
+            clipped = True
+            boundary = x_w + tau * step
+            h_b = np.maximum(h_w + tau * J @ step, 0.0)
+            rest = (1.0 - tau) * dt * erg.alpha_t * projector(h_r, h_b) @ (x_r - boundary)
+            new = boundary + fraction(h_b, rest) * rest
+    return new, br, clipped
+
+
+def test_update_equals_the_plain_algorithm_on_random_constraints() -> None:
+    """Random polyhedra (rows active at x_w, parallel rows, infeasible starts), metrics and
+    moving references, each followed for a few steps so that x_w reaches edges and corners:
+    the update gives the plain algorithm's x_w (1e-12), branch and clipping."""
+    rng = np.random.default_rng(7)
+    seen_branches, seen_clipped = set(), set()
+    for case in range(400):
+        dim = int(rng.integers(2, 4))
+        m = int(rng.integers(1, 11))
+        J = rng.normal(size=(m, dim))
+        if m > 2 and case % 3 == 0:  # a rank-deficient blocking set
+            J[1] = rng.uniform(0.5, 2.0) * J[0]
+        x_w = rng.normal(size=dim)
+        slack = rng.choice([0.0, 0.0, 0.2, 1.0, -0.3], size=m)
+        d = slack - J @ x_w  # the rows with slack 0 active at x_w
+        x_r = x_w + rng.normal(scale=float(rng.choice([0.1, 1.0, 5.0])), size=dim)
+        L = rng.normal(size=(dim, dim))
+        P = np.eye(dim) if case % 2 else L @ L.T + 0.5 * np.eye(dim)
+        rate = rng.normal(size=dim) if case % 4 == 1 else None
+        erg = ExplicitReferenceGovernor(dim, alpha=5.0, dt=0.02, P=P, alpha_n=3.0)
+        for _ in range(15):
+            res = erg.update(x_w, x_r, J, d, x_r_rate=rate)
+            expected, br, clipped = plain_update(erg, x_w, x_r, J, d, rate)
+            np.testing.assert_allclose(res.x_w, expected, rtol=0.0, atol=1e-12)
+            assert res.branch == br and res.clipped == clipped
+            np.testing.assert_allclose(res.h_w, J @ res.x_w + d, rtol=0.0, atol=1e-12)
+            assert res.V == pytest.approx(erg.lyapunov(x_r, res.x_w), rel=1e-12)
+            seen_branches.add(br.code)
+            seen_clipped.add(clipped)
+            x_w = expected
+    assert len(seen_branches) == 4 and seen_clipped == {False, True}
