@@ -79,11 +79,11 @@ class FlightStack:
         self.fallbacks = 0
         # the loop's servo holds the hip frontal and knee joints (the hips are the MPC's)
         held = self.posture(0.0)
-        kp, kd = np.zeros(self.n_joints), np.zeros(self.n_joints)
+        kp_vec, kd_vec = np.zeros(self.n_joints), np.zeros(self.n_joints)
         for leg in robot.params.legs:
             for i in (leg.v_index[0] - 6, leg.v_index[2] - 6):
-                kp[i], kd[i] = self.kp, self.kd
-        self._targets = JointTargets(held, np.zeros(self.n_joints), kp, kd)
+                kp_vec[i], kd_vec[i] = self.kp, self.kd
+        self._targets = JointTargets(held, np.zeros(self.n_joints), kp_vec, kd_vec)
 
     def posture(self, hip_sagittal: float) -> np.ndarray:
         """Joint angles of the flight posture with both hips at ``hip_sagittal`` [rad]."""

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.linalg3 import solve3
 from harpy_control.robot_model import HarpyModel
 
 __all__ = ["IKResult", "LegIK"]
@@ -123,11 +124,11 @@ class LegIK:
             if norm < self.tolerance:
                 break
             scale = min(1.0, self.max_step * self._max_step_scale / norm)
-            step = jac.T @ np.linalg.solve(jac @ jac.T + damp, err * scale)
+            step = jac.T.dot(solve3(jac.dot(jac.T) + damp, err * scale))
             blocked = ((joints <= lo) & (step < 0.0)) | ((joints >= hi) & (step > 0.0))
             if blocked.any():  # joints held at a limit: solve with the free joints only
                 free = jac * ~blocked
-                step = free.T @ np.linalg.solve(free @ free.T + damp, err * scale)
+                step = free.T.dot(solve3(free.dot(free.T) + damp, err * scale))
             new = np.minimum(np.maximum(joints + step, lo), hi)
             if float(np.abs(new - joints).max()) < 1e-14:
                 break  # stuck on a limit, or at the closest reachable point

@@ -142,7 +142,8 @@ class JumpController(Controller):
         self.robot = robot
         self.data = robot.model.createData()
         self.stand_joints = standing_posture(robot, self.foot_height, foot_y=self.foot_y)
-        frontal = tuple(float(self.stand_joints[leg.v_index[0] - 6]) for leg in robot.params.legs)
+        left, right = (float(self.stand_joints[leg.v_index[0] - 6]) for leg in robot.params.legs)
+        frontal = (left, right)
         self.flight = FlightStack(robot, self.knee, frontal, self.q_c, self.mpc_options)
         self.flight_joints = self.flight.posture(self.flight.hover_hip())
         n = robot.nv - 6

@@ -37,6 +37,7 @@ from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait, Gai
 from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.grf_constraints import GRFConstraints, double_support_split_matrix
 from harpy_control.inverse_kinematics import LegIK
+from harpy_control.linalg3 import inv3, solve3
 from harpy_control.profiles import smoothstep
 from harpy_control.reference_governor import ExplicitReferenceGovernor
 from harpy_control.registry import register_controller
@@ -215,6 +216,7 @@ class WalkingController(Controller):
             thrust_budget=self.thrust_budget,
         )
         tick = 1.0 / self.rate_hz if self.rate_hz else 5e-4
+        self._tick = tick
         self.erg_every = max(1, round(1.0 / (self.erg_rate_hz * tick)))
         self.erg = ExplicitReferenceGovernor(3, alpha=self.erg_alpha, dt=self.erg_every * tick)
         self.ticks = 0
@@ -231,6 +233,7 @@ class WalkingController(Controller):
                 self.kp_vec[vi - 6] = self.kp[kind]
                 self.kd_vec[vi - 6] = self.kd[kind]
         self.ik_joints = [observation.q[7:][s].copy() for s in self.leg_slices]
+        self.ik_rates = [np.zeros(3) for _ in self.leg_slices]  # the last joint-rate refs
         self.leg_jacobians: list[np.ndarray | None] = [None, None]
         # the latest tick's view, for the ERG's model
         self.feet_now = observation.foot_position
@@ -265,8 +268,9 @@ class WalkingController(Controller):
         """Where the standing posture (feet side by side, the gait's lateral positions, CoM
         over them) puts each foot, relative to where the gait ends (gait coordinates)."""
         robot = self.robot
+        left_y, right_y = self.gait.foot_y
         joints = standing_posture(
-            robot, float(self.gait.stance.points[0][1]), foot_y=self.gait.foot_y
+            robot, float(self.gait.stance.points[0][1]), foot_y=(left_y, right_y)
         )
         q = robot.configuration(joints=joints)
         feet = robot.frame_positions(q, robot.foot_ids)
@@ -323,7 +327,7 @@ class WalkingController(Controller):
         if jac is None:
             return np.zeros((3, 3))
         try:  # square: the inverse (the pseudo-inverse only at a singular posture)
-            jinv = np.linalg.inv(jac)
+            jinv = inv3(jac)
         except np.linalg.LinAlgError:
             jinv = np.linalg.pinv(jac)
         return (jinv.T * self.kp_vec[self.leg_slices[k]]) @ jinv
@@ -489,21 +493,24 @@ class WalkingController(Controller):
                 if mode == "stand" or k == ph.stance:
                     rel[k] -= shift
 
-        # IK and joint references
-        targets = _foot_targets_torso(robot, rel)
+        # IK and joint references; each solve starts where the last tick's joint rates
+        # lead (one Gauss-Newton iteration fewer than from the last solution)
+        foot_targets = _foot_targets_torso(robot, rel)
         q_ref = np.zeros(robot.nv - 6)
         qd_ref = np.zeros(robot.nv - 6)
         unreachable = 0
         for k, sl in enumerate(self.leg_slices):
-            res = self.ik.solve(k, targets[k], self.ik_joints[k])
+            guess = self.ik_joints[k] + self._tick * self.ik_rates[k]
+            res = self.ik.solve(k, foot_targets[k], guess)
             self.ik_joints[k] = res.joints
             self.leg_jacobians[k] = res.jacobian
             unreachable += not res.reachable
             q_ref[sl] = res.joints
             try:
-                qd_ref[sl] = np.linalg.solve(res.jacobian, rel_vel[k])
+                qd_ref[sl] = solve3(res.jacobian, rel_vel[k])
             except np.linalg.LinAlgError:
                 qd_ref[sl] = 0.0
+            self.ik_rates[k] = qd_ref[sl]
 
         # static feed-forward: gravity, and the feet carrying the predicted GRF, shared by
         # their measured normal loads (so the hand-over at a step boundary is smooth)
