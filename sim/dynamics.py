@@ -53,25 +53,8 @@ class ContactState:
 
 
 def _ground_constants(p: GroundParams) -> tuple[float, ...]:
-    """The ground law's constants for :func:`_flat_ground`."""
+    """The ground law's constants, in the order :meth:`Dynamics.evaluate` unpacks them."""
     return (p.k, p.d, p.sigma0, p.sigma1, p.mu_v, p.mu_c, p.mu_s - p.mu_c, p.v_s)
-
-
-def _flat_ground(
-    c: tuple[float, ...], depth: float, vx: float, vy: float, vz: float, z1: float, z2: float
-) -> tuple[float, float, float, float, float]:
-    """:meth:`GroundModel.force` on flat ground (normal z, tangents x and y), on scalars, with
-    ``c = _ground_constants(params)``: ``(f_x, f_y, f_z, dz_1, dz_2)``, the same arithmetic
-    in the same order (the Stribeck curve inlined)."""
-    k, d, s0, s1, mu_v, mu_c, dmu, v_s = c
-    fn = k * depth
-    if -vz > 0.0:  # undamped rebound: damping only while going in
-        fn += d * -vz
-    dz1 = vx - s0 * abs(vx) * z1 / (mu_c + dmu * math.exp(-((vx / v_s) ** 2)))
-    dz2 = vy - s0 * abs(vy) * z2 / (mu_c + dmu * math.exp(-((vy / v_s) ** 2)))
-    f1 = -fn * (s0 * z1 + s1 * dz1) - mu_v * vx
-    f2 = -fn * (s0 * z2 + s1 * dz2) - mu_v * vy
-    return f1, f2, fn, dz1, dz2
 
 
 class Dynamics:
@@ -175,7 +158,7 @@ class Dynamics:
         """
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v)
-        ground = self._ground_c
+        k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s = self._ground_c
         zdot: list[float] = []
         pos, vel, force, surfaces = self._pos, self._vel, self._force, self._surface
         normal, loaded = self._normal, self._loaded
@@ -207,7 +190,15 @@ class Dynamics:
                 vx, vy, vz = pin.getFrameVelocity(model, data, fid, _LWA).linear.tolist()
                 vel[k] = (vx, vy, vz)
                 surface = 0
-                fx, fy, fz, dz1, dz2 = _flat_ground(ground, -pz, vx, vy, vz, z1, z2)
+                # GroundModel.force on flat ground (normal z, tangents x and y), the same
+                # arithmetic in the same order, the Stribeck curve inlined
+                fz = k_g * -pz
+                if -vz > 0.0:  # undamped rebound: damping only while going in
+                    fz += d_g * -vz
+                dz1 = vx - s0 * abs(vx) * z1 / (mu_c + dmu * math.exp(-((vx / v_s) ** 2)))
+                dz2 = vy - s0 * abs(vy) * z2 / (mu_c + dmu * math.exp(-((vy / v_s) ** 2)))
+                fx = -fz * (s0 * z1 + s1 * dz1) - mu_v * vx
+                fy = -fz * (s0 * z2 + s1 * dz2) - mu_v * vy
             surfaces[k] = surface
             if surface == NO_CONTACT:
                 vel[k] = None  # a free foot's velocity only if asked (last_contacts)
