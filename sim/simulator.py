@@ -172,20 +172,14 @@ class Simulator:
                 )
         targets = cmd.joint_targets
         if targets is not None:
-            arrays = [
-                np.asarray(getattr(targets, f), dtype=float)
-                for f in ("position", "velocity", "kp", "kd")
-            ]
-            if any(a.shape != (self.n_joints,) for a in arrays):
+            fields = (targets.position, targets.velocity, targets.kp, targets.kd)
+            if any(np.shape(a) != (self.n_joints,) for a in fields):
                 raise ScenarioError(
                     f"controller '{controller.name}' returned joint_targets whose arrays are "
                     f"not all of shape ({self.n_joints},)"
                 )
-            if (
-                not all(np.all(np.isfinite(a)) for a in arrays)
-                or (arrays[2] < 0).any()
-                or (arrays[3] < 0).any()
-            ):
+            arrays = np.array(fields, dtype=float)  # one copy: the controller may reuse them
+            if not np.isfinite(arrays).all() or (arrays[2:] < 0.0).any():
                 raise ScenarioError(
                     f"controller '{controller.name}' returned joint_targets with non-finite "
                     "values or negative gains"

@@ -7,7 +7,7 @@ import pytest
 from conftest import ConstantController
 
 from harpy_control import HarpyModel, ScenarioError
-from harpy_control.controller import Command, Controller
+from harpy_control.controller import Command, Controller, JointTargets
 from harpy_control.record import Record
 from sim.ground import GroundParams
 from sim.metrics import compute_metrics
@@ -197,3 +197,62 @@ def test_signals_are_copied_when_a_controller_reuses_its_array(robot) -> None:
     rec = Simulator(robot, [Reuser()]).run(q0, np.zeros(robot.nv), 0.005)
     values = rec.signals["buf"][:, 0]
     np.testing.assert_array_equal(values, [1, 1, 2, 2, 3, 3, 4, 4, 5, 5])
+
+
+class Servoing(Controller):
+    """Holds joint set-points moving at a rate, with two servo gains sets (a test double)."""
+
+    name = "test_servo"
+    rate_hz = 100.0
+
+    def __init__(self, targets: JointTargets, torques=None) -> None:
+        self.targets, self.torques = targets, torques
+
+    def reset(self, robot, observation) -> None:
+        pass
+
+    def step(self, observation) -> Command:
+        return Command(joint_torques=self.torques, joint_targets=self.targets)
+
+
+def test_the_servo_runs_the_pd_of_every_held_set_point_at_every_step(robot, stand_scenario):
+    """At every step the torque is the held torque plus, per controller,
+    ``kp (p + r (t - t_tick) - q) + kd (r - q')`` on the state at the step's start, as
+    written in the JointTargets contract (the loop regroups it)."""
+    n = robot.nv - 6
+    rng = np.random.default_rng(2)
+    a = JointTargets(
+        rng.normal(scale=0.3, size=n), rng.normal(size=n), np.full(n, 2.0), np.full(n, 0.1)
+    )
+    b = JointTargets(
+        rng.normal(scale=0.3, size=n), rng.normal(size=n), np.full(n, 1.0), np.zeros(n)
+    )
+    torques = rng.normal(size=n)
+    sim = Simulator(robot, [Servoing(a, torques), Servoing(b)], dt=5e-4)  # in the air
+    q0, v0 = stand_scenario.initial.state(robot, stand_scenario.ground)
+    record = sim.run(q0 + np.eye(robot.nq)[2], v0, 0.05)
+    t, q, v, tau = record["t"], record["q"][:, 7:], record["v"][:, 6:], record["tau"]
+    assert not record["tau_saturated"].any()
+    for i in range(len(t)):
+        s = t[i] - t[20 * (i // 20)]  # since the tick that set the targets (100 Hz)
+        pd = sum(
+            x.kp * (x.position + x.velocity * s - q[i]) + x.kd * (x.velocity - v[i]) for x in (a, b)
+        )
+        np.testing.assert_allclose(tau[i], torques + pd, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("position", np.zeros(3), "shape"),
+        ("velocity", np.full(6, np.nan), "non-finite"),
+        ("kd", -np.ones(6), "negative gains"),
+    ],
+)
+def test_bad_joint_targets_end_the_run_with_a_message(robot, stand_scenario, field, value, match):
+    n = robot.nv - 6
+    fields = {"position": np.zeros(n), "velocity": np.zeros(n), "kp": np.ones(n), "kd": np.ones(n)}
+    fields[field] = value
+    record = run_stand(robot, stand_scenario, 0.05, extra=[Servoing(JointTargets(**fields))])
+    assert record.status == "error"
+    assert "test_servo" in record.message and match in record.message
