@@ -24,8 +24,6 @@ PAPER_SWING = ((-0.21, -0.60), (-0.20, -0.50), (0.10, -0.60))
 PAPER_STANCE = ((0.10, -0.60), (0.01, -0.63), (-0.21, -0.60))
 """Stance foot ``P_0, P_2, P_4`` [m]."""
 
-_BINOM4 = (1.0, 4.0, 6.0, 4.0, 1.0)
-
 
 @dataclass(frozen=True)
 class BezierCurve:
@@ -36,6 +34,14 @@ class BezierCurve:
     """
 
     points: np.ndarray
+
+    def __post_init__(self) -> None:
+        # the derivatives' control points, once (the gait evaluates the curves every tick)
+        d1 = 4.0 * np.diff(self.points, axis=0)
+        d2 = 12.0 * np.diff(self.points, n=2, axis=0)
+        for name, arr in (("_d1", d1), ("_d2", d2)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
 
     @classmethod
     def zero_end_velocity(cls, p0: Sequence[float], p2: Sequence[float], p4: Sequence[float]):
@@ -48,22 +54,20 @@ class BezierCurve:
     def position(self, s: float) -> np.ndarray:
         """``B(s)``."""
         u = 1.0 - s
-        w = [_BINOM4[i] * s**i * u ** (4 - i) for i in range(5)]
-        return np.asarray(w) @ self.points
+        uu, ss = u * u, s * s
+        return np.dot(
+            (uu * uu, 4.0 * s * uu * u, 6.0 * ss * uu, 4.0 * ss * s * u, ss * ss), self.points
+        )
 
     def derivative(self, s: float) -> np.ndarray:
         """``dB/ds = 4 sum_i C(3,i) s^i (1-s)^(3-i) (P_{i+1} - P_i)``."""
         u = 1.0 - s
-        diff = np.diff(self.points, axis=0)
-        w = [(1.0, 3.0, 3.0, 1.0)[i] * s**i * u ** (3 - i) for i in range(4)]
-        return 4.0 * (np.asarray(w) @ diff)
+        return np.dot((u * u * u, 3.0 * s * u * u, 3.0 * s * s * u, s * s * s), self._d1)
 
     def second_derivative(self, s: float) -> np.ndarray:
         """``d^2B/ds^2 = 12 sum_i C(2,i) s^i (1-s)^(2-i) (P_{i+2} - 2 P_{i+1} + P_i)``."""
         u = 1.0 - s
-        diff2 = np.diff(self.points, n=2, axis=0)
-        w = [(1.0, 2.0, 1.0)[i] * s**i * u ** (2 - i) for i in range(3)]
-        return 12.0 * (np.asarray(w) @ diff2)
+        return np.dot((u * u, 2.0 * s * u, s * s), self._d2)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.linalg3 import solve3
+from harpy_control.linalg3 import damped_least_squares3
 from harpy_control.robot_model import HarpyModel
 
 __all__ = ["IKResult", "LegIK"]
@@ -69,7 +69,6 @@ class LegIK:
         self.max_iterations = max_iterations
         self.max_step = 0.05  # [m] of foot motion asked of one linearised step
         self._max_step_scale = 1.0
-        self._damp = damping**2 * np.eye(3)
         self._q_slices: list[slice] = []
         self._v_slices: list[slice] = []
         for leg in robot.params.legs:
@@ -82,6 +81,10 @@ class LegIK:
         p = robot.params
         self.lower = [p.lower_limits[np.array(leg.v_index) - 6] for leg in self.legs]
         self.upper = [p.upper_limits[np.array(leg.v_index) - 6] for leg in self.legs]
+        self._bounds = [
+            tuple(zip(lo.tolist(), hi.tolist(), strict=True))
+            for lo, hi in zip(self.lower, self.upper, strict=True)
+        ]
 
     def foot_position(self, leg: int, joints: np.ndarray) -> np.ndarray:
         """Forward kinematics: foot position in the torso frame for the leg's joints [m]."""
@@ -103,16 +106,22 @@ class LegIK:
         model, data, q = self.model, self.data, self.q
         qs, vs = self._q_slices[leg], self._v_slices[leg]
         fid = self.robot.foot_ids[leg]
-        lo, hi = self.lower[leg], self.upper[leg]
-        joints = np.minimum(np.maximum(np.asarray(initial, dtype=float), lo), hi)
-        damp = self._damp
-        best_norm, best_joints, best_jac = np.inf, joints, np.zeros((3, 3))
+        bounds = self._bounds[leg]  # ((lower, upper) per joint)
+        # the iteration on floats: its vectors have three entries
+        joints = [
+            min(max(x, lo), hi)
+            for x, (lo, hi) in zip(np.asarray(initial, dtype=float).tolist(), bounds, strict=True)
+        ]
+        tx, ty, tz = np.asarray(target, dtype=float).tolist()
+        damping2 = self.damping**2
+        best_norm, best_joints, best_jac = math.inf, joints, np.zeros((3, 3))
         it = 0
         for it in range(1, self.max_iterations + 1):  # noqa: B007 (reported after the loop)
             q[qs] = joints
             jac = pin.computeFrameJacobian(model, data, q, fid, _LWA)[:3, vs]
-            err = target - data.oMf[fid].translation
-            norm = math.sqrt(float(err @ err))
+            px, py, pz = data.oMf[fid].translation.tolist()
+            ex, ey, ez = tx - px, ty - py, tz - pz
+            norm = math.sqrt(ex * ex + ey * ey + ez * ez)
             if norm < best_norm:
                 best_norm, best_joints, best_jac = norm, joints, jac
             elif norm > best_norm + 1e-12:
@@ -124,18 +133,27 @@ class LegIK:
             if norm < self.tolerance:
                 break
             scale = min(1.0, self.max_step * self._max_step_scale / norm)
-            step = jac.T.dot(solve3(jac.dot(jac.T) + damp, err * scale))
-            blocked = ((joints <= lo) & (step < 0.0)) | ((joints >= hi) & (step > 0.0))
-            if blocked.any():  # joints held at a limit: solve with the free joints only
-                free = jac * ~blocked
-                step = free.T.dot(solve3(free.dot(free.T) + damp, err * scale))
-            new = np.minimum(np.maximum(joints + step, lo), hi)
-            if float(np.abs(new - joints).max()) < 1e-14:
+            err = (ex * scale, ey * scale, ez * scale)
+            rows = jac.tolist()
+            step = damped_least_squares3(rows, err, damping2)
+            blocked = [
+                (x <= lo and s < 0.0) or (x >= hi and s > 0.0)
+                for x, s, (lo, hi) in zip(joints, step, bounds, strict=True)
+            ]
+            if any(blocked):  # joints held at a limit: solve with the free joints only
+                free = [
+                    [0.0 if b else j for j, b in zip(row, blocked, strict=True)] for row in rows
+                ]
+                step = damped_least_squares3(free, err, damping2)
+            new = [
+                min(max(x + s, lo), hi) for x, s, (lo, hi) in zip(joints, step, bounds, strict=True)
+            ]
+            if max(abs(n - x) for n, x in zip(new, joints, strict=True)) < 1e-14:
                 break  # stuck on a limit, or at the closest reachable point
             joints = new
         self._max_step_scale = 1.0
         return IKResult(
-            joints=best_joints,
+            joints=np.array(best_joints),
             reachable=best_norm < max(self.tolerance, 1e-6),
             error=best_norm,
             iterations=it,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harpy_control.linalg3 import inv3, solve3
+from harpy_control.linalg3 import damped_least_squares3, inv3, solve3
 
 RNG = np.random.default_rng(5)
 
@@ -31,3 +31,19 @@ def test_a_singular_matrix_raises_as_numpy_does() -> None:
         inv3(a)
     with pytest.raises(np.linalg.LinAlgError):
         solve3(np.full((3, 3), np.nan), np.ones(3))
+
+
+def test_damped_least_squares_step_equals_the_normal_equations() -> None:
+    for damping2 in (0.0, 1e-6, 1e-2):
+        for _ in range(200):
+            jac = RNG.normal(size=(3, 3))
+            if np.linalg.cond(jac) > 1e5:
+                continue
+            err = RNG.normal(size=3)
+            expected = jac.T @ np.linalg.solve(jac @ jac.T + damping2 * np.eye(3), err)
+            got = damped_least_squares3(jac.tolist(), tuple(err), damping2)
+            np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
+    singular = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    with pytest.raises(np.linalg.LinAlgError):
+        damped_least_squares3(singular, (1.0, 1.0, 1.0), 0.0)
+    assert np.all(np.isfinite(damped_least_squares3(singular, (1.0, 1.0, 1.0), 1e-6)))
