@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,6 +34,8 @@ class BezierCurve:
     """
 
     points: np.ndarray
+    _d1: np.ndarray = field(init=False, repr=False, compare=False)
+    _d2: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # the derivatives' control points, once (the gait evaluates the curves every tick)
