@@ -197,8 +197,7 @@ def run(repeats: int = 3) -> dict[str, Any]:
 
     def capture(k: int, x: np.ndarray, u: np.ndarray, ref_fn) -> None:
         if k % 15 == 5 and k > 0:
-            probe = FlightMPC(tb)
-            probe._P = mpc._P
+            probe = FlightMPC(tb)  # the same terminal cost as mpc's: same model and weights
             probe.step(x, u, ref_fn)
             H, g = probe.qp_matrices()
             captured.append((H.copy(), g.copy(), *probe.bounds(), probe.plan.ravel().copy()))
@@ -249,7 +248,6 @@ def run(repeats: int = 3) -> dict[str, Any]:
             )
             nlp_us.append((time.perf_counter() - t0) * 1e6)
             warm = np.array(sol["x"]).ravel()
-            probe._P = mpc._P
             qp = probe.step(x, u, ref_fn)
             first_input_diff = max(
                 first_input_diff, float(np.abs(warm[n_x : n_x + 3] - qp.u).max())

@@ -66,6 +66,7 @@ __all__ = [
 
 PAPER_W_E = (5.0, 20.0)  # position, hip angle (section IV-A)
 PAPER_W_U = (0.1, 0.1, 0.2)  # du_x, du_z, du_h
+_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 
 
 @dataclass(frozen=True)
@@ -197,6 +198,65 @@ class JumpReference:
                 -a * df / T, -drop * ddf / T**2)  # fmt: skip
 
 
+def _inverse_mass(M: np.ndarray) -> np.ndarray:
+    """``M_dp^-1`` by blocks: ``M_dp = [[m I, C], [C^T, D]]`` (the translational block is the
+    total mass), so the inverse needs only the 2x2 Schur complement ``S = D - C^T C / m`` (the
+    rotational inertia about the moving CoM, positive definite), in scalars: a LAPACK call
+    costs several times this at 4x4."""
+    (m, _, c11, c12), (_, _, c21, c22), (_, _, d11, d12), (_, _, _, d22) = M.tolist()
+    s11 = d11 - (c11 * c11 + c21 * c21) / m
+    s12 = d12 - (c11 * c12 + c21 * c22) / m
+    s22 = d22 - (c12 * c12 + c22 * c22) / m
+    det = s11 * s22 - s12 * s12
+    i11, i12, i22 = s22 / det, -s12 / det, s11 / det  # S^-1
+    # the off-diagonal block T = -C S^-1 / m, then the translational one (I - T C^T) / m
+    t11, t12 = -(c11 * i11 + c12 * i12) / m, -(c11 * i12 + c12 * i22) / m
+    t21, t22 = -(c21 * i11 + c22 * i12) / m, -(c21 * i12 + c22 * i22) / m
+    l11 = (1.0 - (c11 * t11 + c12 * t12)) / m
+    l12 = -(c11 * t21 + c12 * t22) / m
+    l22 = (1.0 - (c21 * t21 + c22 * t22)) / m
+    return np.array(((l11, l12, t11, t12), (l12, l22, t21, t22), (t11, t21, i11, i12),
+                     (t12, t22, i12, i22)))  # fmt: skip
+
+
+def _toeplitz_gather(N: int) -> np.ndarray:
+    """Indices of the weighted ``[Gam | rhs]`` (8N, 3N + 1) of :meth:`FlightMPC.step` in its
+    projections of ``S_i^T = [A^i B | z_i]^T`` on both error weightings, (4 (N + 1), 16),
+    flattened with one zero appended for the blocks above the diagonal: block ``(k, j)`` of
+    ``Gam`` is ``Ew E A^(k-j) B`` and ``rhs_k`` is ``Ew e(z_k+1)``, in the terminal weighting
+    (rows 8:16) in the last block row. One gather builds the whole lower block-Toeplitz
+    matrix."""
+    n = 3 * N
+    k, e, j, m = np.meshgrid(np.arange(N), np.arange(8), np.arange(N), np.arange(3),
+                             indexing="ij")  # fmt: skip
+    rows = e + 8 * (k == N - 1)
+    gather = np.empty((N, 8, n + 1), dtype=np.intp)
+    blocks = np.where(k >= j, (4 * (k - j) + m) * 16 + rows, 4 * (N + 1) * 16)
+    gather[:, :, :n] = blocks.reshape(N, 8, n)
+    gather[:, :, n] = (4 * (k[..., 0, 0] + 1) + 3) * 16 + rows[..., 0, 0]
+    return gather.reshape(8 * N, n + 1)
+
+
+def _doubling(stack: np.ndarray, N: int) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+    """The products that fill ``S_1 .. S_N`` (``S_i = F^i S_0``, transposed in rows ``4i ..
+    4i + 3`` of ``stack``) from ``S_0`` by doubling, as ``(source, destination, square)``
+    views: with ``P = F^p``, ``S_f .. S_f+t-1 = P (S_f-p .. S_f-p+t-1)`` for up to ``p``
+    blocks in one product, and ``P`` squared once ``f = 2p`` blocks are filled and more than
+    ``p`` remain. For N = 10: 4 products and 2 squarings where one product a block takes 10,
+    each costing more in call overhead than in arithmetic."""
+    steps = []
+    filled, p = 1, 1
+    while filled <= N:
+        take = min(p, N + 1 - filled)
+        source = stack[4 * (filled - p) : 4 * (filled - p + take)]
+        destination = stack[4 * filled : 4 * (filled + take)]
+        filled += take
+        square = filled == 2 * p and N + 1 - filled > p
+        steps.append((source, destination, square))
+        p *= 2 if square else 1
+    return steps
+
+
 @dataclass(frozen=True)
 class MPCResult:
     """One MPC tick.
@@ -263,20 +323,58 @@ class FlightMPC:
         self.theta_h = self.hover_pitch(self.q_c)
         self.terminal = bool(terminal)
         self.deadline_us = float(deadline_us)
+        # work arrays of each tick, their fixed entries set once (see _affine_model)
+        self._Z = np.zeros((9, 12))
+        self._Z[:4, 4:8] = np.eye(4)  # d position / dt = rate
+        self._R = np.zeros((4, 12))
+        self._R[:3, 9:] = np.eye(3)  # B_dp
+        self._I9 = np.eye(9, 12)  # the identity on z, padded to [A~ | B~]
+        # [E | e0] (see error_map) = sum_i s_i patterns_i over the terms s of _error_terms:
+        # the entries that do not move, then where the CoM Jacobian's l_x, t_x, l_z, t_z (on
+        # the positions and on the rates) and the offset e0 go
+        patterns = np.zeros((7, 8, 9))
+        patterns[0, [0, 1, 4, 5, 3, 7], [0, 1, 4, 5, 3, 7]] = 1.0
+        patterns[0, [2, 2, 6, 6], [2, 3, 6, 7]] = -1.0  # phi = -(q + theta + psi0)
+        patterns[0, 2, 8] = -self.psi0
+        for i, (row, col) in enumerate(((0, 2), (0, 3), (1, 2), (1, 3)), start=1):
+            patterns[i, [row, row + 4], [col, col + 4]] = 1.0
+        patterns[5, 0, 8] = patterns[6, 1, 8] = 1.0
+        self._error_basis = patterns.reshape(7, 72)
         self._P = self._terminal_cost() if self.terminal else None
-        n = 3 * self.N
+        N, n = self.N, 3 * self.N
         self.qp = proxsuite.proxqp.dense.QP(n, 0, 0, True)  # box constraints only
         self.qp.settings.eps_abs = 1e-12  # H is scaled to unit size: 1e-12 gives 1e-7 in U
-        self._lower = np.tile(-self.u_max, self.N)
-        self._upper = np.tile(self.u_max, self.N)
+        # H is positive definite (smallest eigenvalue ~5e-5 at unit scale for N = 10), so
+        # ProxQP's proximal term needs no 1e-6 (its default): each outer iteration shrinks
+        # the warm start's error by ~rho / (lambda_min + rho), and 1e-9 takes 2 iterations
+        # where 1e-6 takes 5, to a solution closer to an active-set solver's (quadprog:
+        # 1e-9 against 3e-8 over a flight, N = 10)
+        self.qp.settings.default_rho = 1e-9
+        self._lower = np.tile(-self.u_max, N)
+        self._upper = np.tile(self.u_max, N)
         # du = D U - d0: differences of consecutive inputs
         D = np.eye(n)
         D[3:, :-3] -= np.eye(n - 3)
-        self._DWD = D.T @ np.diag(np.tile(self.w_u, self.N)) @ D
-        self._W = np.tile(self.w, self.N)
-        k, j = np.indices((self.N, self.N))
-        self._toeplitz = np.where(k >= j, k - j, self.N)  # block (k, j): E A^(k-j) B
-        self._DW0 = (D.T @ np.diag(np.tile(self.w_u, self.N)))[:, :3]
+        self._DWD2 = 2.0 * (D.T @ np.diag(np.tile(self.w_u, N)) @ D)  # H is summed twice
+        self._DW0 = (D.T @ np.diag(np.tile(self.w_u, N)))[:, :3]
+        # The error cost as a sum of squares: e_k^T W e_k = |W^1/2 e_k|^2, and at the
+        # horizon's end e_N^T (W + P_e) e_N = |L^T e_N|^2 for any L L^T = W + P_e (from its
+        # eigenvectors, which also factor the semi-definite weights of a cost without some
+        # rows), so that H = G^T G for the weighted rows G of Gam: one product, no
+        # per-row weighting. ``Ew`` stacks both weightings of the error, (16, 8).
+        self._sqrt_w = np.sqrt(self.w)
+        W_N = np.diag(self.w) if self._P is None else np.diag(self.w) + self._P
+        lam, V = np.linalg.eigh(0.5 * (W_N + W_N.T))
+        self._LT = np.sqrt(np.maximum(lam, 0.0))[:, None] * V.T
+        Ew = np.vstack((np.diag(self._sqrt_w), self._LT))
+        # (Ew [E | e0])^T, (9, 16), as s @ this: the projection of step in one product
+        self._weighted_error_basis = (Ew @ patterns).transpose(0, 2, 1).reshape(7, 144)
+        self._gather = _toeplitz_gather(N)
+        self._stack = np.zeros((4 * (N + 1), 9))  # see step
+        self._stack[3, 8] = 1.0
+        self._doubling = _doubling(self._stack, N)
+        self._projected = np.zeros(4 * (N + 1) * 16 + 1)  # the last entry stays zero
+        self._projected_rows = self._projected[:-1].reshape(4 * (N + 1), 16)
         self.reset()
 
     def reset(self) -> None:
@@ -325,56 +423,67 @@ class FlightMPC:
         return 0.5 * (lo + hi)
 
     def _linearise(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Discrete ``x+ = A x + B u + c`` about ``(x, u)`` (second-order in ``dt``).
+        """Discrete ``x+ = A x + B u + c`` about ``(x, u)`` (second-order in ``dt``): the
+        blocks of :meth:`_affine_model`."""
+        F, Bd = self._affine_model(x, u)
+        return F[:8, :8], Bd, F[:8, 8]
+
+    def _affine_model(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The discrete model about ``(x, u)`` on ``z = [x; 1]``: ``z+ = F z + [Bd; 0] u``
+        with ``F = [[Ad, cd], [0, 1]]`` (9, 9), and ``Bd`` (8, 3).
 
         The continuous Jacobians are taken from the model's structure: the input enters as
         ``M^-1 B_dp`` (exact), the rates only through ``h``'s squares of the angular rates
         (exact), and the configuration through ``q`` and ``theta`` alone (the position does
         not enter ``M`` or ``h``): two forward differences of ``M`` and ``h``, mapped by the
-        one inverse of ``M``."""
-        tb = self.model
+        one inverse of ``M``.
+
+        Written for few array operations (each costs more than its arithmetic): with
+        ``T = [M | h_0 | h_1 | h_2]`` and ``v = [a_0; 1; theta'^2; (theta' + q')^2]``, ``M a_0
+        + h = T v``, so each difference of ``B_dp u - h - M a_0`` is one product ``-(T_c -
+        T_0) v`` (the model differences ``T`` without cancellation). On ``z`` the
+        linearisation is ``z' = A~ z + B~ u`` with ``A~ = [[A, c~], [0, 0]]``, ``c~ = f_0 -
+        A x - B u``; its acceleration rows ``[K | c~ | M^-1 B_dp]`` are one product of
+        ``M^-1``, and ``I + dt A~ + dt^2/2 A~^2`` (the same ``cd = dt c~ + dt^2/2 A c~`` as
+        discretising ``A``, ``B`` and ``f_0``) is one product ``A~ [A~ | B~]``."""
         eps = 1e-7
-        qh, th, dq, dth = float(x[2]), float(x[3]), float(x[6]), float(x[7])
+        _, _, qh, th, _, _, dq, dth = x.tolist()
+        T = self.model.mass_bias_table(qh, th, ((eps, 0.0), (0.0, eps)))  # T, T_q - T, T_th - T
+        Minv = _inverse_mass(T[0, :, :4])
+        # -[h | d h / d q' | d h / d theta'], exact from the squares of the rates
         w1, w2 = dth * dth, (dth + dq) ** 2
-        Bu = np.array((u[0], u[1], u[2], 0.0))
-        M, h0, h1, h2 = tb.mass_bias_terms(qh, th)
-        Minv = np.linalg.inv(M)
-        b = Bu - h0 - w1 * h1 - w2 * h2
-        a0 = Minv @ b
-        A = np.zeros((8, 8))
-        A[:4, 4:] = np.eye(4)
-        # d a / d c = M^-1 (d b / d c - (d M / d c) a), M and b differenced, for c = q, theta
-        for col, (dqh, dth_) in ((2, (eps, 0.0)), (3, (0.0, eps))):
-            Mc, h0c, h1c, h2c = tb.mass_bias_terms(qh + dqh, th + dth_)
-            bc = Bu - h0c - w1 * h1c - w2 * h2c
-            A[4:, col] = Minv @ ((bc - b) - (Mc - M) @ a0) / eps
-        dh_ddq = (2.0 * (dth + dq)) * h2
-        A[4:, 6] = -Minv @ dh_ddq
-        A[4:, 7] = -Minv @ (2.0 * dth * h1 + dh_ddq)
-        B = np.zeros((8, 3))
-        B[4:] = Minv[:, :3]
-        f0 = np.concatenate((x[4:], a0))
+        rl, rt = 2.0 * (dth + dq), 2.0 * dth
+        hr = T[0, :, 4:] @ np.array(((-1.0, 0.0, 0.0), (-w1, 0.0, -rt), (-w2, -rl, -rl)))
+        b = hr[:, 0].copy()  # B_dp u - h
+        b[:3] += u
+        v = np.array((0.0, 0.0, 0.0, 0.0, 1.0, w1, w2))
+        np.matmul(Minv, b, out=v[:4])  # a_0
+        R = self._R  # acceleration rows before M^-1: [R_q, R_v | c~ | B_dp]
+        R[:, 2:4] = (T[1:] @ (v * (-1.0 / eps))).T  # d (B_dp u - h - M a) / d (q, theta)
+        R[:, 6:8] = hr[:, 1:]
+        R[:, 8] = hr[:, 0] - R[:, :8] @ x  # c~ = M^-1 (B_dp u - h - R x - B_dp u)
+        Z = self._Z  # [A~ | B~]
+        np.matmul(Minv, R, out=Z[4:8])
         dt = self.dt
-        AB = A @ B
-        Af0 = A @ f0
-        Ad = np.eye(8) + dt * A + (0.5 * dt * dt) * (A @ A)
-        Bd = dt * B + (0.5 * dt * dt) * AB
-        cd = dt * f0 + (0.5 * dt * dt) * Af0 - Ad @ x - Bd @ u + x
-        return Ad, Bd, cd
+        F = Z[:, :9] @ Z  # [I + dt A~ + dt^2/2 A~^2 | dt B~ + dt^2/2 A~ B~]
+        F *= 0.5 * dt * dt
+        F += dt * Z
+        F += self._I9
+        return F[:, :9], F[:8, 9:]
 
     def error_map(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``e ~ E x + e0 - r`` about ``x``: the CoM rows linearised, (8, 8) and (8,)."""
-        c0, J = self.model.com_jacobian(x[:4])
-        E = np.zeros((8, 8))
-        E[0:2, :4] = J
-        E[4:6, 4:] = J
-        E[2, 2] = E[2, 3] = -1.0  # phi = -(q + theta + psi0)
-        E[6, 6] = E[6, 7] = -1.0
-        E[3, 3] = E[7, 7] = 1.0
-        e0 = np.zeros(8)
-        e0[0:2] = c0 - J @ x[:4]
-        e0[2] = -self.psi0
-        return E, e0
+        Ee = (self._error_terms(x) @ self._error_basis).reshape(8, 9)
+        return Ee[:, :8], Ee[:, 8]
+
+    def _error_terms(self, x: np.ndarray) -> np.ndarray:
+        """``s = (1, l_x, t_x, l_z, t_z, e0_x, e0_z)``: the entries of :meth:`error_map` that
+        move with ``x`` (the CoM Jacobian ``[[1, 0, l_x, t_x], [0, 1, l_z, t_z]]`` and ``e0 =
+        c - J x``, :meth:`TwoBodyModel.com_lever`), which it places by one product with fixed
+        patterns (see __init__)."""
+        _, _, q, th = x[:4].tolist()
+        dx, dz, lx, lz, tx, tz = self.model.com_lever(q, th)
+        return np.array((1.0, lx, tx, lz, tz, dx - lx * q - tx * th, dz - lz * q - tz * th))
 
     def tilt(self, a_ref: np.ndarray) -> np.ndarray:
         """Rigid tilt of the hanging posture that puts the thrust line through the CoM
@@ -389,20 +498,20 @@ class FlightMPC:
         """Target error-space state per horizon step, (N, 8): the CoM reference, and the
         attitude of the balanced posture tilted by the reference's acceleration."""
         n = len(c_ref)
-        if a_ref is None:
-            tilts = np.zeros(n + 1)
-        else:
-            tilts = self.tilt(a_ref)
-            tilts = np.append(tilts, tilts[-1])
-        rate = np.diff(tilts) / self.dt
-        d = tilts[:-1]
         out = np.empty((n, 8))
         out[:, 0:2] = c_ref
-        out[:, 2] = self.q_c - d
-        out[:, 3] = self.theta_h + d
+        out[:, 2] = self.q_c
+        out[:, 3] = self.theta_h
         out[:, 4:6] = v_ref
-        out[:, 6] = -rate
-        out[:, 7] = rate
+        if a_ref is None:
+            out[:, 6:] = 0.0
+        else:
+            d = self.tilt(a_ref)
+            out[:, 2] -= d
+            out[:, 3] += d
+            out[:-1, 7] = np.diff(d) / self.dt  # the last tilt is held past the horizon
+            out[-1, 7] = 0.0
+            out[:, 6] = -out[:, 7]
         return out
 
     # ------------------------------------------------------------------ tick
@@ -422,59 +531,58 @@ class FlightMPC:
                 the paper's ballistic phase has none in x.
         """
         start = time.perf_counter()
-        N = self.N
-        Ad, Bd, cd = self._linearise(x, u_prev)
-        E, e0 = self.error_map(x)
+        N, n = self.N, 3 * self.N
+        F, Bd = self._affine_model(x, u_prev)
         if callable(reference):
             rows = [reference(k) for k in range(1, N + 1)]
             reference = tuple(np.array([r[i] for r in rows]) for i in range(len(rows[0])))
         goal = self.targets(*reference)
-        # condensed prediction: e_k = Gam_k U + rhs_k, Gam lower block-Toeplitz in
-        # E A^i B (one gather from the N blocks); [A^i B | x_i] propagated together
-
-        stack = np.empty((N + 1, 8, 4))
-        stack[0, :, :3] = Bd
-        stack[0, :, 3] = x
-        drift = np.zeros((8, 4))
-        drift[:, 3] = cd
-        for i in range(N):
-            stack[i + 1] = Ad @ stack[i] + drift
-        projected = E @ stack  # (N + 1, 8, 4): E A^i B and E x_i
-        blocks = np.zeros((N + 1, 8, 3))  # the last block stays zero: above the diagonal
-        blocks[:N] = projected[:N, :, :3]
-        rhs = (projected[1:, :, 3] + e0 - goal).ravel()
-        Gam = blocks[self._toeplitz].transpose(0, 2, 1, 3).reshape(8 * N, 3 * N)
-        GW = Gam.T * self._W
-        H = GW @ Gam
-        g = GW @ rhs
-        if self.terminal and self._P is not None:
-            GN, rN = Gam[-8:], rhs[-8:]
-            H += GN.T @ self._P @ GN
-            g += GN.T @ self._P @ rN
-        H += self._DWD
-        g -= self._DW0 @ u_prev
-        H = 0.5 * (H + H.T)
-        norm = 1.0 / max(1.0, float(np.abs(H).max()))
-        H *= norm
+        # condensed prediction: e_k = Gam_k U + rhs_k, Gam lower block-Toeplitz in E A^i B.
+        # S_i = F^i [[Bd, x], [0, 1]] = [A^i B | z_i] (z = [x; 1]), stored transposed, by
+        # doubling (_doubling); then projected by both error weightings at once and
+        # gathered into the weighted [Gam | rhs] (_toeplitz_gather)
+        stack = self._stack  # (4 (N + 1), 9): S_i^T in rows 4i .. 4i + 3
+        stack[:3, :8] = Bd.T
+        stack[3, :8] = x
+        power = F.T
+        for src, dst, square in self._doubling:
+            np.matmul(src, power, out=dst)
+            if square:
+                power = power @ power
+        weighted_error_map = (self._error_terms(x) @ self._weighted_error_basis).reshape(9, 16)
+        np.matmul(stack, weighted_error_map, out=self._projected_rows)
+        G = self._projected.take(self._gather)
+        goal_w = goal * self._sqrt_w
+        goal_w[-1] = self._LT @ goal[-1]
+        G[:, n] -= goal_w.ravel()
+        Hg = G[:, :n].T @ G  # [Gam^T W Gam | Gam^T W rhs], the terminal cost included
+        H = Hg[:, :n] + Hg[:, :n].T  # twice H, exactly symmetric
+        H += self._DWD2
+        # unit scale: H is positive semi-definite, so its largest entry is on its diagonal
+        norm = 1.0 / max(1.0, 0.5 * max(H.diagonal().tolist()))
+        H *= 0.5 * norm
+        g = Hg[:, n] - self._DW0 @ u_prev
         g *= norm
-        guess = np.vstack((self.plan[1:], self.plan[-1:])).ravel()  # shifted previous plan
+        guess = np.concatenate((self.plan.ravel()[3:], self.plan[-1]))  # shifted previous plan
         t_solve = time.perf_counter()
         self._H, self._g = H, g  # ProxQP may keep views: keep the arrays alive
         if not self._initialised:
             self.qp.init(H, g, None, None, None, None, None, self._lower, self._upper)
             self._initialised = True
         else:
-            self.qp.update(H=H, g=g)
+            self.qp.update(H, g)
         self.qp.solve(guess, None, None)
         solve_us = (time.perf_counter() - t_solve) * 1e6
-        status = str(self.qp.results.info.status)
-        ok = status.endswith("PROXQP_SOLVED") and bool(np.all(np.isfinite(self.qp.results.x)))
+        results = self.qp.results
+        U = results.x
+        # a solved U is in the box, so its squared norm is finite iff all its entries are
+        ok = results.info.status == _SOLVED and math.isfinite(float(U @ U))
         if ok and solve_us <= self.deadline_us:
-            self.plan = self.qp.results.x.reshape(N, 3).copy()
+            self.plan = U.reshape(N, 3).copy()
             status = "solved"
         else:
             self.plan = guess.reshape(N, 3)
-            status = "deadline" if ok else f"failed ({status})"
+            status = "deadline" if ok else f"failed ({results.info.status})"
         tick_us = (time.perf_counter() - start) * 1e6
         return MPCResult(self.plan[0].copy(), self.plan.copy(), status, solve_us, tick_us)
 

@@ -24,7 +24,9 @@ Rotations follow the robot's convention: pitch ``theta`` about +y maps the body 
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +53,24 @@ def _drot(angle: float, v: np.ndarray) -> np.ndarray:
     return np.array([-s * v[0] + c * v[1], -c * v[0] - s * v[1]])
 
 
+def _features(q: float, th: float) -> tuple[float, ...]:
+    """The functions of the configuration that ``M_dp`` and ``h_dp`` are linear in (see
+    :attr:`TwoBodyModel._mass_bias_basis`)."""
+    return (1.0, math.cos(th), math.sin(th), math.cos(th + q), math.sin(th + q), math.cos(q),
+            math.sin(q))  # fmt: skip
+
+
+def _feature_step(q: float, th: float, dq: float, dth: float) -> tuple[float, ...]:
+    """``_features(q + dq, th + dth) - _features(q, th)``, without cancellation: ``cos(a + d) -
+    cos a = -2 sin(a + d/2) sin(d/2)`` and ``sin(a + d) - sin a = 2 cos(a + d/2) sin(d/2)``
+    for the angles ``a = theta, theta + q, q``."""
+    d1, d2, d3 = 0.5 * dth, 0.5 * (dth + dq), 0.5 * dq
+    a1, a2, a3 = th + d1, th + q + d2, q + d3
+    s1, s2, s3 = 2.0 * math.sin(d1), 2.0 * math.sin(d2), 2.0 * math.sin(d3)
+    return (0.0, -s1 * math.sin(a1), s1 * math.cos(a1), -s2 * math.sin(a2), s2 * math.cos(a2),
+            -s3 * math.sin(a3), s3 * math.cos(a3))  # fmt: skip
+
+
 @dataclass(frozen=True)
 class TwoBodyModel:
     """Parameters of the two-body pendulum (all x-z vectors, [m], [kg], [kg m^2]).
@@ -75,8 +95,11 @@ class TwoBodyModel:
     knee: float
     gravity: float
 
-    @property
+    @functools.cached_property
     def _xz(self) -> tuple[tuple[float, float], ...]:
+        """The lever vectors as Python floats, converted once: :meth:`com_lever` runs every
+        MPC tick, and indexing the arrays costs as much as its algebra. (The instance is
+        frozen, so the cache cannot go stale.)"""
         return (
             (float(self.a1[0]), float(self.a1[1])),
             (float(self.hip[0]), float(self.hip[1])),
@@ -207,67 +230,63 @@ class TwoBodyModel:
         k4 = f(x + h * k3, udp)
         return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
-    # ------------------------------------------------------------------ batched
-    def mass_bias_terms(
-        self, q: float, th: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``M_dp`` and the parts of ``h_dp = h_0 + h_1 theta'^2 + h_2 (theta' + q')^2`` at
-        one configuration, on scalars (the MPC's linearisation calls this three times a
-        tick): the same as :meth:`mass_matrix` and :meth:`bias`, written out."""
-        c1, s1 = math.cos(th), math.sin(th)
-        c2, s2 = math.cos(th + q), math.sin(th + q)
-        (a1x, a1z), (hx, hz), (a2x, a2z) = self._xz
-        m1, m2, g = self.m1, self.m2, self.gravity
-        d1x, d1z = -s1 * a1x + c1 * a1z, -c1 * a1x - s1 * a1z
-        dlx, dlz = -s2 * a2x + c2 * a2z, -c2 * a2x - s2 * a2z
-        d2x, d2z = -s1 * hx + c1 * hz + dlx, -c1 * hx - s1 * hz + dlz
-        m03, m13 = m1 * d1x + m2 * d2x, m1 * d1z + m2 * d2z
-        m23 = m2 * (dlx * d2x + dlz * d2z) + self.I2
-        M = np.array(
-            (
-                (m1 + m2, 0.0, m2 * dlx, m03),
-                (0.0, m1 + m2, m2 * dlz, m13),
-                (m2 * dlx, m2 * dlz, m2 * (dlx * dlx + dlz * dlz) + self.I2, m23),
-                (
-                    m03,
-                    m13,
-                    m23,
-                    m1 * (d1x * d1x + d1z * d1z) + m2 * (d2x * d2x + d2z * d2z) + self.I1 + self.I2,
-                ),
-            )
-        )
-        # per unit square rate: centripetal accelerations -R(a) v of each CoM
-        r1x, r1z = -(c1 * a1x + s1 * a1z), -(-s1 * a1x + c1 * a1z)
-        rhx, rhz = -(c1 * hx + s1 * hz), -(-s1 * hx + c1 * hz)
-        r2x, r2z = -(c2 * a2x + s2 * a2z), -(-s2 * a2x + c2 * a2z)
+    # ------------------------------------------------------------------ the MPC's form
+    def mass_bias_table(
+        self, q: float, th: float, steps: Sequence[tuple[float, float]] = ()
+    ) -> np.ndarray:
+        """``T = [M_dp | h_0 | h_1 | h_2]`` at ``(q, theta)``, with ``h_dp = h_0 + h_1 theta'^2
+        + h_2 (theta' + q')^2``, then its differences ``T(q + dq, theta + dtheta) - T(q,
+        theta)`` along each step ``(dq, dtheta)``: (1 + len(steps), 4, 7).
 
-        def gen(e1x: float, e1z: float, e2x: float, e2z: float) -> np.ndarray:
-            return np.array(
-                (
-                    m1 * e1x + m2 * e2x,
-                    m1 * e1z + m2 * e2z,
-                    m2 * (dlx * e2x + dlz * e2z),
-                    m1 * (d1x * e1x + d1z * e1z) + m2 * (d2x * e2x + d2z * e2z),
-                )
-            )
+        For the MPC's linearisation (a table and two forward differences a tick): ``T`` is
+        linear in a few trigonometric features of the configuration (see
+        :attr:`_mass_bias_basis`), so all rows are one product with a fixed basis, and the
+        differences are taken in the features by the product-to-sum identities (``cos(a +
+        d) - cos a = -2 sin(a + d/2) sin(d/2)``), to full precision however small the step,
+        where differencing two tables would cancel all but the last digits."""
+        rows = [_features(q, th)] + [_feature_step(q, th, dq, dth) for dq, dth in steps]
+        return (np.array(rows) @ self._mass_bias_basis).reshape(-1, 4, 7)
 
-        h0 = gen(0.0, g, 0.0, g)
-        h1 = gen(r1x, r1z, rhx, rhz)  # the torso's rate moves body 1 and the hip
-        h2 = gen(0.0, 0.0, r2x, r2z)  # the legs' absolute rate
-        return M, h0, h1, h2
+    @functools.cached_property
+    def _mass_bias_basis(self) -> np.ndarray:
+        """(7, 28): the rows of :meth:`mass_bias_table` (flattened) as ``_features(q, theta)
+        @ basis``.
 
-    def com_jacobian(self, qdp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The whole CoM (x, z) and its Jacobian w.r.t. ``(x, z, q, theta)``, (2, 4), on
-        scalars."""
-        x, z, q, th = (float(c) for c in qdp)
+        Each entry of ``M_dp`` and ``h_dp`` is a sum of constants and of products of at most
+        two rotated levers, ``R(a) u . R(b) w``, which depend on ``a - b`` alone; with the
+        bodies at ``theta`` and ``theta + q`` that makes every entry linear in ``(1, cos
+        theta, sin theta, cos(theta + q), sin(theta + q), cos q, sin q)``. The coefficients
+        are identified once from :meth:`mass_matrix` and :meth:`bias` at configurations
+        that span those features (least squares, exact to rounding: the representation has
+        no remainder), so the table has no second copy of the algebra."""
+        angles = np.linspace(0.0, 2.0 * math.pi, 5, endpoint=False) + 0.3
+        grid = [(float(q), float(th)) for q in angles for th in angles]
+        rows = []
+        for q, th in grid:
+            qdp = np.array([0.0, 0.0, q, th])
+            h0 = self.bias(qdp, np.zeros(4))
+            # unit squares of the torso's and of the legs' absolute rate, scaled by 100 so
+            # that the differences lose less to h_0's rounding
+            h1 = (self.bias(qdp, np.array([0.0, 0.0, -10.0, 10.0])) - h0) / 100.0
+            h2 = (self.bias(qdp, np.array([0.0, 0.0, 10.0, 0.0])) - h0) / 100.0
+            rows.append(np.column_stack((self.mass_matrix(qdp), h0, h1, h2)).ravel())
+        features = np.array([_features(q, th) for q, th in grid])
+        basis, *_ = np.linalg.lstsq(features, np.array(rows), rcond=None)
+        return basis
+
+    def com_lever(self, q: float, th: float) -> tuple[float, float, float, float, float, float]:
+        """The whole CoM from the torso origin, ``(d_x, d_z)``, and its derivatives in ``q``,
+        ``(l_x, l_z)``, and in ``theta``, ``(t_x, t_z)``, on scalars: the CoM is ``(x + d_x,
+        z + d_z)`` and its Jacobian w.r.t. ``(x, z, q, theta)`` ``[[1, 0, l_x, t_x], [0, 1,
+        l_z, t_z]]`` (the MPC's error map places these itself)."""
         c1, s1 = math.cos(th), math.sin(th)
         c2, s2 = math.cos(th + q), math.sin(th + q)
         (a1x, a1z), (hx, hz), (a2x, a2z) = self._xz
         f1, f2 = self.m1 / (self.m1 + self.m2), self.m2 / (self.m1 + self.m2)
         # positions R(a) v and their derivatives dR(a) v
-        cx = x + f1 * (c1 * a1x + s1 * a1z) + f2 * (c1 * hx + s1 * hz + c2 * a2x + s2 * a2z)
-        cz = z + f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz - s2 * a2x + c2 * a2z)
+        dx = f1 * (c1 * a1x + s1 * a1z) + f2 * (c1 * hx + s1 * hz + c2 * a2x + s2 * a2z)
+        dz = f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz - s2 * a2x + c2 * a2z)
         lx, lz = f2 * (-s2 * a2x + c2 * a2z), f2 * (-c2 * a2x - s2 * a2z)
         tx = f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz) + lx
         tz = f1 * (-c1 * a1x - s1 * a1z) + f2 * (-c1 * hx - s1 * hz) + lz
-        return np.array((cx, cz)), np.array(((1.0, 0.0, lx, tx), (0.0, 1.0, lz, tz)))
+        return dx, dz, lx, lz, tx, tz

@@ -239,9 +239,66 @@ def test_structured_linearisation_equals_plain_finite_differences(model) -> None
     f0 = f(x, u)
     c = dt * f0 + 0.5 * dt * dt * A @ f0 - Ad @ x - Bd @ u + x
     np.testing.assert_allclose(cd, c, atol=1e-7)
-    c0, J = model.com_jacobian(x[:4])
+    dx, dz, lx, lz, tx, tz = model.com_lever(float(x[2]), float(x[3]))
     Jfd = np.column_stack(
         [(model.com(x[:4] + h * e) - model.com(x[:4] - h * e)) / (2 * h) for e in np.eye(4)]
     )
-    np.testing.assert_allclose(J, Jfd, atol=1e-9)
-    np.testing.assert_allclose(c0, model.com(x[:4]))
+    np.testing.assert_allclose([[1.0, 0.0, lx, tx], [0.0, 1.0, lz, tz]], Jfd, atol=1e-9)
+    np.testing.assert_allclose(x[:2] + (dx, dz), model.com(x[:4]), atol=1e-15)
+
+
+@pytest.mark.parametrize("horizon", [1, 2, 3, 5, 10, 13])
+def test_condensed_qp_is_the_cost_along_the_linear_prediction(model, horizon: int) -> None:
+    """H and g (unit-scaled) equal the cost's quadratic form built plainly: the prediction
+    stepped through (Ad, Bd, cd) one input at a time, the error map applied per step, W on
+    every error and P_e on the last, W_u on the input changes. The horizons exercise every
+    pattern of the doubled propagation and of the Toeplitz gather."""
+    from harpy_control.flight_mpc import JumpReference
+
+    mpc = FlightMPC(model, horizon=horizon)
+    N, n = mpc.N, 3 * mpc.N
+    x = hover_state(mpc)
+    x[4:] = (0.9, 0.2, 0.5, -0.3)
+    u_prev = np.array([1.0, 40.0, 0.2])
+    reference = JumpReference(tuple(model.com(x[:4]) + [0.02, 0.01]), 0.9, 0.8)
+    horizon_ref = reference.horizon(0.4, mpc.dt, N)  # take-off: the targets tilt
+    mpc.step(x, u_prev, horizon_ref)
+    H, g = mpc.qp_matrices()
+
+    Ad, Bd, cd = mpc._linearise(x, u_prev)
+    E, e0 = mpc.error_map(x)
+    goal = mpc.targets(*horizon_ref)
+    Gam = np.zeros((8 * N, n))
+    for j in range(N):  # the response of every error to each input
+        for i in range(3):
+            xs = np.zeros(8)
+            for k in range(j, N):
+                xs = Ad @ xs + (Bd[:, i] if k == j else 0.0)
+                Gam[8 * k : 8 * k + 8, 3 * j + i] = E @ xs
+    rhs = np.zeros(8 * N)  # the errors with U = 0
+    xs = x.copy()
+    for k in range(N):
+        xs = Ad @ xs + cd
+        rhs[8 * k : 8 * k + 8] = E @ xs + e0 - goal[k]
+    W = np.kron(np.eye(N), np.diag(mpc.w))
+    W[-8:, -8:] += mpc._P
+    D = np.eye(n) - np.eye(n, k=-3)
+    Wu = np.diag(np.tile(mpc.w_u, N))
+    H_ref = Gam.T @ W @ Gam + D.T @ Wu @ D
+    g_ref = Gam.T @ W @ rhs
+    g_ref[:3] -= mpc.w_u * u_prev
+    scale = 1.0 / max(1.0, np.abs(H_ref).max())
+    assert np.array_equal(H, H.T)
+    np.testing.assert_allclose(H, scale * H_ref, atol=1e-12)
+    np.testing.assert_allclose(g, scale * g_ref, atol=1e-10 * np.abs(scale * g_ref).max())
+
+
+def test_block_inverse_of_the_mass_matrix(model) -> None:
+    """The linearisation's closed-form inverse of M_dp (by its 2x2 Schur complement) against
+    LAPACK's, over configurations well beyond the flight's."""
+    from harpy_control.flight_mpc import _inverse_mass
+
+    rng = np.random.default_rng(5)
+    for q, th in rng.uniform(-math.pi, math.pi, size=(50, 2)):
+        M = model.mass_matrix(np.array([0.0, 0.0, q, th]))
+        np.testing.assert_allclose(_inverse_mass(M), np.linalg.inv(M), rtol=1e-12, atol=1e-12)

@@ -129,15 +129,44 @@ def test_total_momentum_follows_newton(setup) -> None:
     np.testing.assert_allclose(m * accel, u[:2] + np.array([0.0, -m * tb.gravity]), atol=1e-3)
 
 
-def test_scalar_mass_and_bias_terms_equal_the_matrix_forms() -> None:
-    """mass_bias_terms (the MPC's) against mass_matrix and bias, with h split by the squares
-    of the rates: h = h_0 + h_1 theta'^2 + h_2 (theta' + q')^2."""
+def test_mass_bias_table_equals_the_matrix_forms() -> None:
+    """mass_bias_table (the MPC's) against mass_matrix and bias, with h split by the squares
+    of the rates: h = h_0 + h_1 theta'^2 + h_2 (theta' + q')^2. Its basis is identified from
+    those at a grid of configurations; at others it has no remainder beyond rounding."""
     tb = TwoBodyModel.from_robot(HarpyModel.load(), 0.45)
     rng = np.random.default_rng(3)
-    for _ in range(10):
-        qdp, vdp = rng.normal(size=4), rng.normal(size=4)
-        M, h0, h1, h2 = tb.mass_bias_terms(float(qdp[2]), float(qdp[3]))
-        np.testing.assert_allclose(M, tb.mass_matrix(qdp), rtol=1e-12, atol=1e-14)
+    for qdp in rng.normal(size=(10, 4)) * 2.0:
+        T = tb.mass_bias_table(float(qdp[2]), float(qdp[3]))[0]
+        vdp = rng.normal(size=4) * 3.0
+        np.testing.assert_allclose(T[:, :4], tb.mass_matrix(qdp), rtol=1e-12, atol=1e-14)
         dq, dth = vdp[2], vdp[3]
-        h = h0 + h1 * dth**2 + h2 * (dth + dq) ** 2
+        h = T[:, 4] + T[:, 5] * dth**2 + T[:, 6] * (dth + dq) ** 2
         np.testing.assert_allclose(h, tb.bias(qdp, vdp), rtol=1e-12, atol=1e-12)
+
+
+def test_mass_bias_table_differences_lose_nothing_to_cancellation() -> None:
+    """The table's differences along steps equal the difference of two tables for large
+    steps (to the tables' rounding), and for a 1e-9 step still agree with the derivative (a
+    central difference of mass_matrix and bias) to 1e-8 relative, the step's own truncation:
+    differencing two tables there keeps ~7 digits."""
+    tb = TwoBodyModel.from_robot(HarpyModel.load(), 0.38)
+    q, th = 0.4, -0.7
+    steps = ((0.3, 0.0), (0.0, -0.2), (0.1, 0.25))
+    T = tb.mass_bias_table(q, th, steps)
+    for (dq, dth), dT in zip(steps, T[1:], strict=True):
+        naive = tb.mass_bias_table(q + dq, th + dth)[0] - T[0]
+        np.testing.assert_allclose(dT, naive, atol=1e-15 * np.abs(T[0]).max())
+
+    def terms(q: float, th: float) -> np.ndarray:
+        qdp = np.array([0.0, 0.0, q, th])
+        h0 = tb.bias(qdp, np.zeros(4))
+        h1 = tb.bias(qdp, np.array([0.0, 0.0, -1.0, 1.0])) - h0
+        h2 = tb.bias(qdp, np.array([0.0, 0.0, 1.0, 0.0])) - h0
+        return np.column_stack((tb.mass_matrix(qdp), h0, h1, h2))
+
+    eps, h = 1e-9, 1e-5
+    dT = tb.mass_bias_table(q, th, ((eps, 0.0), (0.0, eps)))[1:] / eps
+    d_q = (terms(q + h, th) - terms(q - h, th)) / (2 * h)
+    d_th = (terms(q, th + h) - terms(q, th - h)) / (2 * h)
+    for d, exact in zip(dT, (d_q, d_th), strict=True):
+        np.testing.assert_allclose(d, exact, atol=1e-8 * np.abs(exact).max())
