@@ -104,7 +104,13 @@ class Dynamics:
             self._fext[j] = pin.Force.Zero()
         self._foot_wrench = [self._fext[j].vector for j in self._foot_joint]
         self._foot_loop = list(
-            zip(robot.foot_ids, self._foot_wrench, self._foot_aligned, strict=True)
+            zip(
+                robot.foot_ids,
+                self._foot_wrench,
+                self._foot_aligned,
+                self._foot_offset,
+                strict=True,
+            )
         )
         self._ground_c = _ground_constants(ground.params)
         self._release_rate = -1.0 / ground.params.release_time
@@ -162,8 +168,9 @@ class Dynamics:
         zdot: list[float] = []
         pos, vel, force, surfaces = self._pos, self._vel, self._force, self._surface
         normal, loaded = self._normal, self._loaded
+        box_top, boxes = self._box_top, self._box_xy
         bristles = bristle.ravel().tolist()
-        for k, (fid, wrench, aligned) in enumerate(self._foot_loop):
+        for k, (fid, wrench, aligned, (rx, ry, rz)) in enumerate(self._foot_loop):
             # the foot frame's placement, rotation and position in one read
             (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = (
                 pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
@@ -172,8 +179,8 @@ class Dynamics:
             z1, z2 = bristles[2 * k], bristles[2 * k + 1]
             surface = NO_CONTACT
             near_box = False
-            if pz < self._box_top:  # over a box's footprint: the terrain's own query
-                for x0, y0, x1, y1 in self._box_xy:
+            if pz < box_top:  # over a box's footprint: the terrain's own query
+                for x0, y0, x1, y1 in boxes:
                     if x0 < px < x1 and y0 < py < y1:
                         near_box = True
                         break
@@ -221,9 +228,11 @@ class Dynamics:
             lx = r00 * fx + r10 * fy + r20 * fz
             ly = r01 * fx + r11 * fy + r21 * fz
             lz = r02 * fx + r12 * fy + r22 * fz
-            rx, ry, rz = self._foot_offset[k]
             wrench[:] = (lx, ly, lz, ry * lz - rz * ly, rz * lx - rx * lz, rx * ly - ry * lx)
             loaded[k] = True
+        if self._thrust_one_joint:  # as accelerate(), inlined: this is the hot path
+            tau[:6] = self._thrust_map.dot(self._oMi[1].rotation.T.reshape(9))
+            return pin.aba(model, data, q, v, tau, self._fext), np.array(zdot)
         return self.accelerate(q, v, tau), np.array(zdot)
 
     def accelerate(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
