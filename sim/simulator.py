@@ -54,22 +54,23 @@ class _Signals:
 
     def __init__(self, n: int) -> None:
         self.n = n
-        self.updates: dict[str, tuple[list[int], list[np.ndarray]]] = {}
+        self.updates: dict[str, tuple[list[int], list[np.ndarray | float]]] = {}
 
     def update(self, row: int, signals: dict[str, Any]) -> None:
         for key, value in signals.items():
             rows, values = self.updates.setdefault(key, ([], []))
+            # a copy (the controller may reuse its array); a float is kept as it is
+            held = value if type(value) is float else np.array(value, dtype=float)
             if rows and rows[-1] == row:  # two controllers set it in one step: the last wins
-                values[-1] = np.array(value, dtype=float)  # a copy: the controller may reuse it
+                values[-1] = held
             else:
                 rows.append(row)
-                values.append(np.array(value, dtype=float))
+                values.append(held)
 
     def arrays(self, n_rows: int) -> dict[str, np.ndarray]:
         out = {}
         for key, (rows, values) in self.updates.items():
-            first = values[0]
-            arr = np.full((n_rows, *first.shape), np.nan)
+            arr = np.full((n_rows, *np.shape(values[0])), np.nan)
             stacked = np.array(values, dtype=float)
             starts = np.asarray(rows)
             keep = starts < n_rows
@@ -363,7 +364,7 @@ class Simulator:
             rows = i + 1
             q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
             # |v| <= max_speed implies every rate within it, and finite (NaN fails both)
-            if not (v @ v <= max_speed2 and math.isfinite(z @ z)):
+            if not (v.dot(v) <= max_speed2 and math.isfinite(z.dot(z))):
                 speed = float(np.abs(v).max())  # NaN if any rate is: then q (from v) may be too
                 if not (math.isfinite(speed) and np.isfinite(z).all()):
                     status, message = "diverged", f"state became non-finite at t = {t + dt:.4f} s"
