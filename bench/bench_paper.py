@@ -3,9 +3,10 @@
     python -m bench.bench_paper [--repeats N] [--json out.json]
 
 ``paper`` with every controller on (RK4 at 0.5 ms; supervisor, walking stack with the ERG,
-flight MPC and frontal stabiliser at 100 Hz; the joint servo every step), from its start
-to its end. Then wall time against simulated time (the first 2, 4 and 8 s of ``paper``) and
-against the step (its first 3 s at dt = 0.25, 0.5 and 1 ms), one run each.
+flight MPC and frontal stabiliser at 100 Hz; the joint servo every step), from its start to
+its end, N times (default 5): the median real-time factor and its spread. Then wall time
+against simulated time (the first 2, 4 and 8 s of ``paper``) and against the step (its
+first 3 s at dt = 0.25, 0.5 and 1 ms), one run each.
 """
 
 from __future__ import annotations
@@ -30,10 +31,14 @@ def _run(name: str, duration: float | None = None, dt: float | None = None) -> d
     return {"wall_s": record.meta["wall_s"], "rtf": record.meta["rtf"], "status": record.status}
 
 
-def run(repeats: int = 1) -> dict[str, Any]:
+def run(repeats: int = 5) -> dict[str, Any]:
     paper = [_run("paper") for _ in range(max(1, repeats))]
+    rtfs = [r["rtf"] for r in paper]
     res: dict[str, Any] = {
-        "paper_rtf": statistics.median(r["rtf"] for r in paper),
+        "paper_rtf": statistics.median(rtfs),
+        "paper_rtf_min": min(rtfs),
+        "paper_rtf_max": max(rtfs),
+        "paper_runs": len(rtfs),
         "paper_wall_s": statistics.median(r["wall_s"] for r in paper),
         "paper_status": paper[0]["status"],
     }
@@ -45,10 +50,14 @@ def run(repeats: int = 1) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = parse_args(__doc__, argv, repeats=1)
+    args = parse_args(__doc__, argv, repeats=5)
     res = run(args.repeats)
     rows = [
-        ("`paper` real-time factor (all controllers)", f"{res['paper_rtf']:.2f} x"),
+        ("`paper` real-time factor (all controllers), median", f"{res['paper_rtf']:.2f} x"),
+        (
+            f"  lowest / highest of {res['paper_runs']} runs",
+            f"{res['paper_rtf_min']:.2f} / {res['paper_rtf_max']:.2f} x",
+        ),
         ("`paper` wall time (17.5 s simulated)", f"{res['paper_wall_s']:.2f} s"),
     ]
     rows += [
