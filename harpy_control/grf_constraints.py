@@ -184,14 +184,40 @@ class GRFConstraints:
 
         ``f0`` and ``G`` then hold the total force and its sensitivity.
         """
-        A = np.vstack([friction_pyramid_rows(mu), [[0.0, 0.0, 1.0]]])
-        b = np.array([0.0, 0.0, 0.0, 0.0, -min_normal_force])
-        at_zero = F - G @ x0  # each foot's force at x_w = 0
-        feet = np.flatnonzero(support)
+        # the rows A = [friction_pyramid_rows(mu); e_z] applied to each support foot's
+        # model (A G_k and A f_k(0) + b, f_k(0) = F_k - G_k x0), written out on floats:
+        # 3x3 blocks, where numpy's per-call cost is most of the work
+        x = np.asarray(x0, dtype=float).tolist()
+        rows: list[list[float]] = []
+        offsets: list[float] = []
+        for k, on in enumerate(np.asarray(support).tolist()):
+            if not on:
+                continue
+            g0, g1, g2 = G[k].tolist()
+            fk = F[k].tolist()
+            f = [
+                fk[i] - (gi[0] * x[0] + gi[1] * x[1] + gi[2] * x[2])
+                for i, gi in enumerate((g0, g1, g2))
+            ]
+            m2 = [mu * v for v in g2]
+            rows += (
+                [m - v for m, v in zip(m2, g0, strict=True)],
+                [m + v for m, v in zip(m2, g0, strict=True)],
+                [m - v for m, v in zip(m2, g1, strict=True)],
+                [m + v for m, v in zip(m2, g1, strict=True)],
+                g2,
+            )
+            offsets += (
+                mu * f[2] - f[0],
+                mu * f[2] + f[0],
+                mu * f[2] - f[1],
+                mu * f[2] + f[1],
+                f[2] - min_normal_force,
+            )
         total_g = G.sum(axis=0)
         return cls(
-            J=(A @ G[feet]).reshape(-1, 3),
-            d=(at_zero[feet] @ A.T + b).reshape(-1),
+            J=np.array(rows).reshape(-1, 3),
+            d=np.array(offsets),
             f0=F.sum(axis=0) - total_g @ x0,
             G=total_g,
         )

@@ -23,6 +23,7 @@ frontal plane is the frontal stabiliser's.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -83,6 +84,9 @@ class VLIP:
         self.kp = np.asarray(kp, dtype=float)
         self.kd = np.asarray(kd, dtype=float)
         self.mask = np.array([1.0, 0.0, 1.0]) if sagittal else np.ones(3)
+        # the law's constants as floats: it runs on 3-vectors, where numpy's per-call cost
+        # is most of the work
+        self._constants = tuple(tuple(a.tolist()) for a in (self.mask, self.kp, self.kd, self.g))
 
     def command(
         self,
@@ -99,13 +103,13 @@ class VLIP:
         affine when the thrust budget binds).
         """
         a, force, r, lam, raw, scale = self._law(p, v, c, x_ref, v_ref, a_ref)
-        thrust = raw * scale
+        thrust = [t * scale for t in raw]
         return VLIPCommand(
-            acceleration=a,
-            thrust=thrust,
-            leg_force=force - thrust,
+            acceleration=np.array(a),
+            thrust=np.array(thrust),
+            leg_force=np.array([f - t for f, t in zip(force, thrust, strict=True)]),
             lam=lam,
-            leg_length_accel=float(r @ a),
+            leg_length_accel=r[0] * a[0] + r[1] * a[1] + r[2] * a[2],
         )
 
     def leg_force_jacobian(
@@ -129,16 +133,22 @@ class VLIP:
         budget binds: it curves there).
         """
         _, force, r, _, raw, scale = self._law(p, v, c, x_ref, v_ref, a_ref)
-        leg = force - raw * scale
-        d_force = np.diag(self.mass * self.mask * self.kp)
+        leg = np.array([f - t * scale for f, t in zip(force, raw, strict=True)])
+        mask, kp, _, _ = self._constants
+        d = [self.mass * m * k for m, k in zip(mask, kp, strict=True)]  # dF/dx_ref, diagonal
+        d_force = [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]]
         if self.thrust_from == "feedforward":
-            return leg, d_force  # the thrust does not depend on x_ref
-        r2 = float(r @ r)
-        d_raw = d_force - np.outer(r, r @ d_force) / r2 if r2 > 1e-12 else d_force
+            return leg, np.array(d_force)  # the thrust does not depend on x_ref
+        r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+        d_raw = d_force
+        if r2 > 1e-12:  # (I - r r^T / |r|^2) dF/dx_ref
+            d_raw = [[d_force[i][j] - r[i] * r[j] * d[j] / r2 for j in range(3)] for i in range(3)]
         if scale < 1.0:
-            t = raw / float(np.linalg.norm(raw))
-            d_raw = scale * (d_raw - np.outer(t, t @ d_raw))
-        return leg, d_force - d_raw
+            size = math.sqrt(raw[0] * raw[0] + raw[1] * raw[1] + raw[2] * raw[2])
+            t = [x / size for x in raw]
+            td = [t[0] * d_raw[0][j] + t[1] * d_raw[1][j] + t[2] * d_raw[2][j] for j in range(3)]
+            d_raw = [[scale * (d_raw[i][j] - t[i] * td[j]) for j in range(3)] for i in range(3)]
+        return leg, np.array([[d_force[i][j] - d_raw[i][j] for j in range(3)] for i in range(3)])
 
     def _law(
         self,
@@ -148,19 +158,26 @@ class VLIP:
         x_ref: np.ndarray,
         v_ref: np.ndarray,
         a_ref: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, float]:
-        """The tracking law's terms ``(a, F, r, lambda, T, s)``: the demanded acceleration
-        and force, the leg, its multiplier, the thrust before the budget and the budget's
-        scale on it (1 where it does not bind: the thrust is ``s T`` either way)."""
-        m = self.mask
-        a = m * (a_ref + self.kp * (x_ref - p) + self.kd * (v_ref - v))
-        force = m * (self.mass * (a - self.g))
-        r = m * (p - c)
-        r2 = float(r @ r)
-        basis = force if self.thrust_from == "demand" else m * (self.mass * (a_ref - self.g))
-        lam = float(basis @ r) / r2 if r2 > 1e-12 else 0.0
-        thrust = basis - lam * r
-        size = float(np.linalg.norm(thrust))
+    ) -> tuple[list[float], list[float], list[float], float, list[float], float]:
+        """The tracking law's terms ``(a, F, r, lambda, T, s)``, on floats: the demanded
+        acceleration and force, the leg, its multiplier, the thrust before the budget and
+        the budget's scale on it (1 where it does not bind: the thrust is ``s T`` either
+        way)."""
+        mask, kp, kd, g = self._constants
+        mass = self.mass
+        p, v, c = (np.asarray(x, dtype=float).tolist() for x in (p, v, c))
+        xr, vr, ar = (np.asarray(x, dtype=float).tolist() for x in (x_ref, v_ref, a_ref))
+        a = [mask[i] * (ar[i] + kp[i] * (xr[i] - p[i]) + kd[i] * (vr[i] - v[i])) for i in range(3)]
+        force = [mask[i] * (mass * (a[i] - g[i])) for i in range(3)]
+        r = [mask[i] * (p[i] - c[i]) for i in range(3)]
+        r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+        if self.thrust_from == "demand":
+            basis = force
+        else:
+            basis = [mask[i] * (mass * (ar[i] - g[i])) for i in range(3)]
+        lam = (basis[0] * r[0] + basis[1] * r[1] + basis[2] * r[2]) / r2 if r2 > 1e-12 else 0.0
+        thrust = [basis[i] - lam * r[i] for i in range(3)]
+        size = math.sqrt(thrust[0] * thrust[0] + thrust[1] * thrust[1] + thrust[2] * thrust[2])
         scale = self.thrust_budget / size if size > self.thrust_budget else 1.0
         return a, force, r, lam, thrust, scale
 

@@ -215,6 +215,7 @@ class WalkingController(Controller):
             thrust_from=self.thrust_from,
             thrust_budget=self.thrust_budget,
         )
+        self._mask_outer = np.outer(self.vlip.mask, self.vlip.mask)
         tick = 1.0 / self.rate_hz if self.rate_hz else 5e-4
         self._tick = tick
         self.erg_every = max(1, round(1.0 / (self.erg_rate_hz * tick)))
@@ -387,13 +388,15 @@ class WalkingController(Controller):
         reference (but for a binding thrust budget's curvature): this is what finite
         differences of it gave, without their four evaluations.
         """
-        mask = self.vlip.mask
-        share = np.where(support, share, 0.0)
-        share = share / share.sum() if share.sum() > 0.0 else support / max(support.sum(), 1)
+        on = support.tolist()
+        loads = [s if o else 0.0 for s, o in zip(share.tolist(), on, strict=True)]
+        total = sum(loads)
+        weights = [s / total for s in loads] if total > 0.0 else [o / max(sum(on), 1) for o in on]
         _, d_leg = self.vlip.leg_force_jacobian(p_b, v_b, pivot, x_w, v_r, a_r)
-        jacobians = np.stack(
-            [share[k] * d_leg + mask[:, None] * self._leg_stiffness(k) * mask for k in range(2)]
-        )
+        mask2 = self._mask_outer  # the VLIP's plane, on both sides of the stiffness
+        jacobians = np.empty((2, 3, 3))
+        for k in range(2):
+            jacobians[k] = weights[k] * d_leg + self._leg_stiffness(k) * mask2
         if support.all():  # double support: normal forces by statics (load transfer)
             split = double_support_split_matrix(p_b, self.feet_now)
             if split is not None:
