@@ -31,14 +31,26 @@ __all__ = ["FlightStack", "two_body_state"]
 
 def two_body_state(robot: HarpyModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """The two-body pendulum's ``[p_Bx, p_Bz, q, theta, rates]`` of a full state (8,)."""
-    R = pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix()
-    theta = math.atan2(R[0, 2], R[2, 2])
-    lin = R @ v[:3]
-    omega = R @ v[3:6]
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (
+        pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix().tolist()
+    )
+    qs, vs = q.tolist(), v.tolist()
     hips = [leg.v_index[1] for leg in robot.params.legs]
-    hip_q = float(np.mean([q[i + 1] for i in hips]))  # q index = v index + 1 (quaternion)
-    hip_v = float(np.mean([v[i] for i in hips]))
-    return np.array([q[0], q[2], hip_q, theta, lin[0], lin[2], hip_v, omega[1]])
+    hip_q = sum(qs[i + 1] for i in hips) / len(hips)  # q index = v index + 1 (quaternion)
+    hip_v = sum(vs[i] for i in hips) / len(hips)
+    vx, vy, vz, wx, wy, wz = vs[:6]
+    return np.array(
+        [
+            qs[0],
+            qs[2],
+            hip_q,
+            math.atan2(r02, r22),
+            r00 * vx + r01 * vy + r02 * vz,  # world linear velocity, x and z
+            r20 * vx + r21 * vy + r22 * vz,
+            hip_v,
+            r10 * wx + r11 * wy + r12 * wz,  # world angular velocity about y
+        ]
+    )
 
 
 class FlightStack:

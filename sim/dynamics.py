@@ -231,7 +231,7 @@ class Dynamics:
             wrench[:] = (lx, ly, lz, ry * lz - rz * ly, rz * lx - rx * lz, rx * ly - ry * lx)
             loaded[k] = True
         if self._thrust_one_joint:  # as accelerate(), inlined: this is the hot path
-            tau[:6] = self._thrust_map.dot(self._oMi[1].rotation.T.reshape(9))
+            np.dot(self._thrust_map, self._oMi[1].rotation.T.reshape(9), out=tau[:6])
             return pin.aba(model, data, q, v, tau, self._fext), np.array(zdot)
         return self.accelerate(q, v, tau), np.array(zdot)
 
@@ -241,7 +241,7 @@ class Dynamics:
         thrust; ``tau[:6]`` is overwritten with the thrust's root wrench."""
         if self._thrust_one_joint:
             # on the free-flyer root, a local wrench is its generalized force
-            tau[:6] = self._thrust_map.dot(self._oMi[1].rotation.T.reshape(9))  # vec(R)
+            np.dot(self._thrust_map, self._oMi[1].rotation.T.reshape(9), out=tau[:6])  # W vec(R)
         else:  # thrusters on several joints (a user's URDF): the general mapping
             tau[:6] = 0.0
             self._thrust_general(self._thrust)

@@ -170,3 +170,24 @@ def test_mass_bias_table_differences_lose_nothing_to_cancellation() -> None:
     d_th = (terms(q, th + h) - terms(q, th - h)) / (2 * h)
     for d, exact in zip(dT, (d_q, d_th), strict=True):
         np.testing.assert_allclose(d, exact, atol=1e-8 * np.abs(exact).max())
+
+
+def test_two_body_state_reads_the_full_state() -> None:
+    """Base position, hip angle and torso pitch, and their rates, against Pinocchio's own
+    world-aligned base velocity and the roll-pitch-yaw of the base (planar motion)."""
+    from harpy_control.flight_controller import two_body_state
+
+    robot = HarpyModel.load()
+    rng = np.random.default_rng(4)
+    model, data = robot.model, robot.model.createData()
+    for pitch in (-0.6, 0.1, 0.9):
+        joints = [0.0, 0.3, -0.5, 0.0, 0.3, -0.5]
+        q = robot.configuration((0.2, 0.0, 0.7), (0.0, pitch, 0.0), joints)
+        v = rng.normal(size=robot.nv)
+        x = two_body_state(robot, q, v)
+        pin.forwardKinematics(model, data, q, v)
+        base = pin.getVelocity(model, data, 1, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        hips = [leg.v_index[1] for leg in robot.params.legs]
+        expected = [q[0], q[2], q[hips[0] + 1], pitch, *base.linear[[0, 2]], v[hips].mean()]
+        np.testing.assert_allclose(x[:7], expected, atol=1e-12)
+        assert x[7] == pytest.approx(base.angular[1], abs=1e-12)
