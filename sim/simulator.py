@@ -326,7 +326,7 @@ class Simulator:
                         mode = mode_names.index(cmd.mode)
                 if status != "ok":
                     break
-                next_due = min((i // dec + 1) * dec for dec in decimation)
+                next_due = min(((i // dec + 1) * dec for dec in decimation), default=n)
                 tau_cmd = np.zeros(nj)
                 thrust = np.zeros((nt, 3))
                 servo = []

@@ -256,3 +256,15 @@ def test_bad_joint_targets_end_the_run_with_a_message(robot, stand_scenario, fie
     record = run_stand(robot, stand_scenario, 0.05, extra=[Servoing(JointTargets(**fields))])
     assert record.status == "error"
     assert "test_servo" in record.message and match in record.message
+
+
+def test_a_run_without_controllers_is_a_passive_drop(robot, stand_scenario) -> None:
+    """No controller: nothing is commanded, the robot falls freely until the ground."""
+    sim = Simulator(robot, [], dt=5e-4)
+    q0, v0 = stand_scenario.initial.state(robot, stand_scenario.ground)
+    record = sim.run(q0 + 2.0 * np.eye(robot.nq)[2], v0, 0.2)
+    assert record.status == "ok" and len(record["t"]) == 400
+    assert not record["tau"].any() and not record["thrust"].any()
+    t = record["t"]
+    g = robot.params.gravity
+    np.testing.assert_allclose(record["q"][:, 2], q0[2] + 2.0 - 0.5 * g * t**2, atol=1e-9)
