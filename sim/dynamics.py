@@ -118,6 +118,11 @@ class Dynamics:
         boxes = terrain.boxes
         self._box_top = max((b.upper[2] for b in boxes), default=-np.inf)
         self._box_xy = [(b.lower[0], b.lower[1], b.upper[0], b.upper[1]) for b in boxes]
+        # the boxes' extent along x, all together: most feet are outside it
+        self._box_x = (
+            min((b[0] for b in self._box_xy), default=np.inf),
+            max((b[2] for b in self._box_xy), default=-np.inf),
+        )
         self.hold(np.zeros((len(robot.thruster_ids), 3)))
 
     # ------------------------------------------------------------------ the hot path
@@ -169,6 +174,7 @@ class Dynamics:
         pos, vel, force, surfaces = self._pos, self._vel, self._force, self._surface
         normal, loaded = self._normal, self._loaded
         box_top, boxes = self._box_top, self._box_xy
+        box_x0, box_x1 = self._box_x
         bristles = bristle.ravel().tolist()
         for k, (fid, wrench, aligned, (rx, ry, rz)) in enumerate(self._foot_loop):
             # the foot frame's placement, rotation and position in one read
@@ -179,7 +185,7 @@ class Dynamics:
             z1, z2 = bristles[2 * k], bristles[2 * k + 1]
             surface = NO_CONTACT
             near_box = False
-            if pz < box_top:  # over a box's footprint: the terrain's own query
+            if pz < box_top and box_x0 < px < box_x1:  # over a box: the terrain's own query
                 for x0, y0, x1, y1 in boxes:
                     if x0 < px < x1 and y0 < py < y1:
                         near_box = True

@@ -209,12 +209,11 @@ class Simulator:
         rec = {
             "q": np.zeros((n, robot.nq)),
             "v": np.zeros((n, robot.nv)),
-            "tau": np.zeros((n, nj)),
+            "tau": np.zeros((n, nj)),  # before the limits while running: clipped at the end
             "grf": np.zeros((n, nf, 3)),
             "foot_pos": np.zeros((n, nf, 3)),
             "foot_surface": np.zeros((n, nf), dtype=np.int64),
             "bristle": np.zeros((n, nf, 2)),
-            "tau_saturated": np.zeros((n, nj), dtype=bool),
         }
         # what changes only at controller ticks is stored then and forward-filled
         held_rec = _Signals(n)
@@ -230,7 +229,6 @@ class Simulator:
         mode_names: list[str] = []
         mode = 0
         status, message = "ok", ""
-        tau = np.zeros(nj)
         thrust = np.zeros((nt, 3))
         dyn.hold(thrust)
         evaluate = dyn.evaluate
@@ -261,8 +259,9 @@ class Simulator:
             rec["foot_pos"],
             rec["foot_surface"],
         )
-        r_bristle, r_tau_sat = rec["bristle"].reshape(n, 2 * nf), rec["tau_saturated"]
-        tau_sat = np.zeros(nj, dtype=bool)
+        r_bristle = rec["bristle"].reshape(n, 2 * nf)
+        raw = np.zeros(nj)  # the joint torques asked for, before the limits
+        tau6 = tau_full[6:]  # the applied ones, clipped in place
         decimation = self.decimation
         next_due = 0  # the next step at which some controller ticks
         for i in range(n):
@@ -270,9 +269,7 @@ class Simulator:
             due = i == next_due
             if servo_on and not due:  # the joint servo on the state at the step's start
                 raw = c0 + (t - t_tick) * c1 - gain_p * q[7:] - gain_d * v[6:]
-                tau = np.minimum(np.maximum(raw, neg_effort), effort)
-                tau_sat = tau != raw
-                tau_full[6:] = tau
+                np.minimum(np.maximum(raw, neg_effort, out=tau6), effort, out=tau6)
             a1, zd = evaluate(q, v, z, tau_full)
             now = dyn._surface
             if now != surface:
@@ -346,21 +343,18 @@ class Simulator:
                 t_tick, servo_on = t, bool(servo)
                 c0, c1, gain_p, gain_d = _servo_terms(tau_cmd, servo, t)
                 raw = c0 - gain_p * q[7:] - gain_d * v[6:]
-                tau = np.minimum(np.maximum(raw, neg_effort), effort)
-                tau_sat = tau != raw
-                tau_full[6:] = tau
+                np.minimum(np.maximum(raw, neg_effort, out=tau6), effort, out=tau6)
                 held_rec.update(i, {"thrust": thrust, "thrust_saturated": thrust_sat, "mode": mode})
                 # the step's first stage with the new torques and thrust (the kinematics
                 # and ground forces of the evaluation above are still in the dynamics)
                 a1 = dyn.accelerate(q, v, tau_full)
             r_q[i] = q
             r_v[i] = v
-            r_tau[i] = tau
+            r_tau[i] = raw
             r_grf[i] = dyn._force
             r_foot[i] = dyn._pos
             r_surface[i] = surface
             r_bristle[i] = z
-            r_tau_sat[i] = tau_sat
             rows = i + 1
             q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
             # |v| <= max_speed implies every rate within it, and finite (NaN fails both)
@@ -388,6 +382,10 @@ class Simulator:
         if status != "ok":
             log.warning("run stopped: %s", message)
         arrays = {k: val[:rows] for k, val in rec.items()}
+        # the limits as applied at each step: the same clip, on all rows at once
+        asked = arrays["tau"]
+        arrays["tau"] = np.minimum(np.maximum(asked, neg_effort), effort)
+        arrays["tau_saturated"] = arrays["tau"] != asked
         arrays["t"] = np.arange(rows) * dt
         filled = held_rec.arrays(rows)
         arrays["thrust"] = filled.get("thrust", np.zeros((rows, nt, 3)))
