@@ -262,14 +262,21 @@ class Simulator:
         r_bristle = rec["bristle"].reshape(n, 2 * nf)
         raw = np.zeros(nj)  # the joint torques asked for, before the limits
         tau6 = tau_full[6:]  # the applied ones, clipped in place
+
+        def servo(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            """The held torques and the servo's law (_servo_terms) on the state at a step's
+            start, before the limits; the clipped ones go into the work buffer."""
+            asked = c0 + (t - t_tick) * c1 - gain_p * q[7:] - gain_d * v[6:]
+            np.minimum(np.maximum(asked, neg_effort, out=tau6), effort, out=tau6)
+            return asked
+
         decimation = self.decimation
         next_due = 0  # the next step at which some controller ticks
         for i in range(n):
             t = i * dt
             due = i == next_due
             if servo_on and not due:  # the joint servo on the state at the step's start
-                raw = c0 + (t - t_tick) * c1 - gain_p * q[7:] - gain_d * v[6:]
-                np.minimum(np.maximum(raw, neg_effort, out=tau6), effort, out=tau6)
+                raw = servo(t, q, v)
             a1, zd = evaluate(q, v, z, tau_full)
             now = dyn._surface
             if now != surface:
@@ -326,24 +333,23 @@ class Simulator:
                 next_due = min(((i // dec + 1) * dec for dec in decimation), default=n)
                 tau_cmd = np.zeros(nj)
                 thrust = np.zeros((nt, 3))
-                servo = []
+                held_targets = []  # (targets, time of the tick that set them)
                 for k, cmd in enumerate(held):
                     if cmd.joint_torques is not None:
                         tau_cmd = tau_cmd + cmd.joint_torques
                     if cmd.thrust is not None:
                         thrust = thrust + cmd.thrust
                     if cmd.joint_targets is not None:
-                        servo.append((cmd.joint_targets, held_t[k]))
+                        held_targets.append((cmd.joint_targets, held_t[k]))
                 norms = np.linalg.norm(thrust, axis=1)
                 thrust_sat = norms > thrust_max
                 if thrust_sat.any():
                     scale = np.where(thrust_sat, thrust_max / np.maximum(norms, 1e-300), 1.0)
                     thrust = thrust * scale[:, None]
                 dyn.hold(thrust)
-                t_tick, servo_on = t, bool(servo)
-                c0, c1, gain_p, gain_d = _servo_terms(tau_cmd, servo, t)
-                raw = c0 - gain_p * q[7:] - gain_d * v[6:]
-                np.minimum(np.maximum(raw, neg_effort, out=tau6), effort, out=tau6)
+                t_tick, servo_on = t, bool(held_targets)
+                c0, c1, gain_p, gain_d = _servo_terms(tau_cmd, held_targets, t)
+                raw = servo(t, q, v)
                 held_rec.update(i, {"thrust": thrust, "thrust_saturated": thrust_sat, "mode": mode})
                 # the step's first stage with the new torques and thrust (the kinematics
                 # and ground forces of the evaluation above are still in the dynamics)
