@@ -6,7 +6,9 @@
 flight MPC and frontal stabiliser at 100 Hz; the joint servo every step), from its start to
 its end, N times (default 5): the median real-time factor and its spread. Then wall time
 against simulated time (the first 2, 4 and 8 s of ``paper``) and against the step (its
-first 3 s at dt = 0.25, 0.5 and 1 ms), one run each.
+first 3 s at dt = 0.25, 0.5 and 1 ms), one run each. For scale, the same 17.5 s with one
+trivial 100 Hz controller instead (standing, its PD in the servo): what the loop costs
+alone.
 """
 
 from __future__ import annotations
@@ -14,16 +16,42 @@ from __future__ import annotations
 import statistics
 from typing import Any
 
+import numpy as np
+
 from bench.report import emit, parse_args
 from harpy_control import HarpyModel
+from harpy_control.controller import Command, Controller, JointTargets, Observation
+from harpy_control.standing_controller import StandingController
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
 
 
-def _run(name: str, duration: float | None = None, dt: float | None = None) -> dict[str, Any]:
+class _Hold(Controller):
+    """A trivial 100 Hz controller: the standing controller's posture, gains and static
+    feed-forward through the loop's servo, and its fore-aft thrust balance."""
+
+    name = "bench_hold"
+    rate_hz = 100.0
+
+    def reset(self, robot: HarpyModel, observation: Observation) -> None:
+        self.stand = StandingController()
+        self.stand.reset(robot, observation)
+        n = robot.nv - 6
+        self.targets = JointTargets(
+            self.stand.q_ref, np.zeros(n), self.stand.kp_vec, self.stand.kd_vec
+        )
+
+    def step(self, observation: Observation) -> Command:
+        balance = self.stand.step(observation).thrust  # its joint PD is the servo's here
+        return Command(self.stand.tau_ff, balance, joint_targets=self.targets)
+
+
+def _run(
+    name: str, duration: float | None = None, dt: float | None = None, trivial: bool = False
+) -> dict[str, Any]:
     scenario = load_scenario(name)
     robot = HarpyModel.load()
-    controllers = scenario.build_controllers()
+    controllers = [_Hold()] if trivial else scenario.build_controllers()
     step = scenario.dt if dt is None else dt
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=step)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
@@ -42,6 +70,9 @@ def run(repeats: int = 5) -> dict[str, Any]:
         "paper_wall_s": statistics.median(r["wall_s"] for r in paper),
         "paper_status": paper[0]["status"],
     }
+    alone = [_run("paper", trivial=True) for _ in range(max(1, repeats // 2))]
+    res["loop_alone_rtf"] = statistics.median(r["rtf"] for r in alone)
+    res["loop_alone_status"] = alone[0]["status"]
     res["wall_vs_sim_time"] = {s: _run("paper", duration=s)["wall_s"] for s in (2.0, 4.0, 8.0)}
     res["wall_vs_dt"] = {
         dt: _run("paper", duration=3.0, dt=dt)["wall_s"] for dt in (2.5e-4, 5e-4, 1e-3)
@@ -58,6 +89,7 @@ def main(argv: list[str] | None = None) -> None:
             f"  lowest / highest of {res['paper_runs']} runs",
             f"{res['paper_rtf_min']:.2f} / {res['paper_rtf_max']:.2f} x",
         ),
+        ("the loop alone (one trivial 100 Hz controller)", f"{res['loop_alone_rtf']:.2f} x"),
         ("`paper` wall time (17.5 s simulated)", f"{res['paper_wall_s']:.2f} s"),
     ]
     rows += [
