@@ -81,11 +81,13 @@ class VLIP:
         self.thrust_from = thrust_from
         self.mass = float(mass)
         self.g = np.array([0.0, 0.0, -float(gravity)])
-        self.kp = np.asarray(kp, dtype=float)
-        self.kd = np.asarray(kd, dtype=float)
+        self.kp = np.array(kp, dtype=float)
+        self.kd = np.array(kd, dtype=float)
         self.mask = np.array([1.0, 0.0, 1.0]) if sagittal else np.ones(3)
         # the law's constants as floats: it runs on 3-vectors, where numpy's per-call cost
-        # is most of the work
+        # is most of the work (the arrays are read-only, so the two cannot part)
+        for arr in (self.g, self.kp, self.kd, self.mask):
+            arr.setflags(write=False)
         self._constants = tuple(tuple(a.tolist()) for a in (self.mask, self.kp, self.kd, self.g))
 
     def command(
