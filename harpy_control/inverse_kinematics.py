@@ -79,11 +79,10 @@ class LegIK:
         self.q = robot.neutral()
         self.legs = robot.params.legs
         p = robot.params
-        self.lower = [p.lower_limits[np.array(leg.v_index) - 6] for leg in self.legs]
-        self.upper = [p.upper_limits[np.array(leg.v_index) - 6] for leg in self.legs]
+        # each leg's joint limits, (lower, upper) per joint, as the iteration's floats
         self._bounds = [
-            tuple(zip(lo.tolist(), hi.tolist(), strict=True))
-            for lo, hi in zip(self.lower, self.upper, strict=True)
+            tuple((float(p.lower_limits[i - 6]), float(p.upper_limits[i - 6])) for i in leg.v_index)
+            for leg in self.legs
         ]
 
     def foot_position(self, leg: int, joints: np.ndarray) -> np.ndarray:
