@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -11,10 +12,40 @@ import pytest
 
 from harpy_control import HarpyModel
 from harpy_control.controller import Command, Controller, Observation
+from processes import become_subreaper, descendants, kill_own
 from sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 URDF = ROOT / "urdf" / "harpy.urdf"
+VIEWER_PATTERNS = ("viz.live", "meshcat.servers")
+BROWSER_MARKER = "harpy-viz-test"  # in the --user-data-dir of every browser a test starts
+
+
+def own_viewers_and_browsers() -> dict[int, str]:
+    """Viewers and test browsers that this test run started and that are still running."""
+    return {
+        pid: cmd
+        for pid, cmd in descendants().items()
+        if any(p in cmd for p in VIEWER_PATTERNS) or ("chrom" in cmd and BROWSER_MARKER in cmd)
+    }
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_leftover_viewer_processes():
+    """After the run, no viewer or browser that a test started is left running.
+
+    Only this run's own processes count (descendants of the pytest process, which adopts its
+    orphans as a subreaper); a process someone else started is never looked at or signalled.
+    """
+    become_subreaper()
+    yield
+    deadline = time.monotonic() + 5.0
+    left = own_viewers_and_browsers()
+    while left and time.monotonic() < deadline:
+        time.sleep(0.1)
+        left = own_viewers_and_browsers()
+    kill_own(left)
+    assert not left, f"processes this run started are still running (now killed): {left}"
 
 
 def run_harpy(*args: str, cwd: Path, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:

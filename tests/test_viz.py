@@ -2,7 +2,8 @@
 
 The HTML checks decode the file independently of ``viz`` (base64, then ``umsgpack``, the
 library meshcat packs with) and compare with the record. Every test that starts a process
-stops it; a session fixture fails the run if a meshcat server or a browser is left over.
+stops it; a session fixture (``conftest``) fails the run if a viewer or browser that the
+run started is left over.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import umsgpack
-from conftest import run_harpy
+from conftest import BROWSER_MARKER, run_harpy
+from processes import descendants
 
 from harpy_control import HarpyError, HarpyModel
 from harpy_control.record import SIGNAL_PREFIX, Record
@@ -56,53 +58,12 @@ ARROWS = (
 )
 METRES_PER_NEWTON = 0.01  # viz.scene.SceneStyle's default
 MIN_FORCE = 1e-3
-VIEWER_PATTERNS = ("viz.live", "meshcat.servers")
-BROWSER_MARKER = "harpy-viz-test"  # in the --user-data-dir of every browser a test starts
 
 
 # ---------------------------------------------------------------- processes
 def _processes() -> dict[int, str]:
-    """Live (non-zombie) processes: pid -> command line."""
-    out = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z" and cmdline:
-            out[int(entry.name)] = cmdline
-    return out
-
-
-def viewer_or_browser_processes(exclude: set[int] = frozenset()) -> dict[int, str]:
-    """meshcat servers and test browsers running now (``exclude``: pids seen before)."""
-    return {
-        pid: cmd
-        for pid, cmd in _processes().items()
-        if pid not in exclude
-        and (any(p in cmd for p in VIEWER_PATTERNS) or ("chrom" in cmd and BROWSER_MARKER in cmd))
-    }
-
-
-@pytest.fixture(scope="session", autouse=True)
-def no_leftover_viewer_processes():
-    """After the session, no meshcat server or browser that a test started is running."""
-    before = set(viewer_or_browser_processes())
-    yield
-    deadline = time.monotonic() + 5.0
-    left = viewer_or_browser_processes(before)
-    while left and time.monotonic() < deadline:
-        time.sleep(0.1)
-        left = viewer_or_browser_processes(before)
-    for pid in left:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    assert not left, f"processes left running after the tests (now killed): {left}"
+    """This test run's own live processes: pid -> command line (see ``processes``)."""
+    return descendants()
 
 
 # ---------------------------------------------------------------- records

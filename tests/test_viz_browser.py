@@ -19,13 +19,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_viz import (  # noqa: F401  (the fixture: no browser is left running)
+from conftest import BROWSER_MARKER
+from test_viz import (
     ARROWS,
-    BROWSER_MARKER,
     LINKS,
     METRES_PER_NEWTON,
     OBSTACLE,
-    no_leftover_viewer_processes,
     row_of,
     run_record,
     with_signals,
