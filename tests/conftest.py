@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import become_subreaper, descendants, kill_own
 
 from harpy_control import HarpyModel
 from harpy_control.controller import Command, Controller, Observation
-from processes import become_subreaper, descendants, kill_own
 from sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent

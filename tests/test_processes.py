@@ -20,9 +20,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_descendants_holds_children_and_grandchildren() -> None:
     child = subprocess.Popen(
-        [sys.executable, "-c", "import subprocess, sys, time; "
-         "p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)']); "
-         "print(p.pid, flush=True); time.sleep(30)"],
+        [
+            sys.executable,
+            "-c",
+            "import subprocess, sys, time; "
+            "p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)']); "
+            "print(p.pid, flush=True); time.sleep(30)",
+        ],
         stdout=subprocess.PIPE,
         text=True,
     )
@@ -62,7 +66,12 @@ def test_a_strangers_viewer_process_outlives_the_suite(tmp_path) -> None:
     # a user's own viewer is to the suite), and the inner session ends.
     inner = subprocess.Popen(
         [
-            sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
             str(ROOT / "tests" / "test_viz.py") + "::test_live_viewer_holds_the_replay_and_stops",
             str(ROOT / "tests" / "test_processes.py") + "::test_inner_run_waits_for_the_stranger",
         ],

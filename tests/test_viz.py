@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import umsgpack
-from conftest import BROWSER_MARKER, run_harpy
+from conftest import run_harpy
 from processes import descendants
 
 from harpy_control import HarpyError, HarpyModel
