@@ -26,11 +26,15 @@ from harpy_control.registry import available_controllers, make_controller, regis
 from harpy_control.robot_description import LegJoints, RobotDescription, ThrusterRole
 from harpy_control.robot_model import DEFAULT_URDF, HarpyModel, LegGeometry, RobotParameters
 from harpy_control.standing_controller import StandingController
+from harpy_control.terrain_view import Friction, Obstacle, TerrainView
 from harpy_control.two_body_model import TwoBodyModel
 from harpy_control.vlip import VLIP
 from harpy_control.walking_controller import WalkingController
 
 __all__ = [
+    "Friction",
+    "Obstacle",
+    "TerrainView",
     "BallisticReference",
     "BezierCurve",
     "BezierGait",

@@ -22,6 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from harpy_control.robot_model import HarpyModel
+from harpy_control.terrain_view import FlatTerrainView, TerrainView
 
 __all__ = ["Observation", "JointTargets", "Command", "Controller"]
 
@@ -38,6 +39,9 @@ class Observation:
         foot_velocity: World foot velocities [m/s], (n_feet, 3).
         foot_force: Ground force on each foot, world frame [N], (n_feet, 3).
         foot_contact: Whether each foot touches a surface, (n_feet,).
+        terrain: Read-only view of the terrain (heights, obstacles, friction; see
+            :mod:`harpy_control.terrain_view`): a stand-in for perception. Flat ground
+            when the observation is built without one.
     """
 
     t: float
@@ -47,6 +51,7 @@ class Observation:
     foot_velocity: np.ndarray
     foot_force: np.ndarray
     foot_contact: np.ndarray
+    terrain: TerrainView = field(default_factory=FlatTerrainView, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("q", "v", "foot_position", "foot_velocity", "foot_force", "foot_contact"):

@@ -26,6 +26,7 @@ from harpy_control.robot_model import HarpyModel
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel, GroundParams
 from sim.integrator import rk4_step
+from sim.perception import TerrainPerception
 from sim.terrain import Terrain
 
 __all__ = ["SimulationLimits", "Simulator"]
@@ -134,6 +135,7 @@ class Simulator:
         self.controllers = list(controllers)
         self.terrain = terrain if terrain is not None else Terrain()
         self.dynamics = Dynamics(robot, self.terrain, GroundModel(ground))
+        self.perception = TerrainPerception(self.terrain, self.dynamics.ground.params)
         self.dt = float(dt)
         self.limits = limits if limits is not None else SimulationLimits()
         self.decimation = [self._decimation(c) for c in self.controllers]
@@ -243,7 +245,9 @@ class Simulator:
 
         _, zd0 = evaluate(q, v, z, tau_full)  # the feet, for the first observation
         cs0 = dyn.last_contacts(zd0)
-        obs0 = Observation(0.0, q, v, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0)
+        obs0 = Observation(
+            0.0, q, v, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0, self.perception
+        )
         for c in self.controllers:
             c.reset(robot, obs0)
         wall0 = time.perf_counter()
@@ -289,7 +293,9 @@ class Simulator:
                 surface = list(dyn._surface)
             if due:
                 cs = dyn.last_contacts(zd)
-                obs = Observation(t, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0)
+                obs = Observation(
+                    t, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0, self.perception
+                )
                 for k, dec in enumerate(decimation):
                     if i % dec:
                         continue
