@@ -102,7 +102,7 @@ def with_signals(record: Record) -> Record:
 def decode_html(path: Path) -> list[dict]:
     """The commands of a replay page: base64 strings of msgpack, decoded with umsgpack."""
     text = path.read_text(encoding="utf-8")
-    script = text[text.rindex("<script>") :]
+    script = text[text.index("/* harpy-commands-begin */") : text.index("/* harpy-commands-end */")]
     blobs = re.findall(r'"([A-Za-z0-9+/]{16,}={0,2})"', script)
     assert blobs, "no base64 commands in the last script"
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]

@@ -89,6 +89,20 @@ def find_browser() -> str | None:
     return None
 
 
+def inject(page_text: str, script: str) -> str:
+    """The page with ``script`` before ``</body>`` (after the page's own scripts)."""
+    i = page_text.rindex("</body>")
+    return page_text[:i] + script + page_text[i:]
+
+
+def read_summary(dom: str) -> dict:
+    m = re.search(r'<pre id="harpy-summary">(.*?)</pre>', dom, re.S)
+    assert m, "the injected script wrote no summary: " + dom[-2000:]
+    data = json.loads(html.unescape(m.group(1)))
+    assert "error" not in data, data["error"]
+    return data
+
+
 def dump_dom(browser: str, page: Path, profile: Path) -> str:
     """``--dump-dom`` of a file:// page, networking off; every process is stopped after."""
     args = [
@@ -104,6 +118,7 @@ def dump_dom(browser: str, page: Path, profile: Path) -> str:
         "--host-resolver-rules=MAP * ~NOTFOUND",  # no name resolves: no network at all
         "--proxy-server=127.0.0.1:9",
         f"--user-data-dir={profile}",
+        "--window-size=1280,800",
         "--virtual-time-budget=15000",
         "--dump-dom",
         page.as_uri(),
@@ -189,3 +204,167 @@ def test_the_animation_lasts_the_run_and_moves_the_arrows(summary) -> None:
 def test_the_page_loaded_nothing_from_the_network(summary) -> None:
     _, _, data = summary
     assert [r for r in data["resources"] if not r.startswith(("data:", "blob:"))] == []
+
+
+# ---------------------------------------------------------------- the camera of `paper`
+CAMERA_SAMPLES = 61  # camera read at this many times, evenly over the run, ends included
+
+CAMERA_SCRIPT = """
+<script>
+(function () {
+  var out = {};
+  try {
+    var THREE = MeshCat.THREE;
+    var robot = viewer.scene_tree.find(["meshcat", "robot"]).object;
+    var a = viewer.animator, cam = viewer.camera;
+    function frame(obj) {  // the box of obj in normalised device coordinates
+      viewer.controls.update();
+      viewer.scene.updateMatrixWorld(true);
+      cam.updateMatrixWorld(true);
+      cam.updateProjectionMatrix();
+      var box = new THREE.Box3().setFromObject(obj), lo = box.min, hi = box.max;
+      var x = [], y = [], z = [];
+      [lo.x, hi.x].forEach(function (bx) { [lo.y, hi.y].forEach(function (by) {
+        [lo.z, hi.z].forEach(function (bz) {
+          var v = new THREE.Vector3(bx, by, bz).project(cam);
+          x.push(v.x); y.push(v.y); z.push(v.z);
+        });
+      }); });
+      return {x: [Math.min.apply(null, x), Math.max.apply(null, x)],
+              y: [Math.min.apply(null, y), Math.max.apply(null, y)],
+              z: [Math.min.apply(null, z), Math.max.apply(null, z)]};
+    }
+    function at(t) { a.seek(t); a.display_progress(t); harpy.update(); }
+    out.duration = a.duration;
+    out.aspect = cam.aspect;
+    out.follow = [];
+    for (var k = 0; k < %(n)d; k++) {
+      var t = a.duration * k / (%(n)d - 1);
+      at(t);
+      var f = frame(robot);
+      f.t = t;
+      f.label = document.getElementById("harpy-info").textContent;
+      out.follow.push(f);
+    }
+    // a user's zoom is kept while following: double the distance, play on
+    at(0);
+    var c = viewer.controls.target;
+    cam.position.set(c.x + 2 * (cam.position.x - c.x), c.y + 2 * (cam.position.y - c.y),
+                     c.z + 2 * (cam.position.z - c.z));
+    var before = frame(robot);
+    at(a.duration / 2);
+    var d = cam.position.clone().sub(viewer.controls.target);
+    out.zoomed = {before: before, distance_after: d.length()};
+    at(0);
+    harpy.setView(false);  // the whole course
+    out.course = {button: document.getElementById("harpy-view").textContent,
+                  start: frame(robot)};
+    at(a.duration);
+    out.course.end = frame(robot);
+    out.course.obstacles = frame(viewer.scene_tree.find(["meshcat", "terrain",
+                                                         "obstacles"]).object);
+    harpy.setView(true);
+    at(0);
+    out.back = frame(robot);
+    out.back_button = document.getElementById("harpy-view").textContent;
+  } catch (e) {
+    out.error = String(e) + "\\n" + e.stack;
+  }
+  var pre = document.createElement("pre");
+  pre.id = "harpy-summary";
+  pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+})();
+</script>
+"""
+
+
+@pytest.fixture(scope="module")
+def paper_camera(tmp_path_factory):
+    browser = find_browser()
+    if browser is None:
+        pytest.skip(f"no Chromium binary on PATH (looked for {', '.join(BROWSERS)})")
+    from harpy_control import HarpyModel
+    from sim.scenario import load_scenario
+    from sim.simulator import Simulator
+    from viz.html_export import export_html
+
+    robot = HarpyModel.load()
+    scenario = load_scenario("paper")
+    controllers = scenario.build_controllers()
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    record = sim.run(q0, v0, scenario.duration, scenario=scenario.raw)
+    out = tmp_path_factory.mktemp("camera")
+    result = export_html(record, out / "paper.html")
+    page = out / "probe.html"
+    script = CAMERA_SCRIPT % {"n": CAMERA_SAMPLES}
+    page.write_text(inject(result.path.read_text(encoding="utf-8"), script), encoding="utf-8")
+    dom = dump_dom(browser, page, out / f"{BROWSER_MARKER}-profile")
+    return record, read_summary(dom)
+
+
+def _inside(f: dict, margin: float = 0.0) -> bool:
+    """The box is in front of the camera and inside the view (NDC within +-1)."""
+    return (
+        -1.0 + margin <= f["x"][0]
+        and f["x"][1] <= 1.0 - margin
+        and -1.0 + margin <= f["y"][0]
+        and f["y"][1] <= 1.0 - margin
+        and -1.0 < f["z"][0]
+        and f["z"][1] < 1.0
+    )
+
+
+def _height_fraction(f: dict) -> float:
+    return (f["y"][1] - f["y"][0]) / 2.0
+
+
+def test_the_camera_starts_on_the_robot_and_follows_it_through_paper(paper_camera) -> None:
+    """At t = 0, at the end and at every sample between, the robot (three.js's own box of
+    its meshes, projected by the page's camera) is inside the view and spans at least a
+    quarter of its height."""
+    record, data = paper_camera
+    assert data["duration"] == pytest.approx(record.duration, abs=0.05)
+    assert data["aspect"] > 1.2  # a landscape window (1280 x 800 less the browser bars)
+    samples = data["follow"]
+    assert samples[0]["t"] == 0.0 and samples[-1]["t"] == pytest.approx(record.duration)
+    for f in samples:
+        assert _inside(f), f"robot outside the view at t = {f['t']:.2f} s: {f}"
+        assert _height_fraction(f) >= 0.25, f"robot too small at t = {f['t']:.2f} s: {f}"
+        assert _height_fraction(f) <= 0.9, f"robot too close at t = {f['t']:.2f} s: {f}"
+
+
+def test_the_time_and_mode_are_shown_as_it_plays(paper_camera) -> None:
+    record, data = paper_camera
+    modes = record["mode"]
+    for f in data["follow"]:
+        m = re.search(r"t = (\d+\.\d\d) s of (\d+\.\d\d) s", f["label"])
+        assert m, f["label"]
+        assert float(m.group(1)) == pytest.approx(f["t"], abs=0.0051)
+        assert float(m.group(2)) == pytest.approx(record.duration, abs=0.0051)
+        row = min(len(modes) - 1, int(f["t"] / record.meta["dt"] + 1e-6))
+        assert record.mode_names[modes[row]] in f["label"]
+
+
+def test_a_users_zoom_is_kept_while_following(paper_camera) -> None:
+    _, data = paper_camera
+    zoomed = data["zoomed"]
+    assert _height_fraction(zoomed["before"]) < _height_fraction(data["follow"][0]) * 0.6
+    follow0 = data["follow"][0]
+    assert zoomed["distance_after"] > 0  # moved with the target, the offset kept
+    # after switching to the course and back, the zoomed offset is restored
+    assert _height_fraction(data["back"]) == pytest.approx(
+        _height_fraction(zoomed["before"]), rel=0.05
+    )
+    assert data["back_button"] == "view: following the robot"
+    assert follow0["label"]
+
+
+def test_the_course_view_shows_the_start_the_end_and_every_obstacle(paper_camera) -> None:
+    _, data = paper_camera
+    course = data["course"]
+    assert course["button"] == "view: whole course"
+    for key in ("start", "end", "obstacles"):
+        assert _inside(course[key]), f"{key} outside the course view: {course[key]}"
+    assert _height_fraction(course["start"]) < _height_fraction(data["follow"][0])

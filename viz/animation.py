@@ -36,7 +36,8 @@ with warnings.catch_warnings():  # meshcat imports pyzmq's deprecated zmq.eventl
 from harpy_control.exceptions import HarpyError, RecordError
 from harpy_control.record import Record
 from harpy_control.robot_model import HarpyModel
-from viz.scene import ReplayScene, SceneStyle, build_scene
+from viz.camera import CameraPlan, CameraStyle, plan_camera, visual_bounds
+from viz.scene import ReplayScene, SceneStyle, build_scene, scenario_boxes
 
 __all__ = [
     "DEFAULT_FPS",
@@ -275,6 +276,7 @@ class Replay:
         frames: The sampled frames.
         animation: The clips.
         style: How forces and trails are drawn.
+        camera: Where the camera looks at each frame (following the robot), or ``None``.
     """
 
     record: Record
@@ -283,6 +285,7 @@ class Replay:
     frames: ReplayFrames
     animation: Animation
     style: SceneStyle
+    camera: CameraPlan | None = None
 
     def commands(self, play: bool = True) -> list[dict[str, Any]]:
         """Every command, lowered (plain dicts): the scene, then the animation."""
@@ -296,7 +299,10 @@ class Replay:
 
 
 def build_replay(
-    record: Record, fps: float = DEFAULT_FPS, style: SceneStyle | None = None
+    record: Record,
+    fps: float = DEFAULT_FPS,
+    style: SceneStyle | None = None,
+    camera_style: CameraStyle | None = None,
 ) -> Replay:
     """Build the scene and the animation of a record (no re-simulation).
 
@@ -304,6 +310,7 @@ def build_replay(
         record: A run record; its URDF text and scenario are used, not the files on disk.
         fps: Frames per second of the animation.
         style: How forces and trails are drawn.
+        camera_style: How the camera frames the robot (:mod:`viz.camera`).
 
     Raises:
         RobotDescriptionError: The record's URDF cannot be loaded or has no visuals.
@@ -313,6 +320,9 @@ def build_replay(
     style = style or SceneStyle()
     robot = HarpyModel(record.urdf, origin="the record's URDF")
     frames = sample_record(record, robot, fps)
-    scene = build_scene(record, robot, frames.com, frames.reference, frames.times, style)
+    boxes = [(b["center"], b["size"]) for b in scenario_boxes(record)]
+    bounds = visual_bounds(robot, record.urdf, frames.q)
+    camera = plan_camera(bounds, frames.times, boxes, camera_style)
+    scene = build_scene(record, robot, frames.com, frames.reference, frames.times, style, camera)
     animation = build_animation(record, robot, scene, frames, style)
-    return Replay(record, robot, scene, frames, animation, style)
+    return Replay(record, robot, scene, frames, animation, style, camera)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import base64
 import html
+import json
 import logging
 import re
 import time
@@ -25,6 +26,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import umsgpack
 
 from harpy_control.atomic_file import write_atomic
@@ -38,6 +40,7 @@ __all__ = [
     "HtmlExport",
     "export_html",
     "read_html_commands",
+    "replay_modes",
     "static_html",
     "viewer_js",
 ]
@@ -56,13 +59,19 @@ _TEMPLATE = """<!DOCTYPE html>
     <style>
       body {{ margin: 0; }}
       #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-      #harpy-info {{ position: absolute; left: 8px; top: 8px; font: 13px sans-serif;
-        color: #fff; background: rgba(0, 0, 0, 0.4); padding: 4px 8px; border-radius: 3px; }}
+      #harpy-bar {{ position: absolute; left: 8px; top: 8px; font: 13px sans-serif; }}
+      #harpy-info, #harpy-view {{ color: #fff; background: rgba(0, 0, 0, 0.45);
+        padding: 4px 8px; border-radius: 3px; border: 0; font: inherit; }}
+      #harpy-info {{ font-variant-numeric: tabular-nums; }}
+      #harpy-view {{ margin-top: 4px; cursor: pointer; display: block; }}
     </style>
   </head>
   <body>
     <div id="meshcat-pane"></div>
-    <div id="harpy-info">{info}</div>
+    <div id="harpy-bar">
+      <div id="harpy-info">{info}</div>
+      <button id="harpy-view" type="button" title="key: c">view: following the robot</button>
+    </div>
     <script>
 {viewer_js}
     </script>
@@ -82,8 +91,88 @@ _TEMPLATE = """<!DOCTYPE html>
         }}
       }})();
     </script>
+    <script>
+{camera_js}
+    </script>
   </body>
 </html>
+"""
+
+
+_CAMERA_JS = """
+      // The camera (viz.camera). /Cameras/default stays at the origin, so the camera's
+      // position and the orbit controls' target are both in three.js's world frame, which
+      // is meshcat's "rotated" frame: world (x, y, z) is (x, z, -y) there. The target
+      // follows the robot at the animation's time (or sits on the whole course) and the
+      // camera moves with it: a user's orbit and zoom (camera minus target) are kept, per
+      // view. The time is shown as it plays.
+      var harpy = (function (plan, info) {
+        var label = document.getElementById("harpy-info");
+        var button = document.getElementById("harpy-view");
+        var state = {follow: true, time: -1,
+                     offsets: {follow: plan.follow_offset, course: plan.course_offset}};
+        function rot(p) { return [p[0], p[2], -p[1]]; }
+        function targetAt(t) {
+          var ts = plan.times, n = ts.length, lo = 0, hi = n - 1;
+          if (n === 0) return plan.course_target;
+          if (t <= ts[0]) return plan.targets[0];
+          if (t >= ts[hi]) return plan.targets[hi];
+          while (hi - lo > 1) {
+            var mid = (lo + hi) >> 1;
+            if (ts[mid] <= t) lo = mid; else hi = mid;
+          }
+          var w = (t - ts[lo]) / (ts[hi] - ts[lo]), a = plan.targets[lo], b = plan.targets[hi];
+          return [0, 1, 2].map(function (i) { return a[i] + w * (b[i] - a[i]); });
+        }
+        function modeAt(t) {
+          var name = "";
+          for (var i = 0; i < plan.modes.length && plan.modes[i][0] <= t + 1e-9; i++) {
+            name = plan.modes[i][1];
+          }
+          return name;
+        }
+        function place(world) {  // move the target there, the camera with it
+          var p = rot(world), c = viewer.controls.target, cam = viewer.camera.position;
+          var d = [p[0] - c.x, p[1] - c.y, p[2] - c.z];
+          if (d[0] === 0 && d[1] === 0 && d[2] === 0) return;
+          c.set(p[0], p[1], p[2]);
+          cam.set(cam.x + d[0], cam.y + d[1], cam.z + d[2]);
+          viewer.set_dirty();
+        }
+        function update() {
+          var t = viewer.animator.time || 0;
+          place(state.follow ? targetAt(t) : plan.course_target);
+          if (t !== state.time) {
+            state.time = t;
+            var mode = modeAt(t);
+            label.textContent = info + " | t = " + t.toFixed(2) + " s of " +
+              plan.duration.toFixed(2) + " s" + (mode ? " | " + mode : "");
+          }
+        }
+        function setView(follow) {
+          var c = viewer.controls.target, cam = viewer.camera.position;
+          var key = state.follow ? "follow" : "course";
+          state.offsets[key] = [cam.x - c.x, cam.y - c.y, cam.z - c.z];
+          state.follow = !!follow;
+          update();
+          var o = state.offsets[state.follow ? "follow" : "course"];
+          cam.set(c.x + o[0], c.y + o[1], c.z + o[2]);
+          button.textContent = state.follow ? "view: following the robot" : "view: whole course";
+          viewer.set_dirty();
+        }
+        viewer.controls.target.set(0, 0, 0);
+        var o = plan.follow_offset, p0 = rot(targetAt(0));
+        viewer.camera.position.set(p0[0] + o[0], p0[1] + o[1], p0[2] + o[2]);
+        viewer.controls.target.set(p0[0], p0[1], p0[2]);
+        var base = viewer.animator.update.bind(viewer.animator);
+        viewer.animator.update = function () { base(); update(); };
+        button.onclick = function () { setView(!state.follow); };
+        document.addEventListener("keydown", function (e) {
+          if (e.key === "c" && e.target === document.body) setView(!state.follow);
+        });
+        update();
+        return {update: update, setView: setView, targetAt: targetAt, plan: plan, state: state};
+      })(%(plan)s, %(info)s);
 """
 
 
@@ -124,9 +213,20 @@ def viewer_js() -> str:
         raise HarpyError(f"cannot read meshcat's viewer '{path}': {exc.strerror}") from exc
 
 
-def static_html(packed: list[bytes], title: str = "harpy replay", info: str = "") -> str:
-    """The page: meshcat's viewer and the packed commands (see the module docstring)."""
+def static_html(
+    packed: list[bytes],
+    title: str = "harpy replay",
+    info: str = "",
+    camera: dict[str, Any] | None = None,
+) -> str:
+    """The page: meshcat's viewer and the packed commands (see the module docstring), and
+    with ``camera`` (:meth:`viz.camera.CameraPlan.page_data` and ``duration``) the script
+    that follows the robot, switches to the whole course and shows the time."""
     lines = ",\n".join(f'"{base64.b64encode(p).decode("ascii")}"' for p in packed)
+    camera_js = ""
+    if camera is not None:
+        data = json.dumps(camera, separators=(",", ":")).replace("</", "<\\/")
+        camera_js = _CAMERA_JS % {"plan": data, "info": json.dumps(info).replace("</", "<\\/")}
     return _TEMPLATE.format(
         title=html.escape(title),
         info=html.escape(info),
@@ -134,6 +234,7 @@ def static_html(packed: list[bytes], title: str = "harpy replay", info: str = ""
         begin=_BEGIN,
         end=_END,
         commands=lines,
+        camera_js=camera_js,
     )
 
 
@@ -152,6 +253,20 @@ def read_html_commands(path: str | Path) -> list[dict[str, Any]]:
         raise HarpyError(f"'{path}' is not a harpy replay")
     blobs = re.findall(r'"([A-Za-z0-9+/=]+)"', text[start:stop])
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def replay_modes(record: Record) -> list[tuple[float, str]]:
+    """The record's mode changes: ``(start time [s], mode name)``, the first at 0."""
+    modes = np.asarray(record["mode"])
+    if modes.size == 0:
+        return []
+    starts = np.r_[0, np.flatnonzero(np.diff(modes)) + 1]
+    names = record.mode_names
+    t = record["t"]
+    return [
+        (float(t[i]), names[int(modes[i])] if 0 <= modes[i] < len(names) else str(modes[i]))
+        for i in starts
+    ]
 
 
 def export_html(
@@ -179,7 +294,11 @@ def export_html(
     rec = replay.record
     name = str(rec.scenario.get("name", "run"))
     info = f"{name}: {rec.status}, {replay.frames.duration:.2f} s"
-    page = static_html(replay.packed(), title=f"harpy replay: {name}", info=info)
+    camera = None
+    if replay.camera is not None:
+        camera = replay.camera.page_data(replay_modes(rec))
+        camera["duration"] = replay.frames.duration
+    page = static_html(replay.packed(), title=f"harpy replay: {name}", info=info, camera=camera)
     data = page.encode("utf-8")
     path = Path(path)
     over = len(data) > budget_bytes

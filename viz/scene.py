@@ -44,6 +44,7 @@ with warnings.catch_warnings():  # meshcat imports pyzmq's deprecated zmq.eventl
 from harpy_control.exceptions import RecordError, RobotDescriptionError
 from harpy_control.record import Record
 from harpy_control.robot_model import HarpyModel
+from viz.camera import CameraPlan, world_to_rotated
 
 __all__ = [
     "ROOT",
@@ -300,6 +301,7 @@ def build_scene(
     reference_points: np.ndarray | None,
     frame_times: np.ndarray,
     style: SceneStyle | None = None,
+    camera: CameraPlan | None = None,
 ) -> ReplayScene:
     """Create every object of a replay, at its pose of the first frame.
 
@@ -311,6 +313,8 @@ def build_scene(
             yet set), or ``None``.
         frame_times: Time of each animation frame [s], (K,).
         style: Arrow scale, colours, trail segments.
+        camera: Where the camera starts (on the robot, :mod:`viz.camera`); without one,
+            it orbits the middle of the run from far enough to see all of it.
 
     Raises:
         RobotDescriptionError: The record's URDF has no usable visual geometry.
@@ -393,20 +397,10 @@ def build_scene(
         b.add(reference_marker, mg.Mesh(mg.Sphere(0.015), material))
         b.hide(reference_marker)
 
-    # the camera: orbiting the middle of the run, far enough to see all of it. meshcat's
-    # camera sits in a y-up frame ("rotated") below /Cameras/default: (x, y, z) there is
-    # (x, -z, y) in the world.
-    target = np.eye(4)
-    target[:3, 3] = [*(0.5 * (q[:, :2].min(axis=0) + q[:, :2].max(axis=0))), 0.4]
-    reach = max(1.0, 0.6 * float(np.ptp(q[:, 0])))
-    b.commands.append(SetTransform(target, Path(("Cameras", "default"))))
-    b.commands.append(
-        SetProperty(
-            "position",
-            [0.6 * reach, 0.5 * reach, 1.6 * reach],  # world: ahead, to the right, above
-            Path(("Cameras", "default", "rotated", "<object>")),
-        )
-    )
+    if camera is not None:  # on the robot (viz.camera)
+        _camera_commands(b, camera)
+    else:  # orbiting the middle of the run, far enough to see all of it
+        _course_camera(b, q)
 
     return ReplayScene(
         commands=b.commands,
@@ -418,6 +412,35 @@ def build_scene(
         com_trail=tuple(segments),
         reference_marker=reference_marker,
         obstacles=obstacles,
+    )
+
+
+def _camera_commands(b: _Builder, camera: CameraPlan) -> None:
+    """The camera at the following distance from its first target, with its field of view.
+
+    ``/Cameras/default`` stays at the origin: meshcat's orbit controls look at a point of
+    the camera's own frame (``rotated``, three.js's world), which the page's script moves.
+    """
+    lens = Path(("Cameras", "default", "rotated", "<object>"))
+    where = world_to_rotated(camera.targets[0] + camera.follow_offset).tolist()
+    b.commands.append(SetProperty("position", where, lens))
+    b.commands.append(SetProperty("fov", camera.fov_deg, lens))
+
+
+def _course_camera(b: _Builder, q: np.ndarray) -> None:
+    """The camera orbiting the middle of the run, far enough to see all of it. meshcat's
+    camera sits in a y-up frame ("rotated") below /Cameras/default: (x, y, z) there is
+    (x, -z, y) in the world."""
+    target = np.eye(4)
+    target[:3, 3] = [*(0.5 * (q[:, :2].min(axis=0) + q[:, :2].max(axis=0))), 0.4]
+    reach = max(1.0, 0.6 * float(np.ptp(q[:, 0])))
+    b.commands.append(SetTransform(target, Path(("Cameras", "default"))))
+    b.commands.append(
+        SetProperty(
+            "position",
+            [0.6 * reach, 0.5 * reach, 1.6 * reach],  # world: ahead, to the right, above
+            Path(("Cameras", "default", "rotated", "<object>")),
+        )
     )
 
 
