@@ -2,7 +2,7 @@
 
     harpy run SCENARIO [--urdf PATH] [--duration S] [--log F.npz] [--metrics F.json]
                        [--controller SPEC] [--no-progress]
-                       [--html F.html] [--plot F.png] [--view] [--fps N]
+                       [--html F.html] [--plot F.png] [--view [--realtime R]] [--fps N]
     harpy replay F.npz [--html F.html] [--plot F.png] [--view] [--fps N]
     harpy check [URDF]
 
@@ -124,7 +124,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     raw["duration"] = duration
     if args.controller:
         raw["controllers"] = [{"spec": s} for s in args.controller]
-    record = sim.run(q0, v0, duration, scenario=raw, progress=progress)
+    live = _live_run(args, robot, raw, q0, duration, sim.dt)
+    observing = {"observer": live, "observe_every": live.every} if live is not None else {}
+    try:
+        record = sim.run(q0, v0, duration, scenario=raw, progress=progress, **observing)
+    except BaseException:  # Ctrl-C or a crash: the viewer stops with the run
+        if live is not None:
+            live.close()
+        raise
     if args.log:
         record.save(args.log)
     metrics = compute_metrics(record)
@@ -140,11 +147,30 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{metrics['settled_total_grf_z_n']:.2f} N (weight {metrics['weight_n']:.2f} N)"
     )
     print(summary)
-    _view_outputs(record, args)
+    _view_outputs(record, args, live)
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
 
 
-def _view_outputs(record: Record, args: argparse.Namespace) -> None:
+def _live_run(
+    args: argparse.Namespace,
+    robot: HarpyModel,
+    scenario: dict,
+    q0: np.ndarray,
+    duration: float,
+    dt: float,
+) -> object | None:
+    """``run --view``: the live viewer (``viz.live_run``), started before the run."""
+    if not args.view:
+        return None
+    from viz.live_run import LiveRun
+
+    return LiveRun(
+        robot, scenario, q0, duration, dt, fps=args.fps, realtime=args.realtime,
+        announce=lambda line: print(line, flush=True),
+    )  # fmt: skip
+
+
+def _view_outputs(record: Record, args: argparse.Namespace, live: object | None = None) -> None:
     """``--html``, ``--plot`` and ``--view`` of a record; ``viz`` is imported only here."""
     if args.html:
         from viz.html_export import export_html
@@ -158,7 +184,14 @@ def _view_outputs(record: Record, args: argparse.Namespace) -> None:
         from viz.plots import save_plot
 
         print(f"plot: {save_plot(record, args.plot)}")
-    if args.view:
+    if live is not None:  # run --view: the live scene becomes the run's replay
+        try:
+            live.finish(record)  # type: ignore[attr-defined]
+            if record.status != "interrupted":
+                live.serve(lambda line: print(line, flush=True))  # type: ignore[attr-defined]
+        finally:
+            live.close()  # type: ignore[attr-defined]
+    elif args.view:
         from viz.live import serve_replay
 
         sys.stdout.flush()
@@ -183,6 +216,16 @@ def _fps(text: str) -> float:
     return value
 
 
+def _realtime(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a real-time factor (0 or positive)")
+    return value
+
+
 def _add_view_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--html", type=Path, default=None, help="write a self-contained HTML replay (meshcat)"
@@ -191,7 +234,8 @@ def _add_view_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--view",
         action="store_true",
-        help="serve the replay in a live meshcat viewer on 127.0.0.1 until Ctrl-C",
+        help="live meshcat viewer on 127.0.0.1 (run: as it simulates, then its replay) "
+        "until Ctrl-C",
     )
     parser.add_argument(
         "--fps", type=_fps, default=30.0, help="frame rate of the replay (default 30)"
@@ -215,6 +259,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="controller to run instead of the scenario's (name, module:Class, file.py:Class)",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--realtime",
+        type=_realtime,
+        default=1.0,
+        metavar="R",
+        help="with --view: at most R times real time (default 1; 0: as fast as it runs)",
+    )
     _add_view_flags(run)
     run.set_defaults(func=cmd_run)
     replay = sub.add_parser("replay", help="replay a run record (no re-simulation)")

@@ -26,6 +26,7 @@ from harpy_control.robot_model import HarpyModel
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel, GroundParams
 from sim.integrator import rk4_step
+from sim.observer import StepObserver, StepSample
 from sim.perception import TerrainPerception
 from sim.terrain import Terrain
 
@@ -197,8 +198,13 @@ class Simulator:
         duration: float,
         scenario: dict[str, Any] | None = None,
         progress: Callable[[float], None] | None = None,
+        observer: StepObserver | None = None,
+        observe_every: int = 1,
     ) -> Record:
         """Simulate from ``(q0, v0)`` for ``duration`` seconds.
+
+        ``observer`` (e.g. a live viewer) gets a read-only :class:`~sim.observer.StepSample`
+        of every ``observe_every``-th step; it changes neither the physics nor the record.
 
         Returns:
             The record; ``status`` is ``"ok"``, ``"fell"``, ``"diverged"`` or ``"error"``
@@ -206,6 +212,8 @@ class Simulator:
         """
         robot, dyn, dt = self.robot, self.dynamics, self.dt
         model = robot.model
+        if observer is not None and not (isinstance(observe_every, int) and observe_every >= 1):
+            raise ScenarioError(f"observe_every = {observe_every!r} must be a positive integer")
         n = max(1, int(round(duration / dt)))
         nf, nt, nj = dyn.n_feet, self.n_thrusters, self.n_joints
         rec = {
@@ -368,6 +376,8 @@ class Simulator:
             r_surface[i] = surface
             r_bristle[i] = z
             rows = i + 1
+            if observer is not None and i % observe_every == 0:
+                observer(StepSample.of(t, q, v, dyn._pos, dyn._force, thrust))
             q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
             # |v| <= max_speed implies every rate within it, and finite (NaN fails both)
             if not (v.dot(v) <= max_speed2 and math.isfinite(z.dot(z))):

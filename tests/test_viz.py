@@ -503,6 +503,13 @@ def test_view_serves_on_localhost_and_stops_on_ctrl_c(tmp_path) -> None:
         assert _listening_addresses(parts.port) == {"0100007F"}  # 127.0.0.1 only
         servers = [p for p in _children(proc.pid) if "viz.live" in _processes().get(p, "")]
         assert len(servers) == 1
+        held = False  # after the run, the viewer holds its replay until Ctrl-C: exit 0
+        while not held and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            held = "holds the run's replay" in line
+        assert held, "the viewer did not take the run's replay"
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
         assert not Path(f"/proc/{servers[0]}").exists(), "the server outlived the run"

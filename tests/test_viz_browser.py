@@ -368,3 +368,101 @@ def test_the_course_view_shows_the_start_the_end_and_every_obstacle(paper_camera
     for key in ("start", "end", "obstacles"):
         assert _inside(course[key]), f"{key} outside the course view: {course[key]}"
     assert _height_fraction(course["start"]) < _height_fraction(data["follow"][0])
+
+
+# ---------------------------------------------------------------- the live page
+LIVE_SCRIPT = """
+<script>
+(function () {
+  var out = {};
+  try {
+    var THREE = MeshCat.THREE;
+    function bytes(b64) {
+      var s = atob(b64), a = new Uint8Array(s.length);
+      for (var i = 0; i < s.length; i++) a[i] = s.charCodeAt(i);
+      return a;
+    }
+    %(commands)s.forEach(function (c) { viewer.handle_command_bytearray(bytes(c)); });
+    harpy.update();
+    viewer.controls.update();
+    viewer.scene.updateMatrixWorld(true);
+    var cam = viewer.camera;
+    cam.updateMatrixWorld(true);
+    cam.updateProjectionMatrix();
+    var box = new THREE.Box3().setFromObject(viewer.scene_tree.find(["meshcat", "robot"]).object);
+    var ys = [], xs = [];
+    [box.min.x, box.max.x].forEach(function (bx) { [box.min.y, box.max.y].forEach(function (by) {
+      [box.min.z, box.max.z].forEach(function (bz) {
+        var v = new THREE.Vector3(bx, by, bz).project(cam);
+        xs.push(v.x); ys.push(v.y);
+      });
+    }); });
+    out.x = [Math.min.apply(null, xs), Math.max.apply(null, xs)];
+    out.y = [Math.min.apply(null, ys), Math.max.apply(null, ys)];
+    out.label = document.getElementById("harpy-info").textContent;
+    out.torso_x = viewer.scene_tree.find(["meshcat", "robot", "torso"]).object.position.x;
+  } catch (e) {
+    out.error = String(e) + "\\n" + e.stack;
+  }
+  var pre = document.createElement("pre");
+  pre.id = "harpy-summary";
+  pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+})();
+</script>
+"""
+
+
+class _Capture:
+    """A stand-in for the live viewer: keeps what a LiveRun sends."""
+
+    url = "http://127.0.0.1:0/harpy/"
+
+    def __init__(self) -> None:
+        self.commands: list[dict] = []
+
+    def send(self, commands, precision="single") -> None:
+        self.commands.extend(commands)
+
+    send_batch = send
+
+    def close(self) -> None:
+        pass
+
+
+def test_the_live_page_follows_the_robot_and_shows_the_time(tmp_path) -> None:
+    """The live viewer's page, fed what a LiveRun sends for a walk 1.5 s in (offline, no
+    server), has the robot in view, large, and the simulated time in its label."""
+    browser = find_browser()
+    if browser is None:
+        pytest.skip(f"no Chromium binary on PATH (looked for {', '.join(BROWSERS)})")
+    import base64
+
+    from harpy_control import HarpyModel
+    from sim.observer import StepSample
+    from viz.animation import pack_command
+    from viz.html_export import viewer_js
+    from viz.live_page import live_page_html
+    from viz.live_run import LiveRun
+
+    record = run_record(1.5)
+    robot = HarpyModel(record.urdf, "<record>")
+    capture = _Capture()
+    q = record["q"]
+    q_moved = q[-1].copy()
+    q_moved[0] += 2.0  # far from where the camera started: following must move it
+    live = LiveRun(robot, record.scenario, q[0], 1.5, record.meta["dt"], realtime=0.0,
+                   viewer=capture, announce=lambda line: None)  # fmt: skip
+    row = len(q) - 1
+    live(StepSample.of(1.5, q_moved, record["v"][row], record["foot_pos"][row],
+                       record["grf"][row], record["thrust"][row]))  # fmt: skip
+    blobs = [base64.b64encode(pack_command(c)).decode("ascii") for c in capture.commands]
+    page = tmp_path / "live.html"
+    script = LIVE_SCRIPT % {"commands": json.dumps(blobs)}
+    page.write_text(inject(live_page_html(viewer_js()), script), encoding="utf-8")
+    data = read_summary(dump_dom(browser, page, tmp_path / f"{BROWSER_MARKER}-profile"))
+    assert data["torso_x"] == pytest.approx(q_moved[0], abs=1e-4)
+    assert -1.0 <= data["x"][0] and data["x"][1] <= 1.0
+    assert -1.0 <= data["y"][0] and data["y"][1] <= 1.0
+    assert (data["y"][1] - data["y"][0]) / 2.0 >= 0.25
+    assert "t = 1.50 s" in data["label"]

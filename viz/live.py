@@ -8,7 +8,8 @@ on every interface, from port 7000 up), and talks to it over ZMQ as meshcat's
 the context manager, at interpreter exit, and (on Linux) when its parent dies.
 
 Run as ``python -m viz.live`` it is that child: it prints ``zmq_url=...`` and
-``web_url=...`` and serves until killed.
+``web_url=...`` and serves until killed. ``web_url`` is the page of :mod:`viz.live_page`
+(meshcat's viewer, following the robot); meshcat's own page is at ``/static/``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
@@ -37,6 +39,7 @@ __all__ = ["HOST", "LiveViewer", "serve_replay"]
 log = logging.getLogger(__name__)
 
 HOST = "127.0.0.1"
+_BATCH = b"harpy_batch"  # one request of (type, path, data) triples, one reply
 _REPLY_TIMEOUT_MS = 20_000
 
 
@@ -147,6 +150,23 @@ class LiveViewer:
             if reply != b"ok":
                 raise ViewerError(f"the meshcat server refused {cmd['type']} {path}: {reply!r}")
 
+    def send_batch(self, commands: Iterable[dict[str, Any]], precision: str = "single") -> None:
+        """Send lowered meshcat commands in one request (the server of :func:`_serve`
+        applies them in order, as :meth:`send` would one by one).
+
+        Raises:
+            ViewerError: The server refused a command or did not answer.
+        """
+        frames = [_BATCH]
+        for cmd in commands:
+            path = str(cmd.get("path", ""))
+            frames += [cmd["type"].encode(), path.encode(), pack_command(cmd, precision)]
+        if len(frames) == 1:
+            return
+        reply = self._request(frames)
+        if reply != b"ok":
+            raise ViewerError(f"the meshcat server refused a batch of commands: {reply!r}")
+
     def static_html(self) -> str:
         """The server's own static export of its scene (meshcat's ``get_scene``)."""
         return self._request([b"get_scene"]).decode("utf-8")
@@ -238,16 +258,29 @@ def serve_replay(
 def _serve() -> None:
     """The child process: meshcat's bridge, every socket on 127.0.0.1."""
     _die_with_parent()
+    import meshcat
     import tornado.httpserver
     import tornado.netutil
+    import tornado.web
     import zmq
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
+    from viz.live_page import live_page_html
+
     bound: list[int] = []
+    script = (Path(meshcat.viewer_assets_path()) / "dist" / "main.min.js").read_text("utf-8")
+    page = live_page_html(script).encode("utf-8")
+
+    class PageHandler(tornado.web.RequestHandler):  # type: ignore[misc]
+        def get(self) -> None:
+            self.set_header("Content-Type", "text/html; charset=utf-8")
+            self.set_header("Cache-Control", "no-store")
+            self.write(page)
 
     class LocalBridge(ZMQWebSocketBridge):  # type: ignore[misc]
         def make_app(self) -> Any:
             app = super().make_app()
+            app.add_handlers(r".*", [(r"/harpy/", PageHandler)])
 
             def listen(port: int, **kwargs: Any) -> Any:  # meshcat asks for 7000, 7001, ...
                 sockets = tornado.netutil.bind_sockets(0, address=HOST)
@@ -259,10 +292,32 @@ def _serve() -> None:
             app.listen = listen
             return app
 
+        def handle_zmq(self, frames: list[bytes]) -> None:
+            if frames[0] != _BATCH:
+                super().handle_zmq(frames)
+                return
+            if (len(frames) - 1) % 3:
+                self.zmq_socket.send(b"error: a batch is (type, path, data) triples")
+                return
+            socket, replies = self.zmq_socket, []
+
+            class Collect:  # the replies of the batch's commands, sent as one
+                def send(self, data: bytes) -> None:
+                    replies.append(data)
+
+            self.zmq_socket = Collect()
+            try:
+                for k in range(1, len(frames), 3):
+                    super().handle_zmq(frames[k : k + 3])
+            finally:
+                self.zmq_socket = socket
+            bad = [r for r in replies if r != b"ok"]
+            socket.send(bad[0] if bad else b"ok")
+
     bridge = LocalBridge(zmq_url=f"tcp://{HOST}:*", host=HOST)
     bridge.zmq_url = bridge.zmq_socket.getsockopt(zmq.LAST_ENDPOINT).decode()
     bridge.fileserver_port = bound[-1]
-    bridge.web_url = f"http://{HOST}:{bound[-1]}/static/"
+    bridge.web_url = f"http://{HOST}:{bound[-1]}/harpy/"  # meshcat's own page: /static/
     print(f"zmq_url={bridge.zmq_url}", flush=True)
     print(f"web_url={bridge.web_url}", flush=True)
     with contextlib.suppress(KeyboardInterrupt):
