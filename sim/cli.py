@@ -183,7 +183,7 @@ def _view_outputs(record: Record, args: argparse.Namespace, live: object | None 
     if args.plot:
         from viz.plots import save_plot
 
-        print(f"plot: {save_plot(record, args.plot)}")
+        print(f"plot: {save_plot(record, args.plot, window=args.window)}")
     if live is not None:  # run --view: the live scene becomes the run's replay
         try:
             live.finish(record)  # type: ignore[attr-defined]
@@ -226,11 +226,30 @@ def _realtime(text: str) -> float:
     return value
 
 
+def _window(text: str) -> tuple[float, float]:
+    try:
+        t0, t1 = (float(x) for x in text.split(","))
+    except ValueError:
+        t0 = t1 = math.nan
+    if not (math.isfinite(t0) and math.isfinite(t1) and 0.0 <= t0 < t1):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a time window T0,T1 [s], 0 <= T0 < T1")
+    return t0, t1
+
+
 def _add_view_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--html", type=Path, default=None, help="write a self-contained HTML replay (meshcat)"
     )
-    parser.add_argument("--plot", type=Path, default=None, help="write plots of the run (.png)")
+    parser.add_argument(
+        "--plot", type=Path, default=None, help="write plots of the run (.png, .pdf, .svg)"
+    )
+    parser.add_argument(
+        "--window",
+        type=_window,
+        default=None,
+        metavar="T0,T1",
+        help="time window of Fig. 5's panel (c) [s] (default: the scenario's, else automatic)",
+    )
     parser.add_argument(
         "--view",
         action="store_true",

@@ -25,6 +25,9 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
     center = [1.0, 0.0, 0.1]
     size = [0.2, 1.0, 0.2]
 
+    [plot]
+    window = [2.0, 4.0]       # [s], Fig. 5's panel (c) (default: automatic)
+
     [[controllers]]
     spec = "standing_pd"      # registered name, entry point, module:Class or file.py:Class
     [controllers.params]
@@ -64,6 +67,7 @@ _TOP_KEYS = {
     "ground",
     "terrain",
     "controllers",
+    "plot",
 }
 _INITIAL_KEYS = {"posture", "foot_height", "base_xy", "base_yaw", "base_velocity", "drop_height"}
 _POSTURES = {"controller", "standing"}
@@ -217,6 +221,12 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
                 name=str(b.get("name", f"box{i}")),
             )
         )
+
+    plot_raw = _table(raw.get("plot", {}), "plot", {"window"})  # read by viz (Fig. 5)
+    if "window" in plot_raw:
+        t0, t1 = _vector(plot_raw["window"], 2, "plot.window")
+        if not 0.0 <= t0 < t1:
+            raise ScenarioError(f"plot.window = {plot_raw['window']!r} needs 0 <= t0 < t1 [s]")
 
     ctrl_raw = raw.get("controllers", [])
     if not isinstance(ctrl_raw, list) or not ctrl_raw:

@@ -95,3 +95,16 @@ class ConstantController(Controller):
     def step(self, observation: Observation) -> Command:
         self.ticks += 1
         return Command(self.torques, self.thrust_value, {"ticks": float(self.ticks)})
+
+
+@pytest.fixture(scope="session")
+def paper_outputs(tmp_path_factory) -> Path:
+    """The main job's viewing outputs, once per session: ``harpy run paper --html
+    paper.html --plot fig5.pdf --log paper.npz`` in a fresh directory (returned)."""
+    out = tmp_path_factory.mktemp("paper-outputs")
+    res = run_harpy(
+        "run", "paper", "--html", "paper.html", "--plot", "fig5.pdf", "--log", "paper.npz",
+        "--no-progress", cwd=out,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    return out

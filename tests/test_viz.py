@@ -553,10 +553,15 @@ def test_fig5_layout_for_a_run_with_flights(tmp_path) -> None:
     rec = sim.run(q0, v0, 1.6, scenario=scenario.raw)  # stand, crouch, take-off
     assert "flight" in rec.mode_names
     fig = plot_fig5(rec)
-    stick = fig.axes[0]
+    from matplotlib.axes import Axes
+
+    axes = fig.findobj(lambda a: isinstance(a, Axes))
+    stick = next(ax for ax in axes if ax.get_title().startswith("(a)"))
     assert stick.get_aspect() == 1.0 and len(stick.patches) == 1  # the box
     assert any(line.get_color() == "C3" for line in stick.get_lines())  # a flight frame
-    shaded = [ax for ax in fig.axes[1:6] if ax.patches]
-    assert len(shaded) == 5  # every time panel shades the flight
-    assert fig.axes[6].texts  # no ERG in this run: the close-up says so
+    timed = [ax for ax in axes if ax.get_xlabel() == "time [s]" or "[" in ax.get_ylabel()]
+    histories = [ax for ax in timed if ax.get_ylabel() and ax is not stick][:6]
+    assert len(histories) == 6 and all(ax.patches for ax in histories)  # flight shaded
+    close_up = next(ax for ax in axes if ax.get_title().startswith("(c)"))
+    assert close_up.texts  # no ERG in this run: the close-up says so
     assert save_plot(rec, tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"

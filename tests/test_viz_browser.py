@@ -280,26 +280,19 @@ CAMERA_SCRIPT = """
 
 
 @pytest.fixture(scope="module")
-def paper_camera(tmp_path_factory):
+def paper_camera(paper_outputs, tmp_path_factory):
+    """The main job's replay (``harpy run paper --html``), its camera read in the browser."""
     browser = find_browser()
     if browser is None:
         pytest.skip(f"no Chromium binary on PATH (looked for {', '.join(BROWSERS)})")
-    from harpy_control import HarpyModel
-    from sim.scenario import load_scenario
-    from sim.simulator import Simulator
-    from viz.html_export import export_html
+    from harpy_control.record import Record
 
-    robot = HarpyModel.load()
-    scenario = load_scenario("paper")
-    controllers = scenario.build_controllers()
-    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
-    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
-    record = sim.run(q0, v0, scenario.duration, scenario=scenario.raw)
+    record = Record.load(paper_outputs / "paper.npz")
     out = tmp_path_factory.mktemp("camera")
-    result = export_html(record, out / "paper.html")
     page = out / "probe.html"
     script = CAMERA_SCRIPT % {"n": CAMERA_SAMPLES}
-    page.write_text(inject(result.path.read_text(encoding="utf-8"), script), encoding="utf-8")
+    text = (paper_outputs / "paper.html").read_text(encoding="utf-8")
+    page.write_text(inject(text, script), encoding="utf-8")
     dom = dump_dom(browser, page, out / f"{BROWSER_MARKER}-profile")
     return record, read_summary(dom)
 

@@ -23,6 +23,7 @@ from harpy_control.urdf_validation import validate_urdf
 
 __all__ = [
     "CONSTRAINT_PREFIX",
+    "FORMATS",
     "constraint_signals",
     "plot_record",
     "plot_fig5",
@@ -135,163 +136,60 @@ def plot_record(record: Record) -> Any:
     return fig
 
 
-def _shade(ax: Any, t: np.ndarray, mask: np.ndarray, label: str | None = None) -> None:
-    """Shade the spans of ``t`` where ``mask`` holds."""
-    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
-    for i, (a, b) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
-        ax.axvspan(t[a], t[b - 1], color="0.85", zorder=0, label=label if i == 0 else None)
-
-
-def _stick_points(robot: Any, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Torso outline and each leg's chain (torso origin, hips, knee, foot), world x-z."""
-    import pinocchio as pin
-
-    model, data = robot.model, robot.data
-    pin.forwardKinematics(model, data, q)
-    pin.updateFramePlacements(model, data)
-    base = data.oMi[1]
-    half = np.array([0.06, 0.0, 0.08])
-    corners = [
-        base.act(half * np.array([sx, 0.0, sz]))
-        for sx, sz in ((1, 1), (1, -1), (-1, -1), (-1, 1), (1, 1))
-    ]
-    legs = []
-    for leg, fid in zip(robot.description.legs, robot.foot_ids, strict=True):
-        chain = [base.translation] + [
-            data.oMi[model.getJointId(name)].translation for name in leg.names
-        ]
-        chain.append(data.oMf[fid].translation)
-        legs.append(np.array(chain)[:, [0, 2]])
-    return np.array(corners)[:, [0, 2]], legs
-
-
-def plot_fig5(record: Record, key_period: float = 0.3) -> Any:
-    """The paper's Fig. 5 for a run: (a) a stick diagram of key frames over the terrain,
-    (b) body states, thruster forces and ground normal forces against time with the flight
-    phases shaded, (c) a close-up of ``h_w`` against ``h_r`` where ``h_r < 0``.
+def plot_fig5(record: Record, window: tuple[float, float] | None = None) -> Any:
+    """The paper's Fig. 5 for a run as one figure (:func:`viz.fig5.plot_fig5`); ``window``
+    is panel (c)'s time window [s] (the scenario's ``[plot] window`` or automatic when
+    ``None``).
 
     Raises:
         RecordError: The record lacks a required array.
-        HarpyError: matplotlib is not installed, or the record's URDF does not load.
+        HarpyError: matplotlib is not installed, the record's URDF does not load, or the
+            window is malformed.
     """
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-        from matplotlib.patches import Rectangle
-    except ImportError as exc:
-        raise HarpyError(
-            "plots need matplotlib, which is not installed: pip install 'harpy-control[plot]'"
-        ) from exc
-    from harpy_control.robot_model import HarpyModel
+    from viz.fig5 import Fig5Options
+    from viz.fig5 import plot_fig5 as draw
 
-    t, q = record["t"], record["q"]
-    if len(t) == 0:
-        raise RecordError("record has no rows to plot")
-    dt = float(record.meta.get("dt", t[1] - t[0] if len(t) > 1 else 1.0))
-    robot = HarpyModel(record.urdf, "<record>")
-    modes = record["mode"]
-    flight = (
-        modes == record.mode_names.index("flight")
-        if "flight" in record.mode_names
-        else np.zeros(len(t), dtype=bool)
-    )
-    fig = Figure(figsize=(12.0, 16.0), layout="constrained")
-    FigureCanvasAgg(fig)
-    grid = fig.add_gridspec(7, 1, height_ratios=(2.2, 1, 1, 1, 1, 1, 1.3))
-    name = record.scenario.get("name", "run")
-    fig.suptitle(f"{name}: {record.status}" + (f" ({record.message})" if record.message else ""))
-
-    # (a) stick diagram
-    ax = fig.add_subplot(grid[0])
-    x_lo, x_hi = float(q[:, 0].min()) - 0.4, float(q[:, 0].max()) + 0.4
-    ax.axhline(0.0, color="0.3", linewidth=1.0)
-    for box in record.scenario.get("terrain", {}).get("boxes", []):
-        (cx, _, cz), (sx, _, sz) = box["center"], box["size"]
-        ax.add_patch(Rectangle((cx - sx / 2, cz - sz / 2), sx, sz, color="0.55", zorder=1))
-    every = max(1, int(round(key_period / dt)))
-    keys = sorted(set(range(0, len(t), every)) | {len(t) - 1})
-    for i in keys:
-        torso, legs = _stick_points(robot, q[i])
-        color = "C3" if flight[i] else "C0"
-        ax.plot(torso[:, 0], torso[:, 1], color=color, linewidth=0.8)
-        for k, chain in enumerate(legs):
-            ax.plot(chain[:, 0], chain[:, 1], color=color, linewidth=0.8, alpha=1.0 - 0.4 * k)
-    ax.set_xlim(x_lo, x_hi)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
-    ax.set_title(f"(a) key frames every {key_period:g} s (red: flight)", fontsize="medium")
-
-    # (b) time histories, flight shaded
-    rpy = _rpy_deg(q[:, 3:7])
-    thrust, grf = record["thrust"], record["grf"]
-    net = thrust.sum(axis=1)
-    panels = [
-        ("body position [m]", [(q[:, 0], "p_B x"), (q[:, 2], "p_B z")]),
-        (
-            "body orientation [deg]",
-            [(rpy[:, i], n) for i, n in enumerate(("roll", "pitch", "yaw"))],
-        ),
-        ("net thrust [N]", [(net[:, 0], "u_x"), (net[:, 2], "u_z")]),
-        (
-            "thruster z [N]",
-            [(thrust[:, k, 2], f"thruster {k} z") for k in range(thrust.shape[1])],
-        ),
-        ("ground normal force [N]", [(grf[:, k, 2], f"foot {k}") for k in range(grf.shape[1])]),
-    ]
-    first = None
-    for row, (label, lines) in enumerate(panels, start=1):
-        ax = fig.add_subplot(grid[row], sharex=first)
-        first = first or ax
-        _shade(ax, t, flight, "flight")
-        for values, line_label in lines:
-            ax.plot(t, values, label=line_label, linewidth=0.9)
-        ax.set_ylabel(label)
-        ax.legend(loc="upper right", ncol=4, fontsize="small")
-    ax.set_xlabel("time [s]")
-    fig.axes[1].set_title("(b) states, thrust and ground forces; flight shaded", fontsize="medium")
-
-    # (c) h_w against h_r where h_r < 0
-    ax = fig.add_subplot(grid[6])
-    signals = record.signals
-    if "h_r" in signals and "h_w" in signals:
-        with np.errstate(all="ignore"):
-            h_r = np.fmin.reduce(np.asarray(signals["h_r"], float).reshape(len(t), -1), axis=1)
-            h_w = np.fmin.reduce(np.asarray(signals["h_w"], float).reshape(len(t), -1), axis=1)
-        neg = np.flatnonzero(h_r < 0.0)
-        if neg.size:
-            # the longest stretch with h_r < 0, padded by 0.3 s
-            gaps = np.flatnonzero(np.diff(neg) > 1)
-            starts, ends = np.r_[neg[0], neg[gaps + 1]], np.r_[neg[gaps], neg[-1]]
-            j = int(np.argmax(ends - starts))
-            pad = int(round(0.3 / dt))
-            window = slice(max(0, starts[j] - pad), min(len(t), ends[j] + pad))
-        else:
-            window = slice(0, len(t))
-        ax.plot(t[window], h_r[window], label="min h_r (target reference)")
-        ax.plot(t[window], h_w[window], label="min h_w (applied reference)")
-        ax.axhline(0.0, color="k", linewidth=0.8)
-        ax.set_ylabel("constraints h (>= 0)")
-        ax.legend(loc="lower right", fontsize="small")
-    else:
-        ax.text(0.5, 0.5, "no ERG signals in this record", ha="center", transform=ax.transAxes)
-    ax.set_xlabel("time [s]")
-    ax.set_title(
-        "(c) close-up where the target reference violates the constraints", fontsize="medium"
-    )
-    return fig
+    return draw(record, Fig5Options(window=window))
 
 
-def save_plot(record: Record, path: str | Path, dpi: int = 100) -> Path:
-    """Write the figure of a run as PNG, atomically (a temporary file, then rename): the
-    Fig. 5 layout (:func:`plot_fig5`) for a run with flight phases, :func:`plot_record`'s
-    panels otherwise.
+FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
+"""Figure file suffixes and the format each is written in."""
+
+
+def save_plot(
+    record: Record, path: str | Path, dpi: int = 100, window: tuple[float, float] | None = None
+) -> Path:
+    """Write the figure of a run, in the format its suffix names (``.png``, ``.pdf``,
+    ``.svg``), atomically (a temporary file, then rename): the Fig. 5 layout for a run with
+    flight phases (a PDF gets one page per panel, :func:`viz.fig5.fig5_pages`),
+    :func:`plot_record`'s panels otherwise. ``window`` is Fig. 5's panel (c) window [s].
 
     Raises:
-        HarpyError: The file cannot be written.
+        HarpyError: The suffix is not one of :data:`FORMATS`, the window is malformed, or
+            the file cannot be written.
     """
     path = Path(path)
-    fig = plot_fig5(record) if "flight" in record.mode_names else plot_record(record)
+    fmt = FORMATS.get(path.suffix.lower())
+    if fmt is None:
+        raise HarpyError(
+            f"plot '{path}': unknown suffix '{path.suffix}'; use one of {sorted(FORMATS)}"
+        )
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi)
+    if "flight" in record.mode_names:
+        from viz.fig5 import Fig5Options, fig5_pages
+        from viz.fig5 import plot_fig5 as draw
+
+        options = Fig5Options(window=window)
+        if fmt == "pdf":
+            from matplotlib.backends.backend_pdf import PdfPages
+
+            with PdfPages(
+                buffer, metadata={"Title": f"Fig. 5: {record.scenario.get('name')}"}
+            ) as pdf:
+                for page in fig5_pages(record, options):
+                    pdf.savefig(page)
+        else:
+            draw(record, options).savefig(buffer, format=fmt, dpi=dpi)
+    else:
+        plot_record(record).savefig(buffer, format=fmt, dpi=dpi)
     return write_atomic(path, lambda fh: fh.write(buffer.getvalue()), "plot")
