@@ -186,8 +186,8 @@ def _view_outputs(record: Record, args: argparse.Namespace, live: object | None 
         print(f"plot: {save_plot(record, args.plot, window=args.window)}")
     if live is not None:  # run --view: the live scene becomes the run's replay
         try:
-            live.finish(record)  # type: ignore[attr-defined]
-            if record.status != "interrupted":
+            if record.status != "interrupted":  # an interrupted run stops its viewer
+                live.finish(record)  # type: ignore[attr-defined]
                 live.serve(lambda line: print(line, flush=True))  # type: ignore[attr-defined]
         finally:
             live.close()  # type: ignore[attr-defined]

@@ -29,6 +29,7 @@ from harpy_control.exceptions import RobotDescriptionError
 from harpy_control.robot_model import HarpyModel
 
 __all__ = [
+    "MIN_EXTENT",
     "CameraPlan",
     "CameraStyle",
     "bounding_radius",
@@ -36,6 +37,11 @@ __all__ = [
     "visual_bounds",
     "world_to_rotated",
 ]
+
+
+MIN_EXTENT = 0.1
+"""The least robot extent the following camera frames [m] (visuals other than primitives
+have no bounds here)."""
 
 
 @dataclass(frozen=True)
@@ -201,7 +207,8 @@ def plan_camera(
     step = float(times[1] - times[0]) if len(times) > 1 else 1.0
     width = max(1, int(round(style.smoothing_s / max(step, 1e-9))))
     targets = _moving_average(centers, width)
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    # a robot drawn without primitives has no extent here (MIN_EXTENT)
+    extent = max(float(np.max(bounds[:, 1] - bounds[:, 0])), MIN_EXTENT)
     view = 2.0 * math.tan(math.radians(style.fov_deg) / 2.0)  # view height per metre away
     distance = extent / (style.fill * view)
     follow = distance * _direction(style.azimuth_deg, style.elevation_deg)
