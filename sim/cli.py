@@ -2,8 +2,10 @@
 
     harpy run SCENARIO [--urdf PATH] [--duration S] [--log F.npz] [--metrics F.json]
                        [--controller SPEC] [--no-progress]
-                       [--html F.html] [--plot F.png] [--view [--realtime R]] [--fps N]
-    harpy replay F.npz [--html F.html] [--plot F.png] [--view] [--fps N]
+                       [--html F.html] [--plot F.png|.pdf|.svg] [--window T0,T1]
+                       [--view [--realtime R]] [--fps N]
+    harpy replay F.npz [--html F.html] [--plot F.png|.pdf|.svg] [--window T0,T1] [--view]
+                       [--fps N]
     harpy check [URDF]
 
 ``viz`` (meshcat, matplotlib) is imported only when ``--html``, ``--plot`` or ``--view``
