@@ -58,6 +58,8 @@ _MODE_COLORS = {
 }
 _OTHER_COLORS = ("#dadaeb", "#fee391", "#d9f0d3", "#f2f2f2")
 _FLIGHT = "flight"
+MAX_KEY_FRAMES = 45
+"""Panel (a) keeps its key frames at least ``course length / MAX_KEY_FRAMES`` apart."""
 _REFERENCES = {  # signal: (legend name, the modes in which it is the reference)
     "x_r": ("x_r, walking reference", ("walk", "stand")),
     "flight_com_ref": ("CoM reference, flight", ("flight",)),
@@ -73,7 +75,8 @@ class Fig5Options:
     Attributes:
         window: Panel (c)'s time window ``(t0, t1)`` [s]; ``None``: the scenario's, else
             automatic (see the module docstring).
-        key_spacing: Least distance of the torso between two key frames [m].
+        key_spacing: Least distance of the torso between two key frames [m] (longer on
+            a long course: :data:`MAX_KEY_FRAMES`).
         linthresh: Panel (c)'s symmetric-log axis is linear within this [N].
         width: Figure width [in].
     """
@@ -301,7 +304,9 @@ class _Drawing:
             ]
         )
         ax.plot(com[:, 0], com[:, 2], color="0.5", linewidth=0.6, linestyle=":")
-        keys = key_frames(q, self.options.key_spacing)
+        # at most about MAX_KEY_FRAMES over the course, so the time stamps never collide
+        spacing = max(self.options.key_spacing, float(np.ptp(q[:, 0])) / MAX_KEY_FRAMES)
+        keys = key_frames(q, spacing)
         top = 0.0
         for n, i in enumerate(keys):
             torso, legs = _stick_points(self.robot, data, q[i])
@@ -334,7 +339,7 @@ class _Drawing:
         ]
         ax.legend(handles=handles, fontsize="small", frameon=False, **_LEGEND)
         ax.set_title(
-            f"(a) key frames, at least {self.options.key_spacing:g} m apart, with their "
+            f"(a) key frames, at least {spacing:.2g} m apart, with their "
             "times (left leg dark, right leg light)",
             fontsize="medium",
         )
