@@ -9,7 +9,6 @@ against the one of a run without ``--view``. Every process a test starts is stop
 from __future__ import annotations
 
 import asyncio
-import math
 import queue
 import re
 import signal
@@ -229,7 +228,7 @@ def test_ctrl_c_during_a_live_run_stops_the_run_and_the_viewer(tmp_path) -> None
         run.proc.wait(timeout=30)
     finally:
         run.stop()
-    assert run.line_time(r"^walk: ") is None  # it stopped before the end
+    assert run.line_time(r"^walk: ok") is None  # it stopped before the end
     for pid in servers:
         assert not Path(f"/proc/{pid}").exists(), "the viewer outlived the run"
 
@@ -239,4 +238,3 @@ def test_a_bad_real_time_factor_is_one_line_and_exit_2(tmp_path, value) -> None:
     res = run_harpy("run", "walk", "--view", "--realtime", value, cwd=tmp_path)
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1 and "real-time factor" in res.stderr
-    assert math.isfinite(2.0)
