@@ -238,3 +238,59 @@ def test_a_bad_real_time_factor_is_one_line_and_exit_2(tmp_path, value) -> None:
     res = run_harpy("run", "walk", "--view", "--realtime", value, cwd=tmp_path)
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1 and "real-time factor" in res.stderr
+
+
+class _Capture:
+    """A stand-in for the live viewer: counts what a LiveRun sends."""
+
+    url = "http://127.0.0.1:0/harpy/"
+
+    def __init__(self) -> None:
+        self.batches = 0
+
+    def send(self, commands, precision="single") -> None:
+        list(commands)
+
+    def send_batch(self, commands, precision="single") -> None:
+        self.batches += 1
+
+    def close(self) -> None:
+        pass
+
+
+def _live(realtime: float, capture: _Capture):
+    from viz.live_run import LiveRun
+
+    robot = HarpyModel.load()
+    q0 = pin.neutral(robot.model)
+    q0[2] = 0.7
+    live = LiveRun(robot, {}, q0, 1.0, 5e-4, realtime=realtime, viewer=capture,
+                   announce=lambda line: None)  # fmt: skip
+    return robot, q0, live
+
+
+def _sample(t: float, q0: np.ndarray):
+    from sim.observer import StepSample
+
+    return StepSample.of(t, q0, np.zeros(12), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)))
+
+
+def test_pacing_holds_a_sample_until_its_time_at_the_real_time_factor() -> None:
+    capture = _Capture()
+    _, q0, live = _live(4.0, capture)
+    start = time.perf_counter()
+    for k in range(5):
+        live(_sample(0.1 * k, q0))  # 0.4 s simulated at 4x real time: at least 0.1 s
+    assert time.perf_counter() - start >= 0.4 / 4.0 - 1e-3
+    assert capture.batches == 1 + 5  # the first pose at start-up, then every sample
+
+
+def test_as_fast_as_it_runs_sends_at_most_fps_frames_per_wall_second() -> None:
+    capture = _Capture()
+    _, q0, live = _live(0.0, capture)
+    start = time.perf_counter()
+    for k in range(200):
+        live(_sample(k / 30.0, q0))
+    wall = time.perf_counter() - start
+    assert wall < 200 / 30.0  # not paced to the simulated 6.7 s
+    assert capture.batches - 1 <= 1 + wall * live.fps
