@@ -12,14 +12,21 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from viz.animation import DEFAULT_FPS, Replay, ReplayFrames, build_replay
+    from viz.camera import CameraPlan, CameraStyle
+    from viz.fig5 import Fig5Options, fig5_pages
     from viz.html_export import HtmlExport, export_html, read_html_commands
     from viz.live import LiveViewer, serve_replay
-    from viz.plots import plot_record, save_plot
+    from viz.live_run import LiveRun
+    from viz.plots import plot_fig5, plot_record, save_plot
     from viz.scene import ReplayScene, SceneStyle
 
 __all__ = [
     "DEFAULT_FPS",
+    "CameraPlan",
+    "CameraStyle",
+    "Fig5Options",
     "HtmlExport",
+    "LiveRun",
     "LiveViewer",
     "Replay",
     "ReplayFrames",
@@ -27,6 +34,8 @@ __all__ = [
     "SceneStyle",
     "build_replay",
     "export_html",
+    "fig5_pages",
+    "plot_fig5",
     "plot_record",
     "read_html_commands",
     "save_plot",
@@ -38,11 +47,17 @@ _WHERE = {
     "Replay": "viz.animation",
     "ReplayFrames": "viz.animation",
     "build_replay": "viz.animation",
+    "CameraPlan": "viz.camera",
+    "CameraStyle": "viz.camera",
+    "Fig5Options": "viz.fig5",
+    "fig5_pages": "viz.fig5",
     "HtmlExport": "viz.html_export",
     "export_html": "viz.html_export",
     "read_html_commands": "viz.html_export",
     "LiveViewer": "viz.live",
     "serve_replay": "viz.live",
+    "LiveRun": "viz.live_run",
+    "plot_fig5": "viz.plots",
     "plot_record": "viz.plots",
     "save_plot": "viz.plots",
     "ReplayScene": "viz.scene",
