@@ -224,3 +224,15 @@ def test_cli_window_svg_and_bad_input(paper_outputs, tmp_path) -> None:
         assert res.returncode == 2 and needle in res.stderr, res.stderr
         assert len(res.stderr.strip().splitlines()) == 1
     assert not Path(tmp_path / "f.jpg").exists()
+
+
+def test_the_readme_shows_the_main_jobs_figure() -> None:
+    root = Path(__file__).resolve().parent.parent
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    docs = (root / "docs" / "figures.md").read_text(encoding="utf-8")
+    for text, base in ((readme, root), (docs, root / "docs")):
+        for target in re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text):
+            png = base / target
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", target
+            assert png.stat().st_size < 400_000, f"{target} is over 400 kB"
+    assert "docs/figures/fig5_paper.png" in readme
