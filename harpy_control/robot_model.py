@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.exceptions import MissingRoleError, URDFParseError
+from harpy_control.exceptions import MissingRoleError, RobotDescriptionError, URDFParseError
 from harpy_control.robot_description import SIDES, RobotDescription, parse_description
 from harpy_control.urdf_validation import read_urdf, validate_urdf
 
@@ -129,17 +129,38 @@ class HarpyModel:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def load(cls, source: str | Path | None = None) -> HarpyModel:
-        """Load and validate a robot from a path or an XML string.
+    def load(
+        cls,
+        source: str | Path | None = None,
+        *,
+        robot: str | None = None,
+        roles: str | Path | None = None,
+    ) -> HarpyModel:
+        """Load and validate a robot from a path, an XML string or a name.
 
         Args:
             source: A URDF path, the URDF XML text, or ``None`` for ``urdf/harpy.urdf``.
+            robot: A robot's name instead (``"harpy"``, ``"bolt"``: see
+                :mod:`harpy_control.robot_library`); not with ``source``.
+            roles: A roles overlay TOML for a URDF without a ``<harpy>`` element (see
+                :mod:`harpy_control.roles_overlay`); not with ``robot``.
 
         Raises:
             RobotDescriptionError: Any subclass; the message names the element at fault.
         """
+        from harpy_control.robot_library import robot_source
+        from harpy_control.roles_overlay import apply_overlay, load_overlay
+
+        if robot is not None:
+            if source is not None or roles is not None:
+                raise RobotDescriptionError("give a robot by name or by URDF (and roles), not both")
+            urdf = robot_source(robot)
+            return cls(urdf.text, urdf.origin)
         urdf = read_urdf(DEFAULT_URDF if source is None else source)
-        return cls(urdf.text, urdf.origin)
+        if roles is None:
+            return cls(urdf.text, urdf.origin)
+        text = apply_overlay(urdf.text, load_overlay(roles), str(roles))
+        return cls(text, f"{urdf.origin} + {Path(roles).name}")
 
     def _frame_id(self, name: str) -> int:
         if not self.model.existFrame(name):

@@ -62,8 +62,22 @@ def _format_vec(v: np.ndarray) -> str:
     return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
 
 
+def _load_robot(args: argparse.Namespace) -> HarpyModel:
+    """The robot of ``--urdf`` (with ``--roles``) or ``--robot``."""
+    return HarpyModel.load(args.urdf, robot=args.robot, roles=args.roles)
+
+
+def _add_robot_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--robot", default=None, help="a robot by name (harpy, bolt: example-robot-data)"
+    )
+    parser.add_argument(
+        "--roles", type=Path, default=None, help="roles overlay (.toml) for a URDF without <harpy>"
+    )
+
+
 def cmd_check(args: argparse.Namespace) -> int:
-    robot = HarpyModel.load(args.urdf)
+    robot = _load_robot(args)
     p = robot.params
     rows = [
         ("source", robot.origin),
@@ -113,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     duration = scenario.duration if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0):
         raise HarpyError(f"--duration {duration} must be positive and finite")
-    robot = HarpyModel.load(args.urdf)
+    robot = _load_robot(args)
     controllers = scenario.build_controllers()
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
@@ -204,6 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="simulate a scenario")
     run.add_argument("scenario", help="built-in scenario name (e.g. stand) or a TOML path")
     run.add_argument("--urdf", type=Path, default=None, help="robot file (default urdf/harpy.urdf)")
+    _add_robot_flags(run)
     run.add_argument("--duration", type=float, default=None, help="override duration [s]")
     run.add_argument("--log", type=Path, default=None, help="write the run record (.npz)")
     run.add_argument("--metrics", type=Path, default=None, help="write metrics (.json)")
@@ -223,6 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.set_defaults(func=cmd_replay)
     check = sub.add_parser("check", help="validate a URDF and print its derived parameters")
     check.add_argument("urdf", nargs="?", default=None, help="robot file (default urdf/harpy.urdf)")
+    _add_robot_flags(check)
     check.set_defaults(func=cmd_check)
     return parser
 
