@@ -24,7 +24,8 @@ each is fixed to, its position in that link's frame and its force limit)::
     <inertial> is dropped)
 
 (and the right side of each). :func:`apply_overlay` checks it against the URDF and writes one
-URDF text with the ``<harpy>`` element and a massless link per thruster, fixed to its parent:
+URDF text with the ``<harpy>`` element and a massless link per thruster (drawn as a small
+sphere), fixed to its parent:
 the robot is then loaded like Harpy, and a run's record holds that one text.
 """
 
@@ -46,6 +47,7 @@ _KEYS = {"feet", "legs", "thrusters", "massless", "robot"}
 _FOOT_KEYS = {"side", "frame"}
 _LEG_KEYS = {"side", "hip_frontal", "hip_sagittal", "knee"}
 _THRUSTER_KEYS = {"side", "parent", "position", "max_force", "name"}
+_THRUSTER_RADIUS = 0.02  # [m], the drawn sphere of an added thruster (no mass, no collision)
 
 
 def load_overlay(path: str | Path) -> dict[str, Any]:
@@ -210,7 +212,11 @@ def apply_overlay(urdf_text: str, overlay: dict[str, Any], origin: str = "overla
 
     root.insert(0, harpy)
     for name, parent, pos in new_links:
-        ET.SubElement(root, "link", name=name)
+        link_el = ET.SubElement(root, "link", name=name)
+        visual = ET.SubElement(link_el, "visual")  # a small sphere, for the viewer
+        ET.SubElement(ET.SubElement(visual, "geometry"), "sphere", radius=repr(_THRUSTER_RADIUS))
+        material = ET.SubElement(visual, "material", name="harpy_thruster")
+        ET.SubElement(material, "color", rgba="0.85 0.40 0.10 1.0")
         joint = ET.SubElement(root, "joint", name=f"{name}_mount", type="fixed")
         ET.SubElement(joint, "parent", link=parent)
         ET.SubElement(joint, "child", link=name)

@@ -158,3 +158,47 @@ def test_cli_wrong_overlay_and_unknown_robot_exit_2(tmp_path, bolt_urdf_text) ->
 
 def test_robot_source_of_harpy_is_the_repository_urdf() -> None:
     assert robot_source("harpy").text == (ROOT / "urdf" / "harpy.urdf").read_text()
+
+
+def test_bolt_replay_inlines_its_stl_meshes(bolt, tmp_path) -> None:
+    from test_viz import decode_html
+
+    from harpy_control.standing_controller import StandingController
+    from sim.simulator import Simulator
+    from viz.html_export import export_html
+
+    foot = -0.8 * bolt.params.legs[0].max_reach  # a posture its legs reach
+    ctrl = StandingController(foot_height=foot)
+    sim = Simulator(bolt, [ctrl])
+    q0 = bolt.configuration(base_position=(0, 0, 0.4), joints=ctrl.initial_posture(bolt))
+    record = sim.run(q0, np.zeros(bolt.nv), 0.05)
+    export_html(record, tmp_path / "b.html", fps=30)
+    commands = decode_html(tmp_path / "b.html")
+    meshes = {}
+    for c in commands:
+        if c["type"] == "set_object":
+            for g in c["object"].get("geometries", []):
+                if g.get("type") in ("_meshfile", "_meshfile_geometry"):
+                    meshes[c["path"]] = g
+    stl_files = set(re.findall(r'filename="[^"]*/([^/"]+\.stl)"', bolt.urdf_text))
+    assert len(meshes) == 9  # body, 2 x (shoulder, upper leg, lower leg, foot), and none else
+    assert all(g["format"] == "stl" for g in meshes.values())
+    links = {p.split("/")[3] for p in meshes}
+    assert links == {
+        "base_link",
+        "FL_SHOULDER",
+        "FL_UPPER_LEG",
+        "FL_LOWER_LEG",
+        "FL_FOOT",
+        "FR_SHOULDER",
+        "FR_UPPER_LEG",
+        "FR_LOWER_LEG",
+        "FR_FOOT",
+    }
+    # The inlined bytes are the files' own.
+    share = erd_share() / "robots/bolt_description/meshes/stl"
+    body = next(g for p, g in meshes.items() if "/base_link/" in p)
+    data = body["data"]
+    data = getattr(data, "data", data)  # msgpack's ext type 0x12: raw bytes
+    assert bytes(data) == (share / "bolt_body.stl").read_bytes()
+    assert "bolt_body.stl" in stl_files

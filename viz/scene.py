@@ -43,6 +43,7 @@ with warnings.catch_warnings():  # meshcat imports pyzmq's deprecated zmq.eventl
 
 from harpy_control.exceptions import RecordError, RobotDescriptionError
 from harpy_control.record import Record
+from harpy_control.robot_library import erd_share
 from harpy_control.robot_model import HarpyModel
 
 __all__ = [
@@ -201,9 +202,21 @@ class _Builder:
         self.commands.append(SetProperty("visible", False, Path(tuple(path.strip("/").split("/")))))
 
 
-def _visual_geometry(geom: Any, name: str) -> tuple[Any, np.ndarray] | None:
-    """A meshcat geometry for a coal shape, and its intrinsic transform (or None)."""
+def _visual_geometry(obj: Any) -> tuple[Any, np.ndarray] | None:
+    """A meshcat geometry for a visual's shape, and its intrinsic transform (or None).
+
+    Primitives become meshcat primitives; an STL, OBJ or DAE mesh file is inlined (its bytes
+    go into the scene, so a static replay needs no file), scaled by the visual's scale.
+    """
+    geom, name = obj.geometry, obj.name
     kind = type(geom).__name__
+    mesh_path = str(getattr(obj, "meshPath", "") or "")
+    suffix = mesh_path.rsplit(".", 1)[-1].lower() if "." in mesh_path else ""
+    if kind.startswith("BVHModel") and suffix in _MESH_FORMATS:
+        geometry = _MESH_FORMATS[suffix](mesh_path)
+        scale = np.eye(4)
+        scale[:3, :3] = np.diag(np.asarray(obj.meshScale, dtype=float))
+        return geometry, scale
     if kind == "Box":
         return mg.Box((2.0 * np.asarray(geom.halfSide)).tolist()), np.eye(4)
     if kind == "Cylinder":
@@ -218,9 +231,26 @@ def _visual_geometry(geom: Any, name: str) -> tuple[Any, np.ndarray] | None:
     return None
 
 
+_MESH_FORMATS = {
+    "stl": mg.StlMeshGeometry.from_file,
+    "obj": mg.ObjMeshGeometry.from_file,
+    "dae": mg.DaeMeshGeometry.from_file,
+}
+
+
+def _package_dirs() -> list[str]:
+    """Folders that ``package://`` mesh URIs resolve in (example-robot-data's, if installed)."""
+    try:
+        return [str(erd_share().parent)]
+    except RobotDescriptionError:
+        return []
+
+
 def _robot_links(builder: _Builder, robot: HarpyModel, urdf: str, q0: np.ndarray) -> tuple:
     try:
-        geom_model = pin.buildGeomFromUrdfString(robot.model, urdf, pin.GeometryType.VISUAL)
+        geom_model = pin.buildGeomFromUrdfString(
+            robot.model, urdf, pin.GeometryType.VISUAL, package_dirs=_package_dirs()
+        )
     except (RuntimeError, ValueError) as exc:
         raise RobotDescriptionError(
             f"cannot build the visual geometry of the record's URDF: {exc}"
@@ -235,7 +265,7 @@ def _robot_links(builder: _Builder, robot: HarpyModel, urdf: str, q0: np.ndarray
     for obj in geom_model.geometryObjects:
         frame = model.frames[obj.parentFrame]
         link = frame.name
-        shape = _visual_geometry(obj.geometry, obj.name)
+        shape = _visual_geometry(obj)
         if shape is None:
             continue
         if link not in links:
