@@ -27,6 +27,7 @@ import pinocchio as pin
 
 from harpy_control.exceptions import RobotDescriptionError
 from harpy_control.robot_model import HarpyModel
+from viz.visuals import visual_geometry_model
 
 __all__ = [
     "MIN_EXTENT",
@@ -126,9 +127,14 @@ def world_to_rotated(p: np.ndarray) -> np.ndarray:
 
 
 def bounding_radius(geometry: object) -> float:
-    """Radius of a sphere about the shape's origin that holds a primitive shape [m]
-    (boxes, cylinders, capsules, spheres, ellipsoids; 0 for other shapes)."""
+    """Radius of a sphere about the shape's origin that holds the shape [m] (primitives,
+    and meshes by their local bounding box; 0 for other shapes)."""
     kind = type(geometry).__name__
+    if kind.startswith("BVHModel"):
+        geometry.computeLocalAABB()  # type: ignore[attr-defined]
+        box = geometry.aabb_local  # type: ignore[attr-defined]
+        corner = np.maximum(np.abs(np.asarray(box.min_)), np.abs(np.asarray(box.max_)))
+        return float(np.linalg.norm(corner))
     if kind == "Box":
         return float(np.linalg.norm(np.asarray(geometry.halfSide)))  # type: ignore[attr-defined]
     if kind == "Cylinder":
@@ -149,10 +155,7 @@ def visual_bounds(robot: HarpyModel, urdf: str, qs: np.ndarray) -> np.ndarray:
     Raises:
         RobotDescriptionError: The URDF's visual geometry cannot be built or is empty.
     """
-    try:
-        geom = pin.buildGeomFromUrdfString(robot.model, urdf, pin.GeometryType.VISUAL)
-    except (RuntimeError, ValueError) as exc:
-        raise RobotDescriptionError(f"cannot build the URDF's visual geometry: {exc}") from exc
+    geom = visual_geometry_model(robot, urdf)
     objects = list(geom.geometryObjects)
     if not objects:
         raise RobotDescriptionError("the URDF has no visual geometry to frame")

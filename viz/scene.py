@@ -43,9 +43,9 @@ with warnings.catch_warnings():  # meshcat imports pyzmq's deprecated zmq.eventl
 
 from harpy_control.exceptions import RecordError, RobotDescriptionError
 from harpy_control.record import Record
-from harpy_control.robot_library import erd_share
 from harpy_control.robot_model import HarpyModel
 from viz.camera import CameraPlan, world_to_rotated
+from viz.visuals import visual_geometry_model
 
 __all__ = [
     "ROOT",
@@ -239,23 +239,8 @@ _MESH_FORMATS = {
 }
 
 
-def _package_dirs() -> list[str]:
-    """Folders that ``package://`` mesh URIs resolve in (example-robot-data's, if installed)."""
-    try:
-        return [str(erd_share().parent)]
-    except RobotDescriptionError:
-        return []
-
-
 def _robot_links(builder: _Builder, robot: HarpyModel, urdf: str, q0: np.ndarray) -> tuple:
-    try:
-        geom_model = pin.buildGeomFromUrdfString(
-            robot.model, urdf, pin.GeometryType.VISUAL, package_dirs=_package_dirs()
-        )
-    except (RuntimeError, ValueError) as exc:
-        raise RobotDescriptionError(
-            f"cannot build the visual geometry of the record's URDF: {exc}"
-        ) from exc
+    geom_model = visual_geometry_model(robot, urdf)
     model, data = robot.model, robot.model.createData()
     pin.forwardKinematics(model, data, q0)
     pin.updateFramePlacements(model, data)

@@ -1,0 +1,33 @@
+"""The robot's visual geometry, read once the same way for the scene and the camera."""
+
+from __future__ import annotations
+
+import pinocchio as pin
+
+from harpy_control.exceptions import RobotDescriptionError
+from harpy_control.robot_library import erd_share
+from harpy_control.robot_model import HarpyModel
+
+__all__ = ["visual_geometry_model", "package_dirs"]
+
+
+def package_dirs() -> list[str]:
+    """Folders that ``package://`` mesh URIs resolve in (example-robot-data's, if installed)."""
+    try:
+        return [str(erd_share().parent)]
+    except RobotDescriptionError:
+        return []
+
+
+def visual_geometry_model(robot: HarpyModel, urdf: str) -> pin.GeometryModel:
+    """Pinocchio's VISUAL geometry of ``urdf`` on ``robot``'s model, meshes resolved.
+
+    Raises:
+        RobotDescriptionError: The geometry cannot be built (a mesh not found, say).
+    """
+    try:
+        return pin.buildGeomFromUrdfString(
+            robot.model, urdf, pin.GeometryType.VISUAL, package_dirs=package_dirs()
+        )
+    except (RuntimeError, ValueError) as exc:
+        raise RobotDescriptionError(f"cannot build the URDF's visual geometry: {exc}") from exc
