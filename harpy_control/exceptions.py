@@ -16,6 +16,7 @@ __all__ = [
     "JointAxisError",
     "MissingRoleError",
     "ScenarioError",
+    "JumpInfeasible",
     "ControllerNotFound",
     "RecordError",
     "SimulationDiverged",
@@ -53,6 +54,10 @@ class MissingRoleError(RobotDescriptionError):
 
 class ScenarioError(HarpyError):
     """A scenario file or scenario value is invalid."""
+
+
+class JumpInfeasible(ScenarioError):
+    """No jump within the robot's thrust limits clears an obstacle of the scenario."""
 
 
 class ControllerNotFound(HarpyError):

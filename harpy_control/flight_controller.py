@@ -82,7 +82,7 @@ class FlightStack:
         self.knee = float(knee)
         self.hip_frontal = tuple(float(a) for a in hip_frontal)
         self.kp, self.kd = float(kp), float(kd)
-        self.reference: JumpReference | None = None
+        self.reference: Any = None
         self.t0 = 0.0
         self.u = np.zeros(3)
         self.n_joints = robot.nv - 6
@@ -109,11 +109,20 @@ class FlightStack:
         """Hip sagittal angle of the balanced flight posture [rad]."""
         return -(self.mpc.psi0 + self.mpc.q_c) - self.mpc.theta_h
 
-    def start(self, observation: Observation, **reference: float) -> None:
-        """Begin a flight: the jump reference (:class:`JumpReference` keyword arguments
-        but ``start``) starts at the current CoM."""
+    def lift_off_com(self, observation: Observation) -> tuple[float, float]:
+        """The two-body model's CoM of the current state, world (x, z) [m]."""
         x = two_body_state(self.robot, observation.q, observation.v)
-        self.reference = JumpReference(tuple(self.model.com(x[:4])), **reference)
+        com = self.model.com(x[:4])
+        return float(com[0]), float(com[1])
+
+    def start(self, observation: Observation, reference: Any = None, **kwargs: float) -> None:
+        """Begin a flight along ``reference`` (anything with ``horizon``, ``state`` and
+        ``phase`` on the flight's clock, e.g.
+        :class:`~harpy_control.jump_planner.FlightReference`), or a :class:`JumpReference`
+        of keyword arguments ``kwargs`` (all but ``start``) from the current CoM."""
+        if reference is None:
+            reference = JumpReference(self.lift_off_com(observation), **kwargs)
+        self.reference = reference
         self.t0 = observation.t
         self.mpc.reset()
         self._next_mpc = -np.inf

@@ -10,8 +10,12 @@ Phases (recorded as the mode):
   the MPC cannot swing it there in the air without losing the reference
   (``tests/test_flight_mpc.py``);
 * ``flight``: the :class:`~harpy_control.flight_controller.FlightStack` flies the
-  :class:`~harpy_control.flight_mpc.JumpReference` (take-off, the paper's ballistic phase,
-  braking) until a foot touches down during the landing phase;
+  :class:`~harpy_control.jump_planner.FlightReference` (the paper's ``[a, b sin(2 pi t /
+  T)]`` over the flight's ``T``, its forward speed eased in and out) until a foot touches
+  down during the landing phase. Unless the schedule fixes ``a`` and ``b``, the
+  :class:`~harpy_control.jump_planner.JumpPlanner` chooses them at lift-off from the
+  obstacles the controller sees (``Observation.terrain``) and the robot's extent in its
+  flight posture (the links' shapes in the URDF);
 * ``recover`` (ground, ``t_recover``): blend the joints back into the standing posture,
   with the thrust bringing the CoM over the feet and braking what speed is left;
 * then ``stand`` again (:attr:`JumpController.done` is true).
@@ -23,6 +27,7 @@ as :class:`~harpy_control.standing_controller.StandingController` does.
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -30,11 +35,23 @@ import numpy as np
 import pinocchio as pin
 
 from harpy_control.controller import Command, Controller, JointTargets, Observation
+from harpy_control.exceptions import JumpInfeasible
 from harpy_control.flight_controller import FlightStack
+from harpy_control.jump_planner import (
+    FlightReference,
+    JumpPlan,
+    JumpPlanner,
+    PlannerParams,
+    RobotEnvelope,
+)
+from harpy_control.link_geometry import LinkGeometry
 from harpy_control.profiles import smoothstep
 from harpy_control.registry import register_controller
 from harpy_control.robot_model import HarpyModel
 from harpy_control.standing_controller import standing_posture
+from harpy_control.terrain_view import Obstacle, TerrainView
+
+log = logging.getLogger(__name__)
 
 __all__ = ["JumpController"]
 
@@ -46,7 +63,10 @@ class JumpController(Controller):
     """One jump from standing (section III-C), and back to standing.
 
     Args:
-        a, b, period: The ballistic reference (paper: 0.9, 0.8 and 1.5 s).
+        a, b: The paper's reference, fixed (paper: 0.9 and 0.8); ``None`` (both): planned
+            from the terrain at lift-off.
+        over: Name of the obstacle to jump over; ``None``: the next one ahead.
+        period: Lift-off to touchdown [s] (paper: two gait cycles, 1.5 s).
         q_c_deg: Landing lean of the legs [deg] (paper: 23).
         knee: Knee angle held in flight [rad] (nearly straight: the feet as far forward as
             the leg's geometry allows).
@@ -54,7 +74,10 @@ class JumpController(Controller):
         foot_height: Standing foot height below the hip frontal joint [m].
         start_time: When the crouch begins [s].
         t_crouch, t_recover: Durations of the ground blends [s].
-        t_takeoff, rise, t_landing, sink: The jump reference's added phases.
+        t_takeoff, t_landing, sink: The fixed reference's ease-in and ease-out [s] and
+            sink [m] (:class:`~harpy_control.jump_planner.FlightReference`).
+        margin: Least distance of every link from every box [m].
+        planner: Keyword arguments of :class:`~harpy_control.jump_planner.PlannerParams`.
         kp, kd: Joint gains per joint kind on the ground [N m/rad, N m s/rad].
         balance_kp, balance_kd: CoM fore-aft thrust balance on the ground, per unit mass.
         mpc: Keyword arguments of :class:`~harpy_control.flight_mpc.FlightMPC`.
@@ -67,8 +90,9 @@ class JumpController(Controller):
 
     def __init__(
         self,
-        a: float = 0.9,
-        b: float = 0.8,
+        a: float | None = None,
+        b: float | None = None,
+        over: str | None = None,
         period: float = 1.5,
         q_c_deg: float = 23.0,
         knee: float = 0.38,
@@ -77,10 +101,11 @@ class JumpController(Controller):
         start_time: float = 0.0,
         t_crouch: float = 0.6,
         t_recover: float = 0.6,
-        t_takeoff: float = 0.6,
-        rise: float = 0.05,
-        t_landing: float = 0.6,
+        t_takeoff: float = 0.3,
+        t_landing: float = 0.4,
         sink: float = 0.05,
+        margin: float = 0.05,
+        planner: dict[str, Any] | None = None,
         kp: dict[str, float] | None = None,
         kd: dict[str, float] | None = None,
         balance_kp: float = 50.0,
@@ -89,15 +114,20 @@ class JumpController(Controller):
         touchdown_force: float = 5.0,
         rate_hz: float | None = 100.0,
     ) -> None:
+        if (a is None) != (b is None):
+            raise ValueError("give both a and b (a fixed jump) or neither (a planned one)")
+        self.fixed = None if a is None or b is None else (float(a), float(b))
+        self.over = None if over is None else str(over)
         self.reference = {
-            "a": float(a),
-            "b": float(b),
             "period": float(period),
             "t_takeoff": float(t_takeoff),
-            "rise": float(rise),
             "t_landing": float(t_landing),
             "sink": float(sink),
         }
+        FlightReference((0.0, 0.0), 0.0, 0.0, **self.reference)  # checks the durations
+        self.margin = float(margin)
+        self.planner_options = dict(planner or {})
+        self.planner_params = PlannerParams(margin=self.margin, **self.planner_options)
         self.q_c = math.radians(float(q_c_deg))
         self.knee = float(knee)
         self.foot_y = (float(foot_y[0]), float(foot_y[1]))
@@ -117,7 +147,12 @@ class JumpController(Controller):
 
     def parameters(self) -> dict[str, Any]:
         return {
+            "a": None if self.fixed is None else self.fixed[0],
+            "b": None if self.fixed is None else self.fixed[1],
+            "over": self.over,
             **self.reference,
+            "margin": self.margin,
+            "planner": self.planner_options,
             "q_c_deg": math.degrees(self.q_c),
             "knee": self.knee,
             "foot_y": self.foot_y,
@@ -160,6 +195,88 @@ class JumpController(Controller):
         self.n_thrusters = len(robot.thruster_ids)
         self.foot_ahead = math.nan  # at touchdown: rearmost foot ahead of the CoM [m]
         self.done = False
+        self.terrain: TerrainView = observation.terrain
+        self.planner = JumpPlanner(
+            self._envelope(),
+            robot.params.total_mass,
+            robot.params.gravity,
+            float(np.sum(robot.params.thrust_limits)),
+            (float(self.flight.mpc.u_max[0]), float(self.flight.mpc.u_max[1])),
+            self.planner_params,
+        )
+        self.plan: JumpPlan | None = None
+
+    # ------------------------------------------------------------------ planning
+    def _envelope(self) -> RobotEnvelope:
+        """The links' extent about the CoM in the flight posture, the torso pitched up to
+        ``pitch_spread`` either side of its balanced attitude and the legs as much about
+        their lean (the MPC's attitude targets lean with the reference's acceleration)."""
+        robot, geometry = self.robot, LinkGeometry(self.robot)
+        mpc = self.flight.mpc
+        spread = math.radians(12.0)
+        clouds = []
+        for d_pitch in (-spread, 0.0, spread):
+            for d_lean in (-spread, 0.0, spread):
+                pitch = mpc.theta_h + d_pitch
+                hip = -(mpc.psi0 + mpc.q_c + d_lean) - pitch
+                q = robot.configuration((0.0, 0.0, 1.0), (0.0, pitch, 0.0),
+                                        self.flight.posture(hip))  # fmt: skip
+                clouds.append((geometry.points(q), robot.com(q)[0]))
+        return RobotEnvelope.from_points(clouds)
+
+    def target(self, terrain: TerrainView, x: float) -> Obstacle | None:
+        """The obstacle this jump goes over: ``over`` by name, else the nearest whose far
+        side is ahead of ``x`` [m]; ``None`` on free ground.
+
+        Raises:
+            JumpInfeasible: ``over`` names no obstacle of the terrain.
+        """
+        if self.over is not None:
+            for o in terrain.obstacles:
+                if o.name == self.over:
+                    return o
+            names = sorted(o.name for o in terrain.obstacles)
+            raise JumpInfeasible(f"jump over '{self.over}': no such obstacle; obstacles: {names}")
+        ahead = [o for o in terrain.obstacles if o.upper[0] > x]
+        return min(ahead, key=lambda o: o.lower[0]) if ahead else None
+
+    def check(self, terrain: TerrainView, target: Obstacle | None) -> None:
+        """Before the run: refuse an obstacle no lift-off in front of it clears.
+
+        Raises:
+            JumpInfeasible: Naming the obstacle and what it would need.
+        """
+        if target is None or self.fixed is not None:
+            return
+        pitch = self.flight.mpc.theta_h
+        q = self.robot.configuration((0.0, 0.0, 0.0), (0.0, pitch, 0.0), self.flight_joints)
+        feet = self.robot.frame_positions(q, self.robot.foot_ids)
+        height = float(self.robot.com(q)[0][2] - feet[:, 2].min())  # feet on the ground
+        plan = self.planner.feasible_somewhere(target, height, self.reference["period"],
+                                               terrain.obstacles)  # fmt: skip
+        if not plan.found:
+            raise self.planner.refuse(target, plan)
+
+    def _reference(self, obs: Observation) -> FlightReference:
+        """The flight from here: the fixed ``a``, ``b``, or the plan over the terrain."""
+        start = self.flight.lift_off_com(obs)
+        if self.fixed is not None:
+            return FlightReference(start, *self.fixed, **self.reference)
+        target = self.target(obs.terrain, start[0])
+        obstacles = obs.terrain.obstacles
+        if target is None:  # free ground: the least jump the planner allows
+            plan = self.planner.plan(start, self.reference["period"], ())
+        else:
+            plan = self.planner.plan(start, self.reference["period"], obstacles, target=target)
+        self.plan = plan
+        if plan.reference is None:
+            log.warning("jump at t = %.3f s: %s; flying the paper's a = 0.9, b = 0.8",
+                        obs.t, plan.reason)  # fmt: skip
+            return FlightReference(start, 0.9, 0.8, **self.reference)
+        if not plan.found:
+            log.warning("jump at t = %.3f s over '%s': %s; flying the least-thrust plan",
+                        obs.t, target.name if target else "-", plan.reason)  # fmt: skip
+        return plan.reference
 
     def start(self, observation: Observation) -> None:
         """Begin the jump now (the supervisor's entry; otherwise at ``start_time``)."""
@@ -213,7 +330,7 @@ class JumpController(Controller):
             self.start(obs)
         if self.phase == "crouch" and t - self.t_phase >= self.t_crouch:
             self.phase = "flight"
-            self.flight.start(obs, **self.reference)
+            self.flight.start(obs, self._reference(obs))
         if self.phase == "flight":
             landing = self.flight.phase(t) in ("landing", "done")
             loaded = obs.foot_force[:, 2].max() > self.touchdown_force
@@ -224,6 +341,12 @@ class JumpController(Controller):
             else:
                 cmd = self.flight.step(obs)
                 cmd.mode = "flight"
+                ref = self.flight.reference
+                cmd.signals.update(
+                    jump_a=ref.a, jump_b=ref.b, jump_t_takeoff=ref.t_takeoff,
+                    jump_t_landing=ref.t_landing, jump_period=ref.period,
+                    jump_planned=float(self.plan.found) if self.plan is not None else math.nan,
+                )  # fmt: skip
                 return cmd
         if self.phase == "recover" and t - self.t_phase >= self.t_recover:
             self.phase = "stand"

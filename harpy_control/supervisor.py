@@ -8,10 +8,18 @@ A schedule is a list of segments, each a table with a ``mode``:
   robot is in (each foot blends from where it is during its first swing);
 * ``{"mode": "stand", "cycles": n}``: quiet standing for ``n`` gait cycles, in the posture
   the previous segment ended in;
-* ``{"mode": "jump", "a": .., "b": .., "cycles": 2}``: one jump
+* ``{"mode": "jump", "over": "box_1", "cycles": 2}``: one jump
   (:class:`~harpy_control.jump_controller.JumpController`: crouch, the flight MPC, landing,
-  recovery); it lasts until the robot stands again, and counts as ``cycles`` cycles (the
-  paper's two for its 1.5 s ballistic phase).
+  recovery) over the named obstacle (the next one ahead without ``over``), planned from the
+  terrain at lift-off; ``a`` and ``b`` fix the paper's reference instead. The flight, lift-off
+  to touchdown, takes its ``cycles`` gait cycles (the paper's two: 1.5 s); the jump lasts
+  until the robot stands again. A jump right after a stand crouches during the stand's last
+  ``t_crouch`` seconds, so it lifts off as the standing cycle ends.
+
+Before the run (at :meth:`ModeSupervisor.reset`, with the terrain known), each planned jump
+checks that some lift-off in front of its obstacle clears it within the thrust limits, and
+refuses it otherwise (:class:`~harpy_control.exceptions.JumpInfeasible`, naming the obstacle
+and what it would need).
 
 Each segment's controller is reset at the segment's start with the robot's current state,
 so the hand-over never jumps the references: a walk starts from the feet where they are,
@@ -57,7 +65,7 @@ class Segment:
             )
         mode = raw["mode"]
         key = "steps" if mode == "walk" else "cycles"
-        allowed = {"mode", key} | ({"a", "b"} if mode == "jump" else set())
+        allowed = {"mode", key} | ({"a", "b", "over"} if mode == "jump" else set())
         unknown = set(raw) - allowed
         if unknown:
             raise ValueError(
@@ -67,7 +75,13 @@ class Segment:
         count = raw.get(key, 2 if mode == "jump" else 1)
         if not isinstance(count, int) or isinstance(count, bool) or count < (mode != "stand"):
             raise ValueError(f"schedule[{index}] ({mode}): '{key}' must be a whole number >= 1")
-        params = {k: float(raw[k]) for k in ("a", "b") if k in raw}
+        params: dict[str, Any] = {k: float(raw[k]) for k in ("a", "b") if k in raw}
+        if ("a" in params) != ("b" in params):
+            raise ValueError(f"schedule[{index}] (jump): give both 'a' and 'b', or neither")
+        if "over" in raw:
+            if not isinstance(raw["over"], str) or not raw["over"]:
+                raise ValueError(f"schedule[{index}] (jump): 'over' must be an obstacle's name")
+            params["over"] = raw["over"]
         return cls(mode, count, params)
 
 
@@ -104,10 +118,11 @@ class ModeSupervisor(Controller):
         for bad in ("steps", "stand_time", "period", "rate_hz"):
             if bad in self.walking_options:
                 raise ValueError(f"walking.{bad} is set by the supervisor")
-        for bad in ("a", "b", "start_time", "rate_hz"):
+        for bad in ("a", "b", "over", "period", "start_time", "rate_hz"):
             if bad in self.jump_options:
                 raise ValueError(f"jump.{bad} is set per segment by the supervisor")
         self.rate_hz = rate_hz
+        self._t_crouch = self._jump({}, math.inf).t_crouch
 
     def parameters(self) -> dict[str, Any]:
         return {
@@ -131,8 +146,14 @@ class ModeSupervisor(Controller):
             **self.walking_options,
         )
 
-    def _jump(self, params: Mapping[str, Any], start: float) -> JumpController:
-        return JumpController(start_time=start, rate_hz=self.rate_hz, **self.jump_options, **params)
+    def _jump(self, params: Mapping[str, Any], start: float, cycles: int = 2) -> JumpController:
+        return JumpController(
+            start_time=start,
+            period=cycles * self.cycle_period,
+            rate_hz=self.rate_hz,
+            **self.jump_options,
+            **params,
+        )
 
     def initial_posture(self, robot: HarpyModel) -> np.ndarray:
         first = self.segments[0]
@@ -148,7 +169,32 @@ class ModeSupervisor(Controller):
         self.active_t0 = observation.t
         self.cycles_done = 0
         self.finished = False
+        self.pending: JumpController | None = None  # a jump crouching during a stand
+        self._check_jumps(observation)
         self._next(observation)
+
+    def _check_jumps(self, obs: Observation) -> None:
+        """Refuse, before the run, a jump whose obstacle no lift-off clears. A jump without
+        ``over`` goes over the next obstacle ahead: the k-th such jump over the k-th
+        obstacle ahead of the start not named by another jump."""
+        named = {s.params["over"] for s in self.segments if "over" in s.params}
+        x0 = float(self.robot.com(np.asarray(obs.q))[0][0])
+        ahead = sorted(
+            (o for o in obs.terrain.obstacles if o.upper[0] > x0 and o.name not in named),
+            key=lambda o: o.lower[0],
+        )
+        unnamed = 0
+        for seg in self.segments:
+            if seg.mode != "jump" or "a" in seg.params:
+                continue
+            probe = self._jump(seg.params, math.inf, seg.count)
+            probe.reset(self.robot, obs)
+            if "over" in seg.params:
+                target = probe.target(obs.terrain, x0)
+            else:
+                target = ahead[unnamed] if unnamed < len(ahead) else None
+                unnamed += 1
+            probe.check(obs.terrain, target)
 
     def _next(self, obs: Observation) -> None:
         """Close the current segment and start the next one at ``obs``."""
@@ -165,8 +211,11 @@ class ModeSupervisor(Controller):
             self.active_t0 = obs.t
             self.active.reset(self.robot, self._local(obs))
         elif seg.mode == "jump":
-            self.active = self._jump(seg.params, obs.t)
-            self.active.reset(self.robot, obs)
+            if self.pending is not None:  # already crouching since the stand before
+                self.active, self.pending = self.pending, None
+            else:
+                self.active = self._jump(seg.params, obs.t, seg.count)
+                self.active.reset(self.robot, obs)
         elif self.active is None:  # a stand at the start: hold the initial posture
             self.active = self._jump({}, math.inf)
             self.active.reset(self.robot, obs)
@@ -185,9 +234,27 @@ class ModeSupervisor(Controller):
         return elapsed >= seg.count * self.cycle_period - 1e-9
 
     # ------------------------------------------------------------------ tick
+    def _crouch_early(self, obs: Observation) -> None:
+        """During a stand before a jump: start the jump's crouch ``t_crouch`` before the
+        stand ends, so the jump lifts off when its cycles begin."""
+        if self.finished or self.pending is not None:
+            return
+        seg = self.segments[self.index]
+        following = self.segments[self.index + 1] if self.index + 1 < len(self.segments) else None
+        if seg.mode != "stand" or following is None or following.mode != "jump":
+            return
+        end = self.t0 + seg.count * self.cycle_period
+        if obs.t < end - self._t_crouch - 1e-9:
+            return
+        jump = self._jump(following.params, math.inf, following.count)
+        jump.reset(self.robot, obs)
+        jump.start(obs)
+        self.pending = self.active = jump
+
     def step(self, observation: Observation) -> Command:
         while not self.finished and self._segment_over(observation):
             self._next(observation)
+        self._crouch_early(observation)
         cmd = self._step_active(observation)
         jumping = not self.finished and self.segments[self.index].mode == "jump"
         if jumping and self._segment_over(observation):

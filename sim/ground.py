@@ -19,6 +19,15 @@ paper's friction law, with no regularised ``sgn``. While the foot is loaded belo
 holds its place (true stiction) instead of creeping, and the ODE has no stiff ``sgn``
 transition for RK4 to resolve. Without contact the deflection relaxes to zero with time
 constant ``release_time``.
+
+On a box's faces and edges (any surface but the ground) the same laws hold with three
+bounds, because there a light link (the shank) can meet the surface sideways, where its
+effective mass along the normal is a few grams and a stiff penalty entered fast would make
+RK4 diverge: the damping force is at most the spring force (``min(d delta', k delta)``,
+still undamped on rebound), the depth the spring sees is at most ``box_depth_cap``, and the
+friction sees at most ``box_friction_load`` of normal force and at most ``box_slide_cap`` of
+sliding speed in the bristle's relaxation. Each bound is inactive in an ordinary step onto a
+box (depths of a millimetre, loads of the robot's weight, feet at rest).
 """
 
 from __future__ import annotations
@@ -27,7 +36,7 @@ import math
 from dataclasses import dataclass, fields
 
 from harpy_control.exceptions import ScenarioError
-from sim.terrain import NO_CONTACT, Contact
+from sim.terrain import GROUND, NO_CONTACT, Contact
 
 __all__ = ["GroundParams", "GroundModel", "stribeck_coefficient"]
 
@@ -48,6 +57,9 @@ class GroundParams:
             than ``sigma0`` keeps the bristle ODE equally fast on ice and on rubber.
         sigma1: Load-normalised bristle damping [s/m].
         release_time: Relaxation time of the bristle deflection out of contact [s].
+        box_depth_cap: Largest depth the normal spring of a box surface sees [m].
+        box_friction_load: Largest normal force a box surface's friction sees [N].
+        box_slide_cap: Largest sliding speed in a box surface's bristle relaxation [m/s].
     """
 
     k: float = 8000.0
@@ -59,13 +71,17 @@ class GroundParams:
     breakaway: float = 6e-4
     sigma1: float = 0.1
     release_time: float = 0.002
+    box_depth_cap: float = 0.02
+    box_friction_load: float = 80.0
+    box_slide_cap: float = 2.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if not isinstance(value, int | float) or not math.isfinite(value) or value < 0.0:
                 raise ScenarioError(f"ground parameter {f.name} = {value!r} must be >= 0")
-        for name in ("k", "v_s", "breakaway", "release_time"):
+        for name in ("k", "v_s", "breakaway", "release_time", "box_depth_cap",
+                     "box_friction_load", "box_slide_cap"):  # fmt: skip
             if getattr(self, name) <= 0.0:
                 raise ScenarioError(f"ground parameter {name} must be positive")
         if self.mu_c > self.mu_s:
@@ -114,15 +130,23 @@ class GroundModel:
         n = contact.normal
         t1, t2 = contact.tangents
         penetration_rate = -(n[0] * vx + n[1] * vy + n[2] * vz)
-        fn = p.k * contact.depth
-        if penetration_rate > 0.0:  # undamped rebound: damping only while going in
-            fn += p.d * penetration_rate
         v1 = t1[0] * vx + t1[1] * vy + t1[2] * vz
         v2 = t2[0] * vx + t2[1] * vy + t2[2] * vz
-        dz1 = v1 - p.sigma0 * abs(v1) * z1 / stribeck_coefficient(v1, p)
-        dz2 = v2 - p.sigma0 * abs(v2) * z2 / stribeck_coefficient(v2, p)
-        f1 = -fn * (p.sigma0 * z1 + p.sigma1 * dz1) - p.mu_v * v1
-        f2 = -fn * (p.sigma0 * z2 + p.sigma1 * dz2) - p.mu_v * v2
+        s1, s2 = abs(v1), abs(v2)
+        if contact.surface == GROUND:
+            fn = p.k * contact.depth
+            if penetration_rate > 0.0:  # undamped rebound: damping only while going in
+                fn += p.d * penetration_rate
+            load = fn
+        else:  # a box: the bounded law (module docstring)
+            spring = p.k * min(contact.depth, p.box_depth_cap)
+            fn = spring + (min(p.d * penetration_rate, spring) if penetration_rate > 0.0 else 0.0)
+            load = min(fn, p.box_friction_load)
+            s1, s2 = min(s1, p.box_slide_cap), min(s2, p.box_slide_cap)
+        dz1 = v1 - p.sigma0 * s1 * z1 / stribeck_coefficient(v1, p)
+        dz2 = v2 - p.sigma0 * s2 * z2 / stribeck_coefficient(v2, p)
+        f1 = -load * (p.sigma0 * z1 + p.sigma1 * dz1) - p.mu_v * v1
+        f2 = -load * (p.sigma0 * z2 + p.sigma1 * dz2) - p.mu_v * v2
         force = (
             fn * n[0] + f1 * t1[0] + f2 * t2[0],
             fn * n[1] + f1 * t1[1] + f2 * t2[1],

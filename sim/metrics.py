@@ -14,6 +14,7 @@ import numpy as np
 
 from harpy_control.atomic_file import write_atomic
 from harpy_control.record import Record
+from sim.box_clearance import min_box_clearance
 
 __all__ = ["SLIP_DISTANCE", "compute_metrics", "write_metrics", "quaternion_to_rpy"]
 
@@ -200,6 +201,7 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "slip_events": slips,
         "max_stance_slip_m": slip,
         "obstacle_contacts": obstacle,
+        "min_box_clearance_m": min_box_clearance(record),
         "mean_walking_thrust_to_weight": (
             float(thrust_total[walk_rows].mean() / weight) if walk_rows.any() else None
         ),

@@ -25,8 +25,8 @@ from harpy_control.record import SIGNAL_PREFIX, Record
 from harpy_control.robot_model import HarpyModel
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel, GroundParams
-from sim.integrator import rk4_step
 from sim.perception import TerrainPerception
+from sim.stiff_step import bounded_step
 from sim.terrain import Terrain
 
 __all__ = ["SimulationLimits", "Simulator"]
@@ -368,7 +368,7 @@ class Simulator:
             r_surface[i] = surface
             r_bristle[i] = z
             rows = i + 1
-            q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
+            q, v, z, _ = bounded_step(model, rhs, q, v, z, dt, (a1, zd))
             # |v| <= max_speed implies every rate within it, and finite (NaN fails both)
             if not (v.dot(v) <= max_speed2 and math.isfinite(z.dot(z))):
                 speed = float(np.abs(v).max())  # NaN if any rate is: then q (from v) may be too

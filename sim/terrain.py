@@ -15,10 +15,12 @@ import numpy as np
 
 from harpy_control.exceptions import ScenarioError
 
-__all__ = ["Box", "Contact", "Terrain", "GROUND", "NO_CONTACT"]
+__all__ = ["Box", "Contact", "Terrain", "EDGE_RADIUS", "GROUND", "NO_CONTACT"]
 
 GROUND = 0
 NO_CONTACT = -1
+EDGE_RADIUS = 0.01
+"""Radius of the rounding of boxes' edges and corners [m]."""
 
 # Tangent bases (t1, t2) per outward normal axis: for the ground and box tops the paper's
 # friction axes x and y; for sides the two axes in the face.
@@ -107,9 +109,16 @@ class Terrain:
         Boxes take precedence over the ground: a box that rests on (or sinks into) the ground
         is treated as reaching down into it, so a loaded foot at the foot of a step still
         feels the step's side, and is pushed back out of it, not down under it.
+
+        A box's edges and corners are rounded by :data:`EDGE_RADIUS`: the box is the set of
+        points within that radius of an inner box shrunk by it, so near an edge the normal
+        points from the nearest point of the inner box and turns continuously from one
+        face's normal to the next (no jump between faces for a point that slides round an
+        edge). Deeper than the radius, the nearest face's normal is taken.
         """
         px, py, pz = float(p[0]), float(p[1]), float(p[2])
         best = _FREE
+        r = EDGE_RADIUS
         for k in range(len(self.boxes)):
             lo, up = self._lower[k], self._upper[k]
             grounded = lo[2] <= 0.0
@@ -117,7 +126,24 @@ class Terrain:
                 continue
             if not grounded and pz <= lo[2]:
                 continue
-            # depth to exit through each face: -x, +x, -y, +y, -z, +z
+            # the inner box (a grounded box reaches down into the ground: no bottom edge)
+            ilo = (lo[0] + r, lo[1] + r, -math.inf if grounded else lo[2] + r)
+            iup = (up[0] - r, up[1] - r, up[2] - r)
+            cx = min(max(px, ilo[0]), iup[0])
+            cy = min(max(py, ilo[1]), iup[1])
+            cz = min(max(pz, ilo[2]), iup[2])
+            dx, dy, dz = px - cx, py - cy, pz - cz
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if dist > 0.0:  # in the rounded shell: the normal from the inner box
+                depth = r - dist
+                if depth <= 0.0:
+                    continue  # outside the rounded edge
+                if best.surface != NO_CONTACT and best.depth <= depth:
+                    continue
+                normal = np.array((dx / dist, dy / dist, dz / dist))
+                best = Contact(k + 1, depth, normal, _tangents(normal))
+                continue
+            # inside the inner box: exit through the nearest face
             bottom = math.inf if grounded else pz - lo[2]
             depths = (px - lo[0], up[0] - px, py - lo[1], up[1] - py, bottom, up[2] - pz)
             face = min(range(6), key=depths.__getitem__)
@@ -131,3 +157,19 @@ class Terrain:
         if best.surface == NO_CONTACT and pz < 0.0:
             best = Contact(GROUND, -pz, _UP, _TANGENTS[2])
         return best
+
+
+def _tangents(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangents of a unit normal: an axis-aligned normal's face axes, else the
+    horizontal tangent and the one across it (continuous as the normal turns round an
+    edge)."""
+    for axis in range(3):
+        if abs(normal[axis]) == 1.0:
+            return _TANGENTS[axis]
+    if abs(normal[2]) < 1.0 - 1e-9:
+        t1 = np.array((-normal[1], normal[0], 0.0))
+        t1 /= np.linalg.norm(t1)
+    else:
+        t1 = np.array((1.0, 0.0, 0.0))
+    t2 = np.cross(normal, t1)
+    return t1, t2

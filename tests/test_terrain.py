@@ -173,9 +173,12 @@ def test_side_contact_damps_only_moving_into_the_box(terrain: Terrain) -> None:
     assert contact.depth == pytest.approx(0.01, rel=1e-12)
     spring = params.k * contact.depth
     # moving +x is moving into the box through its -x face
-    force_in, _, fn_in = model.force(contact, (0.5, 0.0, 0.0), (0.0, 0.0))
-    assert fn_in == pytest.approx(spring + params.d * 0.5, rel=1e-14)
+    force_in, _, fn_in = model.force(contact, (0.2, 0.0, 0.0), (0.0, 0.0))
+    assert fn_in == pytest.approx(spring + params.d * 0.2, rel=1e-14)
     assert force_in[0] == pytest.approx(-fn_in, rel=1e-14)
+    # entered fast, a box's damping is bounded by its spring (sim/ground.py)
+    _, _, fn_fast = model.force(contact, (0.5, 0.0, 0.0), (0.0, 0.0))
+    assert params.d * 0.5 > spring and fn_fast == pytest.approx(2.0 * spring, rel=1e-14)
     # moving -x is leaving it: undamped
     _, _, fn_out = model.force(contact, (-0.5, 0.0, 0.0), (0.0, 0.0))
     assert fn_out == spring
