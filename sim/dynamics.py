@@ -54,7 +54,7 @@ class ContactState:
 
 def _ground_constants(p: GroundParams) -> tuple[float, ...]:
     """The ground law's constants, in the order :meth:`Dynamics.evaluate` unpacks them."""
-    return (p.k, p.d, p.sigma0, p.sigma1, p.mu_v, p.mu_c, p.mu_s - p.mu_c, p.v_s)
+    return (p.k, p.d, p.sigma0, p.sigma1, p.mu_v, p.mu_c, p.mu_s - p.mu_c, p.v_s, p.depth_cap)
 
 
 class Dynamics:
@@ -169,7 +169,7 @@ class Dynamics:
         """
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v)
-        k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s = self._ground_c
+        k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s, cap = self._ground_c
         zdot: list[float] = []
         pos, vel, force, surfaces = self._pos, self._vel, self._force, self._surface
         normal, loaded = self._normal, self._loaded
@@ -205,7 +205,7 @@ class Dynamics:
                 surface = 0
                 # GroundModel.force on flat ground (normal z, tangents x and y), the same
                 # arithmetic in the same order, the Stribeck curve inlined
-                fz = k_g * -pz
+                fz = k_g * min(-pz, cap)  # the spring's depth capped (sim/ground.py)
                 if -vz > 0.0:  # undamped rebound: damping only while going in
                     fz += d_g * -vz
                 dz1 = vx - s0 * abs(vx) * z1 / (mu_c + dmu * math.exp(-((vx / v_s) ** 2)))

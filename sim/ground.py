@@ -20,14 +20,19 @@ holds its place (true stiction) instead of creeping, and the ODE has no stiff ``
 transition for RK4 to resolve. Without contact the deflection relaxes to zero with time
 constant ``release_time``.
 
-On a box's faces and edges (any surface but the ground) the same laws hold with three
+On every surface the depth the normal spring sees is at most ``depth_cap`` (2 cm: a
+standing foot sinks 2.5 mm, a landing about 5 mm), so a point that ends up deep in a solid
+(a foot pushed down beside a box, then sliding out under its edge) meets a bounded force, not
+a penalty of hundreds of newtons on a link of a few grams.
+
+On a box's faces and edges (any surface but the ground) the same laws hold with three more
 bounds, because there a light link (the shank) can meet the surface sideways, where its
 effective mass along the normal is a few grams and a stiff penalty entered fast would make
 RK4 diverge: the damping force is at most the spring force (``min(d delta', k delta)``,
-still undamped on rebound), the depth the spring sees is at most ``box_depth_cap``, and the
-friction sees at most ``box_friction_load`` of normal force and at most ``box_slide_cap`` of
-sliding speed in the bristle's relaxation. Each bound is inactive in an ordinary step onto a
-box (depths of a millimetre, loads of the robot's weight, feet at rest).
+still undamped on rebound), and the friction sees at most ``box_friction_load`` of normal
+force and at most ``box_slide_cap`` of sliding speed in the bristle's relaxation. Each bound
+is inactive in an ordinary step onto a box (depths of a millimetre, loads of the robot's
+weight, feet at rest).
 """
 
 from __future__ import annotations
@@ -57,7 +62,7 @@ class GroundParams:
             than ``sigma0`` keeps the bristle ODE equally fast on ice and on rubber.
         sigma1: Load-normalised bristle damping [s/m].
         release_time: Relaxation time of the bristle deflection out of contact [s].
-        box_depth_cap: Largest depth the normal spring of a box surface sees [m].
+        depth_cap: Largest depth the normal spring sees, on every surface [m].
         box_friction_load: Largest normal force a box surface's friction sees [N].
         box_slide_cap: Largest sliding speed in a box surface's bristle relaxation [m/s].
     """
@@ -71,7 +76,7 @@ class GroundParams:
     breakaway: float = 6e-4
     sigma1: float = 0.1
     release_time: float = 0.002
-    box_depth_cap: float = 0.02
+    depth_cap: float = 0.02
     box_friction_load: float = 80.0
     box_slide_cap: float = 2.0
 
@@ -80,7 +85,7 @@ class GroundParams:
             value = getattr(self, f.name)
             if not isinstance(value, int | float) or not math.isfinite(value) or value < 0.0:
                 raise ScenarioError(f"ground parameter {f.name} = {value!r} must be >= 0")
-        for name in ("k", "v_s", "breakaway", "release_time", "box_depth_cap",
+        for name in ("k", "v_s", "breakaway", "release_time", "depth_cap",
                      "box_friction_load", "box_slide_cap"):  # fmt: skip
             if getattr(self, name) <= 0.0:
                 raise ScenarioError(f"ground parameter {name} must be positive")
@@ -134,12 +139,12 @@ class GroundModel:
         v2 = t2[0] * vx + t2[1] * vy + t2[2] * vz
         s1, s2 = abs(v1), abs(v2)
         if contact.surface == GROUND:
-            fn = p.k * contact.depth
+            fn = p.k * min(contact.depth, p.depth_cap)
             if penetration_rate > 0.0:  # undamped rebound: damping only while going in
                 fn += p.d * penetration_rate
             load = fn
         else:  # a box: the bounded law (module docstring)
-            spring = p.k * min(contact.depth, p.box_depth_cap)
+            spring = p.k * min(contact.depth, p.depth_cap)
             fn = spring + (min(p.d * penetration_rate, spring) if penetration_rate > 0.0 else 0.0)
             load = min(fn, p.box_friction_load)
             s1, s2 = min(s1, p.box_slide_cap), min(s2, p.box_slide_cap)

@@ -56,11 +56,14 @@ def test_no_force_exactly_at_ground_level() -> None:
     assert contact.surface == NO_CONTACT and force == (0.0, 0.0, 0.0) and fn == 0.0
 
 
-@pytest.mark.parametrize("depth", [1e-4, DEPTH, 0.05])
+@pytest.mark.parametrize("depth", [1e-4, DEPTH, 0.015, 0.05])
 def test_spring_force_at_rest(depth: float) -> None:
+    """``k delta``, the depth capped at ``depth_cap`` (2 cm; deeper is no normal contact)."""
     force, dz, fn = GroundModel().force(ground_contact(depth), (0.0, 0.0, 0.0), (0.0, 0.0))
-    assert fn == pytest.approx(P.k * depth, rel=1e-15)
-    assert force == pytest.approx((0.0, 0.0, P.k * depth), rel=1e-15, abs=0.0)
+    spring = P.k * min(depth, 0.02)
+    assert P.depth_cap == 0.02
+    assert fn == pytest.approx(spring, rel=1e-15)
+    assert force == pytest.approx((0.0, 0.0, spring), rel=1e-15, abs=0.0)
     assert dz == (0.0, 0.0)
 
 
