@@ -203,6 +203,7 @@ class JumpController(Controller):
             float(np.sum(robot.params.thrust_limits)),
             (float(self.flight.mpc.u_max[0]), float(self.flight.mpc.u_max[1])),
             self.planner_params,
+            hang_pitch=self.flight.mpc.theta_h,
         )
         self.plan: JumpPlan | None = None
 

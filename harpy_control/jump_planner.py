@@ -178,6 +178,10 @@ class PlannerParams:
     A plan's cost is its peak net thrust plus its peak fore-aft thrust [N]: the fore-aft
     part, acting above the CoM, also swings the hanging robot.
         dt: Time step of the clearance check along the reference [s].
+        max_pitch_deg: Largest torso pitch a plan may ask for [deg]: the MPC's attitude
+            leans with the thrust (:meth:`~harpy_control.flight_mpc.FlightMPC.tilt`), so the
+            thrust's lean from vertical is kept within this less the hanging pitch
+            (the simulator counts a fall at 75 deg).
     """
 
     margin: float = 0.05
@@ -188,6 +192,7 @@ class PlannerParams:
     edges: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)
     speeds: tuple[float, ...] = tuple(round(0.2 + 0.04 * i, 2) for i in range(71))
     dt: float = 0.01
+    max_pitch_deg: float = 70.0
 
 
 @dataclass(frozen=True)
@@ -220,6 +225,7 @@ class JumpPlanner:
         thrust_limit: Sum of the thrusters' force limits [N] (URDF).
         mpc_bounds: The MPC's input bounds ``(u_x, u_z)`` [N].
         params: :class:`PlannerParams`.
+        hang_pitch: Torso pitch of the balanced flight posture [rad].
     """
 
     def __init__(
@@ -230,8 +236,10 @@ class JumpPlanner:
         thrust_limit: float,
         mpc_bounds: tuple[float, float],
         params: PlannerParams | None = None,
+        hang_pitch: float = 0.0,
     ) -> None:
         self.envelope = envelope
+        self.hang_pitch = float(hang_pitch)
         self.mass, self.gravity = float(mass), float(gravity)
         self.thrust_limit = float(thrust_limit)
         self.mpc_bounds = (float(mpc_bounds[0]), float(mpc_bounds[1]))
@@ -275,8 +283,10 @@ class JumpPlanner:
         peak = float(np.hypot(fx, fz).max())
         cost = peak + 5.0 * float(np.abs(fx).max())
         ux, uz = self.mpc_bounds
+        lean = math.radians(self.params.max_pitch_deg) - abs(self.hang_pitch)
         ok = (
-            peak <= self.params.thrust_fraction * self.thrust_limit
+            float(np.max(np.arctan2(np.abs(fx), np.maximum(fz, 1e-9)))) <= lean
+            and peak <= self.params.thrust_fraction * self.thrust_limit
             and float(np.abs(fx).max()) <= ux
             and float(fz.max()) <= uz
             and float(fz.min()) >= 0.1 * self.mass * self.gravity  # thrust never pulls down
