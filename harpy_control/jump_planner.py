@@ -178,6 +178,8 @@ class PlannerParams:
     A plan's cost is its peak net thrust plus its peak fore-aft thrust [N]: the fore-aft
     part, acting above the CoM, also swings the hanging robot.
         dt: Time step of the clearance check along the reference [s].
+        min_thrust: Least vertical thrust a plan may ask for, per unit of weight (the thrust
+            never pulls down, and the hanging robot's attitude needs some to act on).
         max_pitch_deg: Largest torso pitch a plan may ask for [deg]: the MPC's attitude
             leans with the thrust (:meth:`~harpy_control.flight_mpc.FlightMPC.tilt`), so the
             thrust's lean from vertical is kept within this less the hanging pitch
@@ -193,6 +195,7 @@ class PlannerParams:
     speeds: tuple[float, ...] = tuple(round(0.2 + 0.04 * i, 2) for i in range(71))
     dt: float = 0.01
     max_pitch_deg: float = 70.0
+    min_thrust: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -289,7 +292,7 @@ class JumpPlanner:
             and peak <= self.params.thrust_fraction * self.thrust_limit
             and float(np.abs(fx).max()) <= ux
             and float(fz.max()) <= uz
-            and float(fz.min()) >= 0.1 * self.mass * self.gravity  # thrust never pulls down
+            and float(fz.min()) >= self.params.min_thrust * self.mass * self.gravity
         )
         return peak, cost, ok
 
@@ -332,8 +335,11 @@ class JumpPlanner:
                     if target is not None and xs[-1] - env.rear - m < target.upper[0]:
                         continue  # short of the target
                     b, clear_ok = p.min_lift, True
+                    # widened by one sample's travel, so that between two samples the robot
+                    # is over the box only where a sample next to it counts as over
+                    w = m + a * p.dt
                     for o in boxes:
-                        over = (xs + env.front + m > o.lower[0]) & (xs - env.rear - m < o.upper[0])
+                        over = (xs + env.front + w > o.lower[0]) & (xs - env.rear - w < o.upper[0])
                         if over[-1]:  # over it at touchdown, or lands on it
                             clear_ok = False
                             break

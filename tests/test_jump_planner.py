@@ -139,3 +139,52 @@ def test_throws_at_boxes_end_ok_or_fell_never_diverge() -> None:
         logging.disable(logging.NOTSET)
     assert set(statuses) <= {"ok", "fell"}, [s for s in statuses if s not in ("ok", "fell")]
     assert "ok" in statuses and "fell" in statuses  # both outcomes occur
+
+
+def _planner():
+    from harpy_control.jump_planner import JumpPlanner, RobotEnvelope
+
+    env = RobotEnvelope(below=0.65, front=0.15, rear=0.14, half_width=0.2)
+    return JumpPlanner(env, mass=4.1, gravity=9.81, thrust_limit=80.0,
+                       mpc_bounds=(35.0, 75.0), hang_pitch=0.62)  # fmt: skip
+
+
+@pytest.mark.parametrize(("x", "height"), [(1.3, 0.25), (1.6, 0.4), (1.2, 0.05)])
+def test_a_plan_meets_what_it_promises(x: float, height: float) -> None:
+    """The planned reference, sampled through its own scalar law (not the planner's
+    vectorised one): the robot's extent is margin + allowance clear of the box wherever it
+    is over it, it lands past the box, and its peak thrust is the one reported and within
+    the limits."""
+    from harpy_control.terrain_view import Obstacle
+
+    planner = _planner()
+    box = Obstacle("b", (x - 0.15, -0.3, 0.0), (x + 0.15, 0.3, height))
+    plan = planner.plan((0.61, 0.70), 1.5, [box], target=box)
+    assert plan.found, plan.reason
+    ref, env, p = plan.reference, planner.envelope, planner.params
+    m = p.margin + p.allowance
+    peak = 0.0
+    for t in np.arange(0.0, 1.5 + 1e-9, 0.001):  # 10 times finer than the planner's grid
+        x_c, z_c, _, _, ax, az = ref.state_tuple(float(t))
+        over = x_c + env.front + m > box.lower[0] and x_c - env.rear - m < box.upper[0]
+        if over:
+            assert z_c - env.below >= box.upper[2] + m - 1e-9, t
+        fx, fz = 4.1 * ax, 4.1 * (az + 9.81)
+        peak = max(peak, math.hypot(fx, fz))
+        assert abs(fx) <= 35.0 + 1e-6 and 0.0 < fz <= 75.0 + 1e-6
+        assert math.atan2(abs(fx), fz) <= math.radians(70.0) - 0.62 + 1e-3
+    assert ref.state_tuple(1.5)[0] - env.rear - m >= box.upper[0]
+    assert peak == pytest.approx(plan.peak_thrust, rel=2e-3)
+    assert peak <= 0.9 * 80.0 + 1e-6
+
+
+def test_a_wall_is_no_plan_and_says_what_it_needs() -> None:
+    from harpy_control.terrain_view import Obstacle
+
+    planner = _planner()
+    wall = Obstacle("wall", (1.2, -0.3, 0.0), (1.5, 0.3, 3.0))
+    plan = planner.feasible_somewhere(wall, 0.70, 1.5)
+    assert not plan.found and "N of thrust" in plan.reason
+    assert plan.peak_thrust > 72.0
+    err = planner.refuse(wall, plan)
+    assert "'wall'" in str(err) and "3.00 m tall" in str(err)
