@@ -19,9 +19,9 @@ obstacles the controller sees (:class:`~harpy_control.terrain_view.TerrainView`)
 robot's extent in its flight posture (:meth:`RobotEnvelope.from_points`, from the links'
 shapes in the URDF): while any part of the robot is over a box (widened by the margin and
 the tracking allowance), its lowest point stays above the box's top by as much, and at
-touchdown the whole robot is past every box, on free ground. Among the plans that do, it
-takes the one with the least peak thrust, within the thrust limits (URDF) and the MPC's
-bounds. An obstacle no plan clears is refused with what it would need
+touchdown the whole robot is past the target box, on free ground. Among the plans that do,
+it takes the cheapest (:class:`PlannerParams`), within the thrust limits (URDF), the MPC's
+bounds and a largest torso pitch. An obstacle no plan clears is refused with what it would need
 (:class:`~harpy_control.exceptions.JumpInfeasible`).
 """
 
@@ -166,17 +166,17 @@ class PlannerParams:
 
     Attributes:
         margin: Clearance of every link from every box [m] (the issue's 5 cm).
-        allowance: Added to the margin for the flight's tracking error [m] (measured RMS
-            3-4 cm, at most 9 cm, in the air).
+        allowance: Added to the margin for the flight's tracking error [m]. The error of
+            the 1.5 s flights is mostly a fore-aft lag (9-10 cm RMS, at most 18 cm, in
+            ``paper``); the envelope's spread of attitudes adds to the margin below the
+            robot, and the measured least clearance stays far above the margin
+            (``min_box_clearance_m``).
         thrust_fraction: Share of the thrusters' summed limit a plan may use at its peak
             (the rest is the MPC's and the frontal stabiliser's authority).
         min_lift: Least vertical amplitude ``b`` [m/s], so the feet leave the ground.
         sink: The reference's sink at landing [m].
         edges: Candidate ease-in and ease-out durations, as fractions of the flight.
         speeds: Candidate forward speeds ``a`` [m/s] (a grid from 0.2 to 3 m/s).
-
-    A plan's cost is its peak net thrust plus its peak fore-aft thrust [N]: the fore-aft
-    part, acting above the CoM, also swings the hanging robot.
         dt: Time step of the clearance check along the reference [s].
         min_thrust: Least vertical thrust a plan may ask for, per unit of weight (the thrust
             never pulls down, and the hanging robot's attitude needs some to act on).
@@ -184,6 +184,9 @@ class PlannerParams:
             leans with the thrust (:meth:`~harpy_control.flight_mpc.FlightMPC.tilt`), so the
             thrust's lean from vertical is kept within this less the hanging pitch
             (the simulator counts a fall at 75 deg).
+
+    A plan's cost is its peak net thrust plus five times its peak fore-aft thrust [N]: the
+    fore-aft part, acting above the CoM, also swings the hanging robot.
     """
 
     margin: float = 0.05
@@ -305,7 +308,7 @@ class JumpPlanner:
         y: float = 0.0,
         target: Obstacle | None = None,
     ) -> JumpPlan:
-        """The least-thrust flight of ``duration`` from the CoM at lift-off ``start``
+        """The cheapest flight of ``duration`` from the CoM at lift-off ``start``
         (world x, z) that clears every obstacle ahead and lands past them on free ground.
 
         Args:
