@@ -6,7 +6,7 @@
 flight MPC and frontal stabiliser at 100 Hz; the joint servo every step), from its start to
 its end, N times (default 5): the median real-time factor and its spread. Then wall time
 against simulated time (the first 2, 4 and 8 s of ``paper``) and against the step (its
-first 3 s at dt = 0.25, 0.5 and 1 ms), one run each. For scale, the same 17.5 s with one
+first 3 s at dt = 0.25, 0.5 and 1 ms), one run each. For scale, the same run with one
 trivial 100 Hz controller instead (standing, its PD in the servo): what the loop costs
 alone.
 """
@@ -56,7 +56,12 @@ def _run(
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=step)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
     record = sim.run(q0, v0, duration or scenario.duration, scenario=scenario.raw)
-    return {"wall_s": record.meta["wall_s"], "rtf": record.meta["rtf"], "status": record.status}
+    return {
+        "wall_s": record.meta["wall_s"],
+        "rtf": record.meta["rtf"],
+        "status": record.status,
+        "sim_s": len(record["t"]) * step,
+    }
 
 
 def run(repeats: int = 5) -> dict[str, Any]:
@@ -69,6 +74,7 @@ def run(repeats: int = 5) -> dict[str, Any]:
         "paper_runs": len(rtfs),
         "paper_wall_s": statistics.median(r["wall_s"] for r in paper),
         "paper_status": paper[0]["status"],
+        "paper_sim_s": paper[0]["sim_s"],
     }
     alone = [_run("paper", trivial=True) for _ in range(max(1, repeats // 2))]
     res["loop_alone_rtf"] = statistics.median(r["rtf"] for r in alone)
@@ -90,7 +96,7 @@ def main(argv: list[str] | None = None) -> None:
             f"{res['paper_rtf_min']:.2f} / {res['paper_rtf_max']:.2f} x",
         ),
         ("the loop alone (one trivial 100 Hz controller)", f"{res['loop_alone_rtf']:.2f} x"),
-        ("`paper` wall time (17.5 s simulated)", f"{res['paper_wall_s']:.2f} s"),
+        (f"`paper` wall time ({res['paper_sim_s']:g} s simulated)", f"{res['paper_wall_s']:.2f} s"),
     ]
     rows += [
         (f"  wall time for the first {s:g} s", f"{w:.2f} s")
