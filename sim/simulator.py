@@ -25,9 +25,9 @@ from harpy_control.record import SIGNAL_PREFIX, Record
 from harpy_control.robot_model import HarpyModel
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel, GroundParams
-from sim.integrator import rk4_step
 from sim.observer import StepObserver, StepSample
 from sim.perception import TerrainPerception
+from sim.stiff_step import bounded_step
 from sim.terrain import Terrain
 
 __all__ = ["SimulationLimits", "Simulator"]
@@ -378,7 +378,7 @@ class Simulator:
             rows = i + 1
             if observer is not None and i % observe_every == 0:
                 observer(StepSample.of(t, q, v, dyn._pos, dyn._force, thrust))
-            q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
+            q, v, z, _ = bounded_step(model, rhs, q, v, z, dt, (a1, zd))
             # |v| <= max_speed implies every rate within it, and finite (NaN fails both)
             if not (v.dot(v) <= max_speed2 and math.isfinite(z.dot(z))):
                 speed = float(np.abs(v).max())  # NaN if any rate is: then q (from v) may be too
