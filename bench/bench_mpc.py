@@ -285,7 +285,7 @@ def main(argv: list[str] | None = None) -> None:
         ("  ProxQP update+solve p99", f"{res['mpc_solve_us_p99']:.0f} us"),
         ("  linearisation (finite differences)", f"{res['linearise_us']:.0f} us"),
         ("flight RMS CoM error (two-body model)", f"{res['flight_rms_m'] * 1e3:.1f} mm"),
-        ("solver failures or deadline misses", f"{res['solver_failures']}"),
+        ("solver failures (iteration budget spent or not solved)", f"{res['solver_failures']}"),
     ]
     for name, b in res["qpsolvers"].items():
         rows.append((f"same QP via qpsolvers: {name}", f"{b['solve_us']:.0f} us"))

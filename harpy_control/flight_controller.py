@@ -89,6 +89,7 @@ class FlightStack:
         self._next_mpc = -np.inf
         self._last: Any = None
         self.fallbacks = 0
+        self.late_solves = 0  # solves over the MPC's deadline (applied all the same)
         # the loop's servo holds the hip frontal and knee joints (the hips are the MPC's)
         held = self.posture(0.0)
         kp_vec, kd_vec = np.zeros(self.n_joints), np.zeros(self.n_joints)
@@ -153,6 +154,7 @@ class FlightStack:
             self.u = self._last.u
             if self._last.status != "solved":
                 self.fallbacks += 1
+            self.late_solves += self._last.late
             self._next_mpc = t + dt
         res = self._last
         u_x, u_z, u_h = self.u
@@ -180,6 +182,7 @@ class FlightStack:
                 "mpc_tick_us": res.tick_us,
                 "mpc_ok": float(res.status == "solved"),
                 "mpc_fallbacks": float(self.fallbacks),
+                "mpc_late": float(self.late_solves),
                 "flight_com": com,
                 "flight_com_ref": c_ref,
                 "flight_com_error": float(np.linalg.norm(com - c_ref)),

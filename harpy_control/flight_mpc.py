@@ -37,8 +37,10 @@ Three departures from the paper's cost, each needed for this robot (measured in
 
 The QP is built once (dense ProxQP, box constraints, Hessian scaled to unit magnitude)
 and each tick only updated and re-solved, warm-started from the shifted previous
-solution. A failed solve, or one over its deadline, applies the shifted previous solution
-and says so in the result.
+solution. A failed solve (ProxQP's status, or its iteration budget spent) applies the
+shifted previous solution and says so in the result. The budget is a count of iterations,
+not a time, so a run's plans do not depend on how busy the machine is; a solve slower than
+its deadline is applied all the same and flagged ``late``.
 """
 
 from __future__ import annotations
@@ -267,6 +269,7 @@ class MPCResult:
         status: ``"solved"``, or why the shifted previous plan was used.
         solve_us: Time of the QP update and solve [us].
         tick_us: Time of the whole tick (linearisation, condensing, solve) [us].
+        late: The solve took longer than the deadline (its plan is applied all the same).
     """
 
     u: np.ndarray
@@ -274,6 +277,7 @@ class MPCResult:
     status: str
     solve_us: float
     tick_us: float
+    late: bool = False
 
 
 class FlightMPC:
@@ -291,7 +295,9 @@ class FlightMPC:
         u_max: Bounds ``|u| <= u_max`` [N, N, N m].
         q_c: Landing lean of the legs' CoM line [rad] (paper: 23 deg).
         terminal: Add the Riccati terminal cost.
-        deadline_us: A solve slower than this counts as a miss [us].
+        deadline_us: A solve slower than this is flagged late [us] (and still applied).
+        max_iter: ProxQP's iteration budget per solve; a solve that spends it applies the
+            shifted previous plan (warm-started solves take a handful).
     """
 
     def __init__(
@@ -307,6 +313,7 @@ class FlightMPC:
         q_c: float = math.radians(23.0),
         terminal: bool = True,
         deadline_us: float = 5000.0,
+        max_iter: int = 200,
     ) -> None:
         if horizon < 1 or dt <= 0.0:
             raise ValueError(f"the MPC needs horizon >= 1 and dt > 0, got {horizon}, {dt}")
@@ -350,6 +357,7 @@ class FlightMPC:
         # where 1e-6 takes 5, to a solution closer to an active-set solver's (quadprog:
         # 1e-9 against 3e-8 over a flight, N = 10)
         self.qp.settings.default_rho = 1e-9
+        self.qp.settings.max_iter = int(max_iter)
         self._lower = np.tile(-self.u_max, N)
         self._upper = np.tile(self.u_max, N)
         # du = D U - d0: differences of consecutive inputs
@@ -577,14 +585,15 @@ class FlightMPC:
         U = results.x
         # a solved U is in the box, so its squared norm is finite iff all its entries are
         ok = results.info.status == _SOLVED and math.isfinite(float(U @ U))
-        if ok and solve_us <= self.deadline_us:
+        if ok:
             self.plan = U.reshape(N, 3).copy()
             status = "solved"
         else:
             self.plan = guess.reshape(N, 3)
-            status = "deadline" if ok else f"failed ({results.info.status})"
+            status = f"failed ({results.info.status})"
         tick_us = (time.perf_counter() - start) * 1e6
-        return MPCResult(self.plan[0].copy(), self.plan.copy(), status, solve_us, tick_us)
+        late = solve_us > self.deadline_us
+        return MPCResult(self.plan[0].copy(), self.plan.copy(), status, solve_us, tick_us, late)
 
     def qp_matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """The last QP's ``H`` and ``g`` (for checks against other solvers)."""

@@ -123,15 +123,29 @@ def test_error_map_is_the_com_and_leg_lean_to_first_order(model) -> None:
     assert e[6] == pytest.approx(-0.4) and e[7] == pytest.approx(0.1)
 
 
-def test_a_missed_deadline_applies_the_shifted_previous_plan(model) -> None:
-    mpc = FlightMPC(model, deadline_us=0.0)
+def test_a_spent_iteration_budget_applies_the_shifted_previous_plan(model) -> None:
+    mpc = FlightMPC(model, max_iter=1)
     x = hover_state(mpc)
     ref = BallisticReference((0.0, 0.7), 0.9, 0.8)
     mpc.plan = np.tile([1.0, 40.0, 0.0], (mpc.N, 1)) + np.arange(mpc.N)[:, None]
     res = mpc.step(x, np.array([0.0, 40.0, 0.0]), lambda k: (ref.position(0), ref.velocity(0)))
-    assert res.status == "deadline"
+    assert res.status.startswith("failed") and "MAX_ITER" in res.status
     np.testing.assert_allclose(res.u, [2.0, 41.0, 1.0])  # what was planned for this tick
     np.testing.assert_allclose(res.plan[-1], res.plan[-2])
+
+
+def test_a_late_solve_is_applied_and_flagged(model) -> None:
+    """The wall clock never changes a plan: a solve over its deadline is flagged, not
+    replaced (so a run's record does not depend on the machine's load)."""
+    ref = BallisticReference((0.0, 0.7), 0.9, 0.8)
+    plans = []
+    for deadline in (0.0, 1e9):
+        mpc = FlightMPC(model, deadline_us=deadline)
+        x = hover_state(mpc)
+        res = mpc.step(x, np.array([0.0, 40.0, 0.0]), lambda k: (ref.position(0), ref.velocity(0)))
+        assert res.status == "solved" and res.late == (deadline == 0.0)
+        plans.append(res.plan)
+    np.testing.assert_array_equal(plans[0], plans[1])
 
 
 def test_closed_loop_tracks_the_ballistic_reference(model) -> None:

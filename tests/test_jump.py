@@ -37,9 +37,8 @@ def test_jump_scenario_meets_the_done_when(jump_run) -> None:
     assert m["min_box_clearance_m"] >= 0.05  # every link, the whole run: measured 0.36 m
     assert m["landing_min_foot_ahead_m"] >= 0.0  # measured 0.084
     assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
-    # late solves (a wall-clock deadline) on a loaded machine fly the shifted plan: a few of
-    # the flight's ~135 MPC ticks (0 on an idle machine, 3 with 8 jobs on 2 cores)
-    assert m["mpc_fallbacks"] <= 10
+    # every solve within ProxQP's iteration budget (a count, not a time: load-independent)
+    assert m["mpc_fallbacks"] == 0
     assert m["cycles_completed"] >= 5  # stand 1, jump 2, walk 2
 
 
