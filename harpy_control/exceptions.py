@@ -20,6 +20,7 @@ __all__ = [
     "RecordError",
     "SimulationDiverged",
     "ViewerError",
+    "SweepError",
 ]
 
 
@@ -69,3 +70,7 @@ class SimulationDiverged(HarpyError):
 
 class ViewerError(HarpyError):
     """The live viewer's server could not start, or stopped answering."""
+
+
+class SweepError(HarpyError):
+    """A sweep's keys, distributions, output folder or cluster cannot be used."""

@@ -5,6 +5,9 @@
                        [--html F.html] [--plot F.png] [--view] [--fps N]
     harpy replay F.npz [--html F.html] [--plot F.png] [--view] [--fps N]
     harpy check [URDF]
+    harpy sweep SCENARIO --samples N --seed S --vary KEY=DIST [...] --out DIR
+                         [--workers N | --scheduler ADDRESS] [--urdf PATH] [--no-progress]
+    harpy sweep FILE.toml   (the same fields in a file; sim/sweep.py)
 
 ``viz`` (meshcat, matplotlib) is imported only when ``--html``, ``--plot`` or ``--view``
 asks for it; without them no viewer is loaded and no server started.
@@ -115,7 +118,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise HarpyError(f"--duration {duration} must be positive and finite")
     robot = HarpyModel.load(args.urdf)
     controllers = scenario.build_controllers()
-    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    sim = Simulator(
+        robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt,
+        faults=scenario.faults, noise=scenario.noise, seed=scenario.seed,
+    )  # fmt: skip
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
     show = not args.no_progress and sys.stderr.isatty()
     progress = _ProgressBar(f"{scenario.name}") if show else None
@@ -173,6 +179,70 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``harpy sweep``: sim/sweep.py does the work; exit 0 when every sample ran (whatever
+    their outcome), 130 when interrupted."""
+    from sim.sweep import is_sweep_file, load_sweep_file, make_spec, run_sweep
+
+    fields: dict = {}
+    if is_sweep_file(args.scenario):
+        fields = load_sweep_file(Path(args.scenario))
+    else:
+        fields["scenario"] = args.scenario
+    given = {k: getattr(args, k) for k in ("samples", "seed", "out", "workers", "scheduler")}
+    fields.update({k: v for k, v in given.items() if v is not None})
+    if args.urdf is not None:
+        fields["urdf"] = args.urdf
+    if args.vary:
+        fields["vary"] = args.vary
+    if args.scheduler is not None:  # the command line's choice replaces the file's
+        fields.pop("workers", None)
+    elif args.workers is not None:
+        fields.pop("scheduler", None)
+    spec = make_spec(
+        fields.get("scenario"), fields.get("samples"), fields.get("seed"),
+        fields.get("vary", []), fields.get("out"), fields.get("workers"),
+        fields.get("scheduler"), fields.get("urdf"),
+    )  # fmt: skip
+    show = not args.no_progress and sys.stderr.isatty()
+    bar = _ProgressBar("sweep") if show else None
+    progress = (lambda done, total: bar(done / total)) if bar is not None else None
+    result = run_sweep(spec, progress=progress)
+    s = result.summary
+    low, high = s["ci95"]
+    rate = "n/a" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f} %"
+    print(
+        f"sweep {spec.scenario}: {s['samples']} of {s['requested_samples']} samples "
+        f"({result.ran} run now); success {rate} (95 % CI {100 * low:.1f}-{100 * high:.1f} %); "
+        f"failures {s['failures'] or 'none'}; {spec.out}/results.csv"
+    )
+    if result.interrupted:
+        print("harpy: interrupted; finished rows kept, rerun the same command to resume",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    return EXIT_OK
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 0")
+    return value
+
+
 def _fps(text: str) -> float:
     try:
         value = float(text)
@@ -221,6 +291,32 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("record", type=Path, help="run record (.npz) written by 'run --log'")
     _add_view_flags(replay)
     replay.set_defaults(func=cmd_replay)
+    sweep = sub.add_parser("sweep", help="Monte-Carlo sweep of a scenario on Dask")
+    sweep.add_argument("scenario", help="built-in scenario, scenario TOML, or a sweep file")
+    sweep.add_argument("--samples", type=_positive_int, default=None, help="number of samples")
+    sweep.add_argument("--seed", type=_seed, default=None, help="the sweep's seed (default 0)")
+    sweep.add_argument(
+        "--vary",
+        action="append",
+        default=None,
+        metavar="KEY=DIST",
+        help="KEY (ground.mu_s, urdf.mass.torso, ...) drawn from uniform(a,b), "
+        "normal(mu,sigma), choice(a,b,...) or scaled(KEY,factor)",
+    )
+    sweep.add_argument("--out", type=Path, default=None, help="output folder")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="local worker processes (default: cores)",
+    )
+    where.add_argument("--scheduler", default=None, help="address of a Dask scheduler to use")
+    sweep.add_argument(
+        "--urdf", type=Path, default=None, help="robot file (default urdf/harpy.urdf)"
+    )
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=cmd_sweep)
     check = sub.add_parser("check", help="validate a URDF and print its derived parameters")
     check.add_argument("urdf", nargs="?", default=None, help="robot file (default urdf/harpy.urdf)")
     check.set_defaults(func=cmd_check)

@@ -14,6 +14,7 @@ import numpy as np
 
 from harpy_control.atomic_file import write_atomic
 from harpy_control.record import Record
+from sim.noise import noise_metrics
 
 __all__ = ["SLIP_DISTANCE", "compute_metrics", "write_metrics", "quaternion_to_rpy"]
 
@@ -211,6 +212,11 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "thrust_limit_steps": int(np.count_nonzero(record["thrust_saturated"].any(axis=1))),
         **_flight_metrics(record, modes, dt),
         "erg_us_p50": _percentile(signals.get("erg_us"), 50),
+        # per thruster: the delivered impulse, integral of |f| dt [N s] (shows a fault)
+        "thrust_impulse_ns": [
+            float(x) for x in np.linalg.norm(record["thrust"], axis=2).sum(0) * dt
+        ],
+        **noise_metrics(signals),
         "wall_s": float(record.meta["wall_s"]),
         "rtf": float(record.meta["rtf"]),
     }

@@ -48,7 +48,9 @@ from harpy_control.exceptions import ScenarioError
 from harpy_control.registry import make_controller
 from harpy_control.robot_model import HarpyModel
 from harpy_control.standing_controller import standing_posture
+from sim.faults import ThrusterFault, parse_faults
 from sim.ground import GroundParams
+from sim.noise import SensorNoise, parse_noise
 from sim.terrain import Box, Terrain
 
 __all__ = ["SCENARIO_DIR", "ControllerSpec", "InitialState", "Scenario", "load_scenario"]
@@ -64,6 +66,9 @@ _TOP_KEYS = {
     "ground",
     "terrain",
     "controllers",
+    "seed",
+    "faults",
+    "noise",
 }
 _INITIAL_KEYS = {"posture", "foot_height", "base_xy", "base_yaw", "base_velocity", "drop_height"}
 _POSTURES = {"controller", "standing"}
@@ -139,6 +144,9 @@ class Scenario:
     controllers: tuple[ControllerSpec, ...]
     raw: dict[str, Any]
     description: str = ""
+    seed: int = 0  # the run's seed (sensor noise draws from it)
+    faults: tuple[ThrusterFault, ...] = ()  # sim/faults.py
+    noise: SensorNoise | None = None  # sim/noise.py
 
     def build_controllers(self) -> list[Controller]:
         return [c.build() for c in self.controllers]
@@ -243,7 +251,16 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
         controllers=tuple(controllers),
         raw=raw,
         description=str(raw.get("description", "")),
+        seed=_seed(raw.get("seed", 0)),
+        faults=parse_faults(raw.get("faults", [])),
+        noise=parse_noise(raw.get("noise")),
     )
+
+
+def _seed(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**63:
+        raise ScenarioError(f"seed = {value!r} must be an integer in [0, 2^63)")
+    return value
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -24,8 +24,10 @@ from harpy_control.exceptions import ScenarioError
 from harpy_control.record import SIGNAL_PREFIX, Record
 from harpy_control.robot_model import HarpyModel
 from sim.dynamics import Dynamics
+from sim.faults import FaultedThrust, ThrusterFault
 from sim.ground import GroundModel, GroundParams
 from sim.integrator import rk4_step
+from sim.noise import NoisySensors, SensorNoise
 from sim.perception import TerrainPerception
 from sim.terrain import Terrain
 
@@ -108,6 +110,17 @@ def _servo_terms(
     return c0, c1, K, D
 
 
+def _limit_thrust(thrust: np.ndarray, thrust_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each thruster's force scaled back onto its magnitude limit [N] where it exceeds it;
+    and where it did."""
+    norms = np.linalg.norm(thrust, axis=1)
+    thrust_sat = norms > thrust_max
+    if thrust_sat.any():
+        scale = np.where(thrust_sat, thrust_max / np.maximum(norms, 1e-300), 1.0)
+        thrust = thrust * scale[:, None]
+    return thrust, thrust_sat
+
+
 class Simulator:
     """Runs controllers against the dynamics of a robot on a terrain.
 
@@ -118,6 +131,10 @@ class Simulator:
         ground: Ground model parameters; the paper's when ``None``.
         dt: Integration step [s].
         limits: When to stop a run.
+        faults: Thruster faults (:mod:`sim.faults`), applied to the held thrust before the
+            limits.
+        noise: Sensor noise on what controllers observe (:mod:`sim.noise`), or ``None``.
+        seed: The run's seed (the noise's draws).
     """
 
     def __init__(
@@ -128,6 +145,9 @@ class Simulator:
         ground: GroundParams | None = None,
         dt: float = 5e-4,
         limits: SimulationLimits | None = None,
+        faults: Sequence[ThrusterFault] = (),
+        noise: SensorNoise | None = None,
+        seed: int = 0,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ScenarioError(f"dt = {dt!r} s must be a positive number")
@@ -144,6 +164,8 @@ class Simulator:
         self._tilt_quick = math.sin(math.radians(self.limits.max_tilt_deg) / 2.0)
         self.n_joints = robot.nv - 6
         self.n_thrusters = len(robot.thruster_ids)
+        self.faults, self.noise, self.seed = tuple(faults), noise, int(seed)
+        FaultedThrust(self.faults, robot, self.dt)  # a fault naming no thruster fails here
 
     def _decimation(self, controller: Controller) -> int:
         if controller.rate_hz is None:
@@ -234,6 +256,8 @@ class Simulator:
         thrust = np.zeros((nt, 3))
         dyn.hold(thrust)
         evaluate = dyn.evaluate
+        faults = FaultedThrust(self.faults, robot, dt) if self.faults else None
+        sensors = NoisySensors(self.noise, self.seed) if self.noise is not None else None
 
         tau_full = np.zeros(robot.nv)  # work buffer of Dynamics.evaluate; [6:] the torques
         servo_on = False  # the servo's affine law (_servo_terms) since the last tick
@@ -245,8 +269,9 @@ class Simulator:
 
         _, zd0 = evaluate(q, v, z, tau_full)  # the feet, for the first observation
         cs0 = dyn.last_contacts(zd0)
+        qo, vo = (q, v) if sensors is None else sensors.observe(q, v)  # sim/noise.py
         obs0 = Observation(
-            0.0, q, v, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0, self.perception
+            0.0, qo, vo, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0, self.perception
         )
         for c in self.controllers:
             c.reset(robot, obs0)
@@ -281,6 +306,10 @@ class Simulator:
             due = i == next_due
             if servo_on and not due:  # the joint servo on the state at the step's start
                 raw = servo(t, q, v)
+            if faults is not None and not due and faults.changes(i):  # sim/faults.py
+                thrust, thrust_sat = _limit_thrust(faults.deliver(i), thrust_max)
+                dyn.hold(thrust)
+                held_rec.update(i, {"thrust": thrust, "thrust_saturated": thrust_sat})
             a1, zd = evaluate(q, v, z, tau_full)
             now = dyn._surface
             if now != surface:
@@ -293,8 +322,11 @@ class Simulator:
                 surface = list(dyn._surface)
             if due:
                 cs = dyn.last_contacts(zd)
+                qo, vo = (q, v) if sensors is None else sensors.observe(q, v)
+                if sensors is not None:
+                    signals.update(i, sensors.signals)
                 obs = Observation(
-                    t, q, v, cs.position, cs.velocity, cs.force, cs.surface >= 0, self.perception
+                    t, qo, vo, cs.position, cs.velocity, cs.force, cs.surface >= 0, self.perception
                 )
                 for k, dec in enumerate(decimation):
                     if i % dec:
@@ -347,11 +379,9 @@ class Simulator:
                         thrust = thrust + cmd.thrust
                     if cmd.joint_targets is not None:
                         held_targets.append((cmd.joint_targets, held_t[k]))
-                norms = np.linalg.norm(thrust, axis=1)
-                thrust_sat = norms > thrust_max
-                if thrust_sat.any():
-                    scale = np.where(thrust_sat, thrust_max / np.maximum(norms, 1e-300), 1.0)
-                    thrust = thrust * scale[:, None]
+                if faults is not None:  # what the faulted thrusters deliver (sim/faults.py)
+                    thrust = faults.deliver(i, thrust)
+                thrust, thrust_sat = _limit_thrust(thrust, thrust_max)
                 dyn.hold(thrust)
                 t_tick, servo_on = t, bool(held_targets)
                 c0, c1, gain_p, gain_d = _servo_terms(tau_cmd, held_targets, t)
