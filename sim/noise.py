@@ -5,12 +5,14 @@ every observation (each controller tick), from a generator seeded by the run's `
 
     seed = 7                   # the run's seed (top level; default 0)
 
-    [noise]
+    [noise]                    # the documented levels: a joint encoder, a MEMS IMU
     joint_angle = 0.002        # [rad] on each joint angle (q[7:])
-    joint_rate = 0.02          # [rad/s] on each joint rate (v[6:])
-    base_attitude = 0.003      # [rad] per axis of a small rotation of the base, in the
-                               # base frame: q_obs = q ⊗ exp(dtheta)
-    base_rate = 0.01           # [rad/s] on each base angular rate (v[3:6], base frame)
+    joint_rate = 0.05          # [rad/s] on each joint rate (v[6:])
+    base_attitude = 0.01       # [rad] per axis of a small rotation of the base, in the
+                               # base frame: q_obs = q * exp(dtheta)
+    base_rate = 0.05           # [rad/s] on each base angular rate (v[3:6], base frame)
+
+Each key defaults to 0 (that channel exact).
 
 The base position and linear velocity, and the feet's positions, velocities and forces,
 are observed exactly. Each draw is recorded as the signals ``sensor_noise/joint_angle``
