@@ -521,10 +521,11 @@ def _run_tasks(
                 if record is not None:
                     path = out / "failures" / f"{result['sample']}.npz"
                     write_atomic(path, lambda f, b=record: f.write(b), "record", SweepError)
-                fh.write(json.dumps(result, sort_keys=True) + "\n")
+                line = json.dumps(result)  # in its own order: the table's columns follow it
+                fh.write(line + "\n")
                 fh.flush()
                 os.fsync(fh.fileno())
-                rows[result["sample"]] = result
+                rows[result["sample"]] = json.loads(line)  # as a resumed sweep reads it back
                 ran += 1
                 if progress is not None:
                     progress(len(rows), total)

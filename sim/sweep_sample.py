@@ -16,6 +16,7 @@ Keys (dotted paths):
 from __future__ import annotations
 
 import copy
+import logging
 import math
 import tempfile
 import traceback
@@ -192,6 +193,9 @@ def run_sample(task: dict[str, Any]) -> dict[str, Any]:
     """
     from sim.metrics import compute_metrics
     from sim.scenario import parse_scenario
+
+    # the row says why a run stopped; the loop's warning would only clutter the sweep's output
+    logging.getLogger("sim.simulator").setLevel(logging.ERROR)
 
     result: dict[str, Any] = {
         "sample": task["sample"],
