@@ -301,3 +301,20 @@ def test_wilson_interval_closed_forms() -> None:
         2 * z / (1 + z * z / 10) * math.sqrt(0.25 / 10 + z * z / 400)
     )
     assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_harpy_run_never_loads_dask(tmp) -> None:
+    code = (
+        "import sys, sim.cli; sim.cli.main(['run', 'stand', '--duration', '0.05']); "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp,
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
