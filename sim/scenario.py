@@ -29,6 +29,14 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
     spec = "standing_pd"      # registered name, entry point, module:Class or file.py:Class
     [controllers.params]
     foot_height = -0.60
+
+    seed = 0                  # the run's seed (its sensor noise)
+    [[faults]]                # thruster faults: sim/faults.py
+    thruster = "left"
+    t = 2.0
+    scale = 0.0
+    [noise]                   # sensor noise on what controllers observe: sim/noise.py
+    base_rate = 0.05
 """
 
 from __future__ import annotations

@@ -37,6 +37,7 @@ import numpy as np
 
 from harpy_control.atomic_file import write_atomic
 from harpy_control.exceptions import HarpyError, SweepError
+from harpy_control.robot_model import DEFAULT_URDF
 from harpy_control.urdf_validation import read_urdf
 from sim.distributions import Distribution, Scaled, parse_distribution
 from sim.sweep_report import plot_success, summarize, write_results_csv, write_summary
@@ -408,11 +409,7 @@ def run_sweep(
     scenario = load_scenario(spec.scenario)
     raw = dict(scenario.raw)
     raw.setdefault("name", scenario.name)
-    source = read_urdf(spec.urdf) if spec.urdf is not None else None
-    if source is None:
-        from harpy_control.robot_model import DEFAULT_URDF
-
-        source = read_urdf(DEFAULT_URDF)
+    source = read_urdf(spec.urdf if spec.urdf is not None else DEFAULT_URDF)
     urdf = source.text
     origin = (
         str(SCENARIO_DIR / f"{spec.scenario}.toml")
