@@ -318,3 +318,34 @@ def test_harpy_run_never_loads_dask(tmp) -> None:
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_progress_bar_on_a_terminal(local) -> None:
+    import pty
+
+    tmp, _ = local
+    main, secondary = pty.openpty()
+    args = ["sweep", "tiny.toml", "--samples", SAMPLES, "--seed", "3", *VARY, "--out", "w1"]
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "sim.cli", *args],
+            cwd=tmp,
+            env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+            stdout=subprocess.PIPE,
+            stderr=secondary,
+            timeout=120,
+        )
+        os.close(secondary)
+        shown = b""
+        while True:
+            try:
+                chunk = os.read(main, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            shown += chunk
+    finally:
+        os.close(main)
+    assert proc.returncode == 0
+    assert b"\rsweep [" in shown and b"100%" in shown
