@@ -9,7 +9,8 @@ Sample ``i`` draws its values and its run's seed from ``SeedSequence([S, i])`` a
 and any order of completion. Each finished sample is appended to ``DIR/rows.jsonl`` (the
 journal) as soon as it arrives; ``results.csv``, ``summary.json`` and the plots are written
 from the journal. A rerun with the same sweep skips the samples the journal holds, so an
-interrupted sweep resumes (``DIR/sweep.json`` holds what must match). Ctrl-C (or SIGTERM)
+interrupted sweep resumes (``DIR/sweep.json`` holds what must match); a sample whose worker
+died under it (cause ``worker_lost``) is run again. Ctrl-C (or SIGTERM)
 cancels what is pending, keeps every finished row, writes the outputs and closes the local
 cluster the sweep started.
 
@@ -49,6 +50,8 @@ log = logging.getLogger(__name__)
 
 _FILE_KEYS = {"scenario", "samples", "seed", "vary", "out", "workers", "scheduler", "urdf"}
 JOURNAL, SPEC_FILE = "rows.jsonl", "sweep.json"
+LOST = "worker_lost"
+"""The cause of a sample whose worker died under it (or whose task never ran)."""
 
 
 @dataclass(frozen=True)
@@ -441,7 +444,8 @@ def run_sweep(
         write_atomic(spec_path, lambda fh: fh.write(text), "sweep spec", SweepError)
 
     journal = out / JOURNAL
-    rows = {i: r for i, r in _read_journal(journal).items() if i < spec.samples}
+    held_rows = _read_journal(journal).items()
+    rows = {i: r for i, r in held_rows if i < spec.samples and r.get("cause") != LOST}
     todo = [i for i in range(spec.samples) if i not in rows]
     tasks = [
         {
@@ -509,7 +513,7 @@ def _run_tasks(
                         "seed": task["seed"],
                         "values": task["values"],
                         "status": "error",
-                        "cause": "error",
+                        "cause": LOST,  # not the sample's fault: a rerun runs it again
                         "message": f"{type(exc).__name__}: {exc}".replace("\n", " "),
                         "metrics": {},
                         "timing": {},
