@@ -349,3 +349,18 @@ def test_a_progress_bar_on_a_terminal(local) -> None:
         os.close(main)
     assert proc.returncode == 0
     assert b"\rsweep [" in shown and b"100%" in shown
+
+
+def test_a_sample_whose_worker_died_runs_again(local) -> None:
+    import shutil
+
+    tmp, _ = local
+    shutil.copytree(tmp / "w1", tmp / "lost")
+    journal = tmp / "lost" / "rows.jsonl"
+    rows = [json.loads(line) for line in journal.read_text().splitlines()]
+    rows[0].update(status="error", cause="worker_lost", message="KilledWorker", metrics={})
+    journal.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    proc = _sweep(tmp, "lost", "--workers", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert "(1 run now)" in proc.stdout
+    assert (tmp / "lost" / "results.csv").read_bytes() == (tmp / "w1" / "results.csv").read_bytes()
