@@ -146,8 +146,8 @@ def plot_success(out: Path, rows: Sequence[dict[str, Any]], keys: Sequence[str])
                     lo, hi = wilson_interval(k, n)
                     centers.append(0.5 * (a + b))
                     rates.append(k / n)
-                    lows.append(k / n - lo)
-                    highs.append(hi - k / n)
+                    lows.append(max(0.0, k / n - lo))  # >= 0 also where rounding says not
+                    highs.append(max(0.0, hi - k / n))
             ax.errorbar(
                 centers, rates, yerr=[lows, highs], fmt="o-", color="C0", capsize=3,
                 label="success rate, 95 % Wilson",
@@ -157,7 +157,8 @@ def plot_success(out: Path, rows: Sequence[dict[str, Any]], keys: Sequence[str])
                 group = [s for v, s in pairs if str(v) == label]
                 k, n = sum(group), len(group)
                 lo, hi = wilson_interval(k, n)
-                ax.errorbar([i], [k / n], yerr=[[k / n - lo], [hi - k / n]], fmt="o", color="C0")
+                err = [[max(0.0, k / n - lo)], [max(0.0, hi - k / n)]]
+                ax.errorbar([i], [k / n], yerr=err, fmt="o", color="C0")
             ax.set_xticks(range(len(labels)), labels)
         ax.set_xlabel(key)
         ax.set_ylabel("success")

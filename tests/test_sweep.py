@@ -364,3 +364,15 @@ def test_a_sample_whose_worker_died_runs_again(local) -> None:
     assert proc.returncode == 0, proc.stderr
     assert "(1 run now)" in proc.stdout
     assert (tmp / "lost" / "results.csv").read_bytes() == (tmp / "w1" / "results.csv").read_bytes()
+
+
+def test_plots_of_all_successes_and_all_failures(tmp_path) -> None:
+    from sim.sweep_report import plot_success
+
+    rows = [
+        {"sample": i, "values": {"x": 0.1 * i, "c": i % 2}, "cause": None if i < 30 else "fell"}
+        for i in range(60)
+    ]
+    paths = plot_success(tmp_path, rows, ["x", "c"])
+    assert [p.name for p in paths] == ["success_vs_x.png", "success_vs_c.png"]
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
