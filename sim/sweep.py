@@ -202,7 +202,9 @@ def make_spec(
     """
     if not scenario:
         raise SweepError("sweep: no scenario given")
-    if samples is None or isinstance(samples, bool) or samples < 1:
+    if samples is None:
+        raise SweepError("sweep: how many samples? (--samples N)")
+    if isinstance(samples, bool) or samples < 1:
         raise SweepError(f"sweep: --samples {samples} must be a positive integer")
     seed = 0 if seed is None else seed
     if seed < 0:
