@@ -21,6 +21,7 @@ __all__ = [
     "RecordError",
     "SimulationDiverged",
     "ViewerError",
+    "SweepError",
 ]
 
 
@@ -74,3 +75,7 @@ class SimulationDiverged(HarpyError):
 
 class ViewerError(HarpyError):
     """The live viewer's server could not start, or stopped answering."""
+
+
+class SweepError(HarpyError):
+    """A sweep's keys, distributions, output folder or cluster cannot be used."""
