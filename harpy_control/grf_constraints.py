@@ -18,7 +18,7 @@ it).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,9 +165,10 @@ class GRFConstraints:
         F: np.ndarray,
         G: np.ndarray,
         x0: np.ndarray,
-        mu: float,
+        mu: float | Sequence[float],
         min_normal_force: float,
         support: np.ndarray,
+        normal_rows: np.ndarray | None = None,
     ) -> GRFConstraints:
         """Per-foot constraints from each foot's affine force model
         ``f_k(x_w) = F_k + G_k (x_w - x0)``: for each support foot, its friction pyramid and
@@ -178,10 +179,15 @@ class GRFConstraints:
             G: Its Jacobian with respect to the applied reference (n_feet, 3 force, 3 ref)
                 [N/m].
             x0: The applied reference the model is taken about [m].
-            mu: Friction coefficient the controller assumes.
+            mu: Friction coefficient the controller assumes, one for all feet or one per
+                foot (the surface under each).
             min_normal_force: ``u_z,min`` per support foot [N].
             support: Which feet are in support (n_feet,) bool.
+            normal_rows: Which support feet get the ``u_z,min`` row (n_feet,) bool; all of
+                them when ``None``. A foot that is loaded but about to lift off keeps its
+                friction pyramid and has no minimum load.
 
+        Rows come foot by foot: four friction rows, then the load row if the foot has one.
         ``f0`` and ``G`` then hold the total force and its sensitivity.
         """
         # the rows A = [friction_pyramid_rows(mu); e_z] applied to each support foot's
@@ -190,9 +196,13 @@ class GRFConstraints:
         x = np.asarray(x0, dtype=float).tolist()
         rows: list[list[float]] = []
         offsets: list[float] = []
-        for k, on in enumerate(np.asarray(support).tolist()):
+        on_feet = np.asarray(support).tolist()
+        mus = [float(mu)] * len(on_feet) if np.ndim(mu) == 0 else [float(m) for m in mu]  # type: ignore[arg-type]
+        loads = on_feet if normal_rows is None else np.asarray(normal_rows).tolist()
+        for k, on in enumerate(on_feet):
             if not on:
                 continue
+            mu = mus[k]
             g0, g1, g2 = G[k].tolist()
             fk = F[k].tolist()
             f = [
@@ -205,15 +215,16 @@ class GRFConstraints:
                 [m + v for m, v in zip(m2, g0, strict=True)],
                 [m - v for m, v in zip(m2, g1, strict=True)],
                 [m + v for m, v in zip(m2, g1, strict=True)],
-                g2,
             )
             offsets += (
                 mu * f[2] - f[0],
                 mu * f[2] + f[0],
                 mu * f[2] - f[1],
                 mu * f[2] + f[1],
-                f[2] - min_normal_force,
             )
+            if loads[k]:
+                rows.append(g2)
+                offsets.append(f[2] - min_normal_force)
         total_g = G.sum(axis=0)
         return cls(
             J=np.array(rows).reshape(-1, 3),

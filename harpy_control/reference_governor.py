@@ -66,6 +66,8 @@ class ERGStep:
         V: Lyapunov function after the step.
         branch: The active switching branch.
         clipped: Whether the step was shortened to stop on the boundary.
+        carried: The fraction of the desired reference's motion over the period that the
+            applied reference followed (1 without a rate, or where the constraints let it).
     """
 
     x_w: np.ndarray
@@ -74,6 +76,7 @@ class ERGStep:
     V: float
     branch: ERGBranch
     clipped: bool
+    carried: float = 1.0
 
 
 # every branch, made once (ERGBranch is immutable): the update returns one of them
@@ -247,11 +250,13 @@ class ExplicitReferenceGovernor:
         """
         x_w = np.asarray(x_w, dtype=float)
         x_r = np.asarray(x_r, dtype=float)
+        carried = 1.0
         if x_r_rate is not None and np.asarray(x_r_rate).any():
             carry = self.dt * np.asarray(x_r_rate, dtype=float)
             h_now = (J.dot(x_w) + d).tolist()
             if h_now and min(h_now) > -self.tol:
-                carry = self._fraction(_clamped(h_now), J.dot(carry).tolist(), carry) * carry
+                carried = self._fraction(_clamped(h_now), J.dot(carry).tolist(), carry)
+                carry = carried * carry
             x_w = x_w + carry
         h_r = J.dot(x_r) + d
         h_w = J.dot(x_w) + d
@@ -274,7 +279,7 @@ class ExplicitReferenceGovernor:
                 rest = (1.0 - tau) * self.dt * (self.alpha_t * tangent)
                 new = boundary + self._fraction(h_b, J.dot(rest).tolist(), rest) * rest
         h_new = J.dot(new) + d  # the applied reference's own constraint values
-        return ERGStep(new, h_r, h_new, self.lyapunov(x_r, new), br, clipped)
+        return ERGStep(new, h_r, h_new, self.lyapunov(x_r, new), br, clipped, carried)
 
 
 def _violated(h: list[float]) -> list[int]:

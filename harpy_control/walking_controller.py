@@ -2,30 +2,42 @@
 
 Each tick:
 
-1. the gait gives both feet's targets relative to the pelvis (section III-A), and the body
-   reference ``x_r`` that they imply relative to the stance foot;
-2. with ``erg=True``, the Explicit Reference Governor (100 Hz, zero-order hold) turns
-   ``x_r`` into the applied reference ``x_w`` that keeps the predicted ground force in the
-   friction pyramid (eq:erg_constraints); otherwise ``x_w = x_r``. The support feet's
-   targets move with ``x_w``;
-3. the IK (:class:`LegIK`) turns the foot targets into joint angles, and their rates through
-   the foot Jacobians;
-4. joint tracking: PD with velocity feed-forward, run by the loop's joint servo at every
-   simulation step (:class:`~harpy_control.controller.JointTargets`), and a static
-   feed-forward (gravity, and the stance leg's share of the VLIP's predicted ground force,
-   ``g(q) - J_st^T f``);
-5. the VLIP (eq:model_vlip) gives the central thrust ``u_t,c`` that tracks ``x_w``, split
+1. the step clock (:class:`~harpy_control.step_clock.StepClock`) says where the walk is: a
+   step ends when its swing foot touches and carries load, early or late, not on the clock;
+   the new stance foot is anchored where it landed;
+2. the body reference ``x_r`` (world frame) follows the stance curve about the stance
+   foot's anchor (section III-A, ``p_B = c - (l_1 + B_st(s))``); the offset that keeps it
+   continuous when the support switches is blended out over the step, so neither ``x_r``
+   nor its rates jump;
+3. with ``erg=True``, the Explicit Reference Governor (100 Hz, zero-order hold) turns
+   ``x_r`` into the applied reference ``x_w`` that keeps the predicted force of every loaded
+   foot in the friction pyramid of the surface under it (eq:erg_constraints), a new support
+   set phased in (:class:`~harpy_control.support_phase_in.SupportPhaseIn`); otherwise
+   ``x_w = x_r``. ``x_w`` is applied with its own rates (the part of ``x_r``'s motion it
+   followed);
+4. foot targets: a support foot's is its anchor relative to ``x_w`` with the torso upright
+   (the joint PD holds the pitch); the swing foot's is the swing curve about ``x_w`` in the
+   gravity-aligned frame, turned into the torso frame by the measured pitch, so it lands
+   where the gait puts it. A late foot keeps descending; the landing height comes from the
+   terrain under the landing point (``Observation.terrain``);
+5. the IK (:class:`LegIK`) turns the foot targets into joint angles, and their rates through
+   the foot Jacobians; joint tracking is a PD with velocity feed-forward, run by the loop's
+   joint servo at every simulation step (:class:`~harpy_control.controller.JointTargets`),
+   and a static feed-forward (gravity, and the support feet's share of the VLIP's predicted
+   ground force, ``g(q) - J_st^T f``);
+6. the VLIP (eq:model_vlip) gives the central thrust ``u_t,c`` that tracks ``x_w``, split
    over the two thrusters as in eq:thruster_walking; the frontal stabiliser adds the
    differential part when it runs beside this controller.
 
 Schedule: ``stand_time`` seconds of quiet standing in the gait's double-support posture,
-then ``steps`` gait cycles, then standing again. A walk that starts elsewhere (feet side by
-side) blends each foot from where it is during its first swing; ``finish = "together"``
-ends with a shorter step that brings the feet side by side.
+then ``steps`` steps, then standing again. A walk that starts elsewhere (feet side by side)
+starts its body reference where the body is, and lifts each foot from where it stands;
+``finish = "together"`` ends with a shorter step that brings the feet side by side.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -33,7 +45,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait, GaitPhase
+from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait
 from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.grf_constraints import GRFConstraints, double_support_split_matrix
 from harpy_control.inverse_kinematics import LegIK
@@ -43,12 +55,15 @@ from harpy_control.reference_governor import ExplicitReferenceGovernor
 from harpy_control.registry import register_controller
 from harpy_control.robot_model import HarpyModel
 from harpy_control.standing_controller import standing_posture
+from harpy_control.step_clock import StepClock, StepPhase
+from harpy_control.support_phase_in import SupportPhaseIn
 from harpy_control.vlip import VLIP
 
 __all__ = ["WalkingController", "gait_posture"]
 
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
 _H_ROWS = 10  # constraint rows recorded: friction pyramid and minimum load, per foot
+_LOADED = 1.0  # [N] normal force above which a foot counts as loaded (the ERG governs it)
 
 
 def _foot_targets_torso(robot: HarpyModel, rel: np.ndarray) -> np.ndarray:
@@ -59,6 +74,19 @@ def _foot_targets_torso(robot: HarpyModel, rel: np.ndarray) -> np.ndarray:
         out[k, 0] += leg.l1[0]
         out[k, 2] += leg.l1[2]
     return out
+
+
+def _static_share(body: np.ndarray, feet: np.ndarray) -> np.ndarray:
+    """Each foot's share of the weight by statics in double support: the lever rule along
+    the line between the feet in the ground plane (the body projected on it), clipped to
+    [0, 1]. A foot that has just landed carries almost nothing; sharing the legs'
+    feed-forward by the measured loads would keep it so."""
+    d = feet[0, :2] - feet[1, :2]
+    dd = float(d.dot(d))
+    if dd < 1e-8:
+        return np.array([0.5, 0.5])
+    w0 = min(max(float((body[:2] - feet[1, :2]).dot(d)) / dd, 0.0), 1.0)
+    return np.array([w0, 1.0 - w0])
 
 
 def gait_posture(
@@ -110,8 +138,17 @@ class WalkingController(Controller):
         erg: Filter the body reference through the ERG (section III-B).
         erg_alpha: ERG rate ``alpha`` [1/s] (paper: 5).
         erg_rate_hz: ERG rate [Hz] (paper: 100, zero-order hold in between).
-        mu: Friction coefficient the ERG's constraints assume.
-        min_normal_force: ``u_z,min`` per loaded foot [N].
+        friction_margin: The ERG assumes this fraction of the static friction of the
+            surface under each foot (``Observation.terrain.friction_at``): 0.75 leaves a
+            quarter of the friction for what its model does not see (impacts, the swing
+            leg's reaction, the body's pitch).
+        mu: Optional cap on the friction the ERG assumes (``None``: the terrain's alone).
+        min_normal_force: ``u_z,min`` per supporting foot [N].
+        erg_phase_in: Time over which a new support set's rows tighten to their true
+            value (:class:`~harpy_control.support_phase_in.SupportPhaseIn`) [s].
+        touchdown_phase: Smallest step phase at which a touch ends the step.
+        descent_rate: Speed at which a late swing foot keeps descending [m/s].
+        max_descent: How far below the swing curve's end it descends at most [m].
         reference_steps: ``[t, dx, dz]`` rows: from time ``t`` [s] on, the body reference
             is offset by ``(dx, dz)`` [m] (a sharp reference change, for stress tests).
         stand_reference: Body reference while standing: ``"gait"`` (where the gait's
@@ -142,8 +179,13 @@ class WalkingController(Controller):
         erg: bool = False,
         erg_alpha: float = 5.0,
         erg_rate_hz: float = 100.0,
-        mu: float = 0.6,
+        friction_margin: float = 0.75,
+        mu: float | None = None,
         min_normal_force: float = 5.0,
+        erg_phase_in: float = 0.1,
+        touchdown_phase: float = 0.5,
+        descent_rate: float = 0.15,
+        max_descent: float = 0.08,
         reference_steps: Sequence[Sequence[float]] = (),
         stand_reference: str = "gait",
         finish: str = "gait",
@@ -162,8 +204,15 @@ class WalkingController(Controller):
         self.use_erg = bool(erg)
         self.erg_alpha = float(erg_alpha)
         self.erg_rate_hz = float(erg_rate_hz)
-        self.mu = float(mu)
+        self.friction_margin = float(friction_margin)
+        if not 0.0 < self.friction_margin <= 1.0:
+            raise ValueError(f"friction_margin = {friction_margin!r} must be in (0, 1]")
+        self.mu = None if mu is None else float(mu)
         self.min_normal_force = float(min_normal_force)
+        self.erg_phase_in = float(erg_phase_in)
+        self.touchdown_phase = float(touchdown_phase)
+        self.descent_rate = float(descent_rate)
+        self.max_descent = float(max_descent)
         self.reference_steps = sorted(tuple(map(float, row)) for row in reference_steps)
         if any(len(row) != 3 for row in self.reference_steps):
             raise ValueError("reference_steps rows must be [t, dx, dz]")
@@ -191,8 +240,13 @@ class WalkingController(Controller):
             "erg": self.use_erg,
             "erg_alpha": self.erg_alpha,
             "erg_rate_hz": self.erg_rate_hz,
+            "friction_margin": self.friction_margin,
             "mu": self.mu,
             "min_normal_force": self.min_normal_force,
+            "erg_phase_in": self.erg_phase_in,
+            "touchdown_phase": self.touchdown_phase,
+            "descent_rate": self.descent_rate,
+            "max_descent": self.max_descent,
             "reference_steps": [list(r) for r in self.reference_steps],
             "stand_reference": self.stand_reference,
             "finish": self.finish,
@@ -221,9 +275,8 @@ class WalkingController(Controller):
         self.erg_every = max(1, round(1.0 / (self.erg_rate_hz * tick)))
         self.erg = ExplicitReferenceGovernor(3, alpha=self.erg_alpha, dt=self.erg_every * tick)
         self.ticks = 0
-        self.x_w: np.ndarray | None = None
-        self._erg_support: np.ndarray | None = None
         self.erg_signals: dict[str, Any] = {}
+        self.phase_in = SupportPhaseIn(self.erg_phase_in)
         n = robot.nv - 6
         self.kp_vec, self.kd_vec = np.zeros(n), np.zeros(n)
         self.leg_slices = []
@@ -236,34 +289,42 @@ class WalkingController(Controller):
         self.ik_joints = [observation.q[7:][s].copy() for s in self.leg_slices]
         self.ik_rates = [np.zeros(3) for _ in self.leg_slices]  # the last joint-rate refs
         self.leg_jacobians: list[np.ndarray | None] = [None, None]
+        self.leg_rotation = np.eye(3)  # torso to world, at the last tick
         # the latest tick's view, for the ERG's model
         self.feet_now = observation.foot_position
         self.feet_force_now = observation.foot_force
-        self._mode, self._stance = "stand", self.gait.first_stance
-        self.support_x = float(observation.foot_position[:, 0].mean())
-        self.cycle = -1
-        self.touchdown: tuple[np.ndarray, np.ndarray] | None = None
         self.touchdown_load = 0.1 * robot.params.total_mass * robot.params.gravity
-        self.stance_foot = observation.foot_position[self.gait.first_stance].copy()
         self.n_thrusters = len(robot.thruster_ids)
-        self.start_offset = self._start_offset(observation)
         self.end_offset = self._end_offset() if self.finish == "together" else np.zeros((2, 3))
-
-    def _start_offset(self, observation: Observation) -> np.ndarray:
-        """Where each foot is, relative to where the gait's first posture puts it (gait
-        coordinates, (2, 3)): zero when the run starts in :func:`gait_posture`. A walk
-        started from another posture (feet side by side, after a landing) keeps each foot's
-        offset until that foot's first swing, and blends it out during the swing."""
-        robot = self.robot
+        self.clock = StepClock(
+            self.gait.period,
+            self.steps,
+            self.stand_time,
+            self.gait.first_stance,
+            self.touchdown_phase,
+        )
+        # where each foot became a support (world): the support feet's targets and the
+        # stance curve are taken from it
+        self.anchor = np.array(observation.foot_position, dtype=float)
+        self.support_x = float(self.anchor[:, 0].mean())
+        # each foot's lateral offset from the gait's foot_y (torso frame): kept while it
+        # supports, blended out during its next swing (a walk may start with the feet
+        # closer than the gait's, after a jump's landing)
+        rot = pin.Quaternion(observation.q[6], *observation.q[3:6]).toRotationMatrix()
+        local = (self.anchor - observation.q[:3]) @ rot
+        self.lateral_offset = local[:, 1] - np.asarray(self.gait.foot_y)
+        self.swing_offset = np.zeros(3)  # the swing foot's start, relative to the curve's
+        self.step_rise = 0.0  # terrain height at the landing point over the stance foot's [m]
+        # the body reference starts where the body is; the stance curve takes over during
+        # the first step (offset e, blended out)
         q = observation.q
-        rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
-        rel0, _, _ = self.gait.targets(0.0)
-        out = np.zeros((2, 3))
-        for k, leg in enumerate(robot.params.legs):
-            local = rot.T @ (observation.foot_position[k] - q[:3])
-            actual = np.array([local[0] - leg.l1[0], local[1], local[2] - leg.l1[2]])
-            out[k] = actual - rel0[k]
-        return out
+        start = np.array([float(q[0]), 0.0, float(q[2])])
+        cand, _, _ = self._stance_reference(self.gait.first_stance, 0.0, 0.0, False)
+        self.ref_offset = cand - start
+        self.x_r_gait = start  # the last tick's gait reference (without reference_steps)
+        self.x_w: np.ndarray | None = None
+        self.v_w = np.zeros(3)
+        self.a_w = np.zeros(3)
 
     def _end_offset(self) -> np.ndarray:
         """Where the standing posture (feet side by side, the gait's lateral positions, CoM
@@ -289,30 +350,6 @@ class WalkingController(Controller):
         inside = 0.0 < tg / period - (self.steps - 1) < 1.0
         return f, (df / period if inside else 0.0)
 
-    def _offset_weights(self, tg: float) -> tuple[np.ndarray, np.ndarray]:
-        """Weight of each foot's start offset, and its rate [1/s], at gait time ``tg``."""
-        period = self.gait.period
-        w, dw = np.ones(2), np.zeros(2)
-        for k in range(2):
-            first_swing = 0 if k != self.gait.first_stance else 1  # the cycle it first swings
-            s = tg / period - first_swing
-            if s >= 1.0:
-                w[k] = 0.0
-            elif s > 0.0:
-                _, f, df, _ = smoothstep(s)
-                w[k], dw[k] = 1.0 - f, -df / period
-        return w, dw
-
-    # ------------------------------------------------------------------ schedule
-    def _gait_time(self, t: float) -> tuple[float, str]:
-        tg = t - self.stand_time
-        if tg < 0.0:
-            return 0.0, "stand"
-        end = self.steps * self.gait.period
-        if tg >= end:
-            return end, "stand"
-        return tg, "walk"
-
     # ------------------------------------------------------------------ reference
     def _reference_offset(self, t: float) -> np.ndarray:
         offset = np.zeros(3)
@@ -323,7 +360,8 @@ class WalkingController(Controller):
 
     def _leg_stiffness(self, k: int) -> np.ndarray:
         """Stiffness [N/m] with which leg ``k``'s joint PD pushes the body toward its
-        reference through a planted foot: ``J^-T K_p J^-1`` (torso axes)."""
+        reference through a planted foot: ``R J^-T K_p J^-1 R^T``, world axes (``J`` the
+        leg's Jacobian in the torso frame, ``R`` the torso's measured rotation)."""
         jac = self.leg_jacobians[k]
         if jac is None:
             return np.zeros((3, 3))
@@ -331,40 +369,9 @@ class WalkingController(Controller):
             jinv = inv3(jac)
         except np.linalg.LinAlgError:
             jinv = np.linalg.pinv(jac)
-        return (jinv.T * self.kp_vec[self.leg_slices[k]]) @ jinv
-
-    def _erg_update(self, p_b, v_b, pivot, x_r, v_r, a_r, share) -> None:
-        """One ERG step on the GRF constraints at the current state (eq:erg_constraints)."""
-        start = time.perf_counter()
-        if self.x_w is None:
-            self.x_w = x_r.copy()
-        x_w = self.x_w
-        # support feet: both while standing; the stance foot alone while walking (the other
-        # must be free to lift off and to land)
-        support = share > 0.0 if self._mode == "stand" else np.arange(2) == self._stance
-        forces, jacobians = self._foot_force_model(p_b, v_b, pivot, x_w, v_r, a_r, share, support)
-        constraints = GRFConstraints.from_affine_feet(
-            forces, jacobians, x_w, self.mu, self.min_normal_force, support
-        )
-        res = self.erg.update(x_w, x_r, constraints.J, constraints.d, x_r_rate=v_r)
-        self.x_w = res.x_w
-        # a new support set (a step boundary): the feet's measured forces, which anchor the
-        # prediction, belong to the previous one (the foot that just landed carries less
-        # than u_z,min), so no applied reference can satisfy the new set at once
-        changed = self._erg_support is not None and bool(np.any(support != self._erg_support))
-        self._erg_support = support.copy()
-        elapsed = (time.perf_counter() - start) * 1e6
-        h_r = np.full(_H_ROWS, np.nan)  # fixed size for the record: 5 rows per foot
-        h_w = np.full(_H_ROWS, np.nan)
-        h_r[: len(res.h_r)] = res.h_r
-        h_w[: len(res.h_w)] = res.h_w
-        self.erg_signals = {
-            "h_r": h_r,
-            "h_w": h_w,
-            "erg_branch": float(res.branch.code),
-            "erg_us": elapsed,
-            "erg_support_changed": float(changed),
-        }
+        stiff = (jinv.T * self.kp_vec[self.leg_slices[k]]) @ jinv
+        rot = self.leg_rotation  # torso axes to world axes (pitch and roll included)
+        return rot @ stiff @ rot.T
 
     def _foot_force_model(
         self,
@@ -403,59 +410,201 @@ class WalkingController(Controller):
                 jacobians[:, 2] = split @ jacobians.sum(axis=0)
         return self.feet_force_now, jacobians
 
-    # ------------------------------------------------------------------ tick
-    def _early_touchdown(
-        self, observation: Observation, ph: GaitPhase, rel: np.ndarray, rel_vel: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """A swing foot that lands before the step ends stops swinging: from then on it
-        moves with the stance foot (double support) instead of being dragged forward."""
-        sw = ph.swing
-        loaded = (
-            observation.foot_contact[sw] and observation.foot_force[sw, 2] > self.touchdown_load
-        )
-        if self.touchdown is None and loaded and ph.s > 0.5:
-            self.touchdown = (rel[sw].copy(), rel[ph.stance].copy())
-        if self.touchdown is None:
-            return rel, rel_vel
-        sw0, st0 = self.touchdown
-        rel, rel_vel = rel.copy(), rel_vel.copy()
-        rel[sw] = sw0 + (rel[ph.stance] - st0)
-        rel_vel[sw] = rel_vel[ph.stance]
-        return rel, rel_vel
+    # ------------------------------------------------------------------ references
+    def _stance_reference(
+        self, stance: int, s: float, tg: float, moving: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The body position the stance curve puts the body at, relative to the stance
+        foot's anchor (world frame, the torso upright), and its two rates:
+        ``p_B = c - (l_1 + B_st(s))`` (the finish's end offset blended in over the last
+        step). No rates while standing (``moving`` false)."""
+        leg = self.robot.params.legs[stance]
+        bez, dbez, ddbez = self.gait.stance_curve(s)
+        w_end, dw_end = self._end_weight(tg) if tg > 0.0 else (0.0, 0.0)
+        off_end = self.end_offset[stance, [0, 2]]
+        bez = bez + w_end * off_end
+        dbez = dbez + dw_end * off_end
+        c = self.anchor[stance]
+        x = np.array([c[0] - leg.l1[0] - bez[0], 0.0, c[2] - leg.l1[2] - bez[1]])
+        if not moving:
+            return x, np.zeros(3), np.zeros(3)
+        return x, -np.array([dbez[0], 0.0, dbez[1]]), -np.array([ddbez[0], 0.0, ddbez[1]])
 
+    def _body_reference(self, ph: StepPhase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``x_r`` and its rates (world frame): the stance curve about the stance foot's
+        anchor, minus the offset ``e`` that made it continuous when the step began, blended
+        out over the step with a quintic smoothstep (zero rate and curvature at both ends,
+        so neither ``x_r`` nor its rates jump at a support switch)."""
+        period = self.gait.period
+        tg = (ph.cycle + ph.s) * period
+        moving = ph.mode == "walk"
+        x, v, a = self._stance_reference(ph.stance, ph.s, tg, moving)
+        _, f, df, ddf = smoothstep(ph.s) if moving else (0.0, 0.0, 0.0, 0.0)
+        e = self.ref_offset
+        x = x - (1.0 - f) * e
+        if moving:
+            v = v + (df / period) * e
+            a = a + (ddf / period**2) * e
+        return x, v, a
+
+    def _start_step(self, observation: Observation, ph: StepPhase) -> None:
+        """A step begins (a touchdown, or the walk's start): the new stance foot is
+        anchored where it is, the body reference's offset is set so that ``x_r`` goes on
+        from where it was, and the new swing foot's start and landing height are set."""
+        st, sw = ph.stance, ph.swing
+        self.anchor[st] = observation.foot_position[st]
+        self.support_x = float(observation.foot_position[:, 0].mean())
+        if ph.cycle > 0:  # the foot that landed swung onto the gait's foot_y
+            self.lateral_offset[st] = 0.0
+        tg = (ph.cycle + ph.s) * self.gait.period
+        cand, _, _ = self._stance_reference(st, 0.0, tg, False)
+        self.ref_offset = cand - self.x_r_gait
+        if ph.mode != "walk":
+            return
+        # the swing foot lifts from its support target: that offset from the swing curve's
+        # start is blended out during the swing
+        x_w = self.x_w if self.x_w is not None else self.x_r_gait
+        here = self._support_target(sw, x_w)
+        curve, _ = self._swing_curve(sw, 0.0, tg)
+        self.swing_offset = here - curve
+        # where the foot will land (the curve's end about the stance curve's end), and the
+        # terrain's height there over the height under the stance foot
+        leg = self.robot.params.legs[sw]
+        end_body, _, _ = self._stance_reference(st, 1.0, tg + self.gait.period, False)
+        land_x = float(end_body[0] + leg.l1[0] + self.gait.swing.points[4][0])
+        land_y = float(self.anchor[sw, 1])
+        terrain = observation.terrain
+        self.step_rise = terrain.height_at(land_x, land_y) - terrain.height_at(
+            float(self.anchor[st, 0]), float(self.anchor[st, 1])
+        )
+
+    def _support_target(self, k: int, x_w: np.ndarray) -> np.ndarray:
+        """A support foot's target relative to its pelvis point (gait coordinates, torso
+        upright): where its anchor is relative to the applied body reference; laterally at
+        the gait's ``foot_y`` plus the offset it started the walk with."""
+        leg = self.robot.params.legs[k]
+        c = self.anchor[k]
+        lateral = self.gait.foot_y[k] + float(self.lateral_offset[k])
+        return np.array([c[0] - x_w[0] - leg.l1[0], lateral, c[2] - x_w[2] - leg.l1[2]])
+
+    def _swing_curve(self, k: int, s: float, tg: float) -> tuple[np.ndarray, np.ndarray]:
+        """The swing curve of leg ``k`` at phase ``s`` (with the finish's end offset) and its
+        rate, relative to the pelvis point (gait coordinates)."""
+        period = self.gait.period
+        xz = self.gait.swing.position(s)
+        dxz = self.gait.swing.derivative(s) / period
+        w_end, dw_end = self._end_weight(tg) if tg > 0.0 else (0.0, 0.0)
+        pos = np.array([xz[0], self.gait.foot_y[k], xz[1]]) + w_end * self.end_offset[k]
+        vel = np.array([dxz[0], 0.0, dxz[1]]) + dw_end * self.end_offset[k]
+        return pos, vel
+
+    def _swing_target(self, ph: StepPhase) -> tuple[np.ndarray, np.ndarray]:
+        """The swing foot's target relative to its pelvis point and its rate (gait
+        coordinates): the swing curve, its start offset blended out, the landing
+        height's change blended in, and, once the curve has ended without a touchdown,
+        a steady descent."""
+        period = self.gait.period
+        tg = (ph.cycle + ph.s) * period
+        pos, vel = self._swing_curve(ph.swing, ph.s, tg)
+        _, f, df, _ = smoothstep(ph.s)
+        pos = pos + (1.0 - f) * self.swing_offset
+        vel = vel - (df / period) * self.swing_offset
+        pos[2] += f * self.step_rise
+        vel[2] += (df / period) * self.step_rise
+        if ph.late > 0.0:
+            depth = self.descent_rate * ph.late
+            if depth < self.max_descent:
+                vel[2] -= self.descent_rate
+            pos[2] -= min(depth, self.max_descent)
+        return pos, vel
+
+    # ------------------------------------------------------------------ governor
+    def _erg_update(
+        self,
+        observation: Observation,
+        mode: str,
+        stance: int,
+        p_b: np.ndarray,
+        v_b: np.ndarray,
+        pivot: np.ndarray,
+        x_r: np.ndarray,
+        v_r: np.ndarray,
+        a_r: np.ndarray,
+        share: np.ndarray,
+    ) -> None:
+        """One ERG step on the GRF constraints of every loaded foot (eq:erg_constraints):
+        the friction pyramid of each foot that carries load or is scheduled to, with the
+        friction of the surface under it; ``u_z,min`` on the feet that must carry the body
+        (the stance foot, both while standing). A new support set is phased in
+        (:class:`SupportPhaseIn`)."""
+        start = time.perf_counter()
+        if self.x_w is None:
+            self.x_w = x_r.copy()
+        x_w = self.x_w
+        contact = observation.foot_contact
+        forces = observation.foot_force
+        loaded = np.array([bool(contact[k]) and forces[k, 2] > _LOADED for k in range(2)])
+        carrying = np.ones(2, bool) if mode == "stand" else np.arange(2) == stance
+        support = loaded | carrying
+        mus = self._assumed_friction(observation)
+        feet, jacobians = self._foot_force_model(p_b, v_b, pivot, x_w, v_r, a_r, share, support)
+        rows = GRFConstraints.from_affine_feet(
+            feet, jacobians, x_w, mus, self.min_normal_force, support, normal_rows=carrying
+        )
+        key = (tuple(support.tolist()), tuple(carrying.tolist()))
+        h_now = rows.J.dot(x_w) + rows.d
+        slack = self.phase_in.slack(observation.t, key, h_now, self.min_normal_force)
+        d = rows.d + slack
+        res = self.erg.update(x_w, x_r, rows.J, d, x_r_rate=v_r)
+        # the applied reference's rates: the part of the desired reference's motion that
+        # it followed (the governor's own slow correction toward x_r is not fed forward)
+        self.v_w = res.carried * v_r
+        self.a_w = res.carried * a_r
+        self.x_w = res.x_w
+        elapsed = (time.perf_counter() - start) * 1e6
+        # fixed slots for the record: 5 rows per foot (4 friction, 1 load), NaN if absent
+        h_r = np.full(_H_ROWS, np.nan)
+        h_w = np.full(_H_ROWS, np.nan)
+        slots = [5 * k + j for k in range(2) if support[k] for j in range(5 if carrying[k] else 4)]
+        h_r[slots] = res.h_r
+        h_w[slots] = res.h_w
+        self.erg_signals = {
+            "h_r": h_r,
+            "h_w": h_w,
+            "h_slack": float(slack.max(initial=0.0)),
+            "erg_mu": mus,
+            "erg_branch": float(res.branch.code),
+            "erg_us": elapsed,
+            "erg_support_changed": float(self.phase_in.started == observation.t),
+        }
+
+    def _assumed_friction(self, observation: Observation) -> np.ndarray:
+        """The friction coefficient the ERG assumes under each foot: the margin times the
+        static friction of the surface there (capped by ``mu`` when given)."""
+        out = np.empty(2)
+        for k in range(2):
+            x, y = float(observation.foot_position[k, 0]), float(observation.foot_position[k, 1])
+            mu = self.friction_margin * observation.terrain.friction_at(x, y).mu_s
+            out[k] = mu if self.mu is None else min(mu, self.mu)
+        return out
+
+    # ------------------------------------------------------------------ tick
     def step(self, observation: Observation) -> Command:
         robot = self.robot
         q, v = observation.q, observation.v
-        tg, mode = self._gait_time(observation.t)
-        rel, rel_vel, ph = self.gait.targets(tg)
-        w_off, dw_off = self._offset_weights(tg)
-        w_end, dw_end = self._end_weight(tg) if mode == "walk" or tg > 0.0 else (0.0, 0.0)
-        rel = rel + w_off[:, None] * self.start_offset + w_end * self.end_offset
-        rel_vel = rel_vel + dw_off[:, None] * self.start_offset + dw_end * self.end_offset
-        if mode == "stand":
-            rel_vel = np.zeros_like(rel_vel)
-        if ph.cycle != self.cycle:  # a new step: the new stance foot is the pivot
-            self.cycle = ph.cycle
-            self.stance_foot = observation.foot_position[ph.stance].copy()
-            self.support_x = float(observation.foot_position[:, 0].mean())
-            self.touchdown = None
-        if mode == "walk":
-            rel, rel_vel = self._early_touchdown(observation, ph, rel, rel_vel)
+        sw_now = 1 - self.clock.stance_of(self.clock.cycle)
+        touched = bool(observation.foot_contact[sw_now]) and (
+            observation.foot_force[sw_now, 2] > self.touchdown_load
+        )
+        ph = self.clock.advance(observation.t, touched)
+        if ph.started:
+            self._start_step(observation, ph)
+        mode = ph.mode
 
-        # body reference x_r from the stance curve: p_B = c - (l_1 + B_st(s))
-        leg = robot.params.legs[ph.stance]
-        bez, dbez, ddbez = self.gait.stance_curve(ph.s)
-        off = self.start_offset[ph.stance, [0, 2]]
-        off_end = self.end_offset[ph.stance, [0, 2]]
-        bez = bez + w_off[ph.stance] * off + w_end * off_end
-        dbez = dbez + dw_off[ph.stance] * off + dw_end * off_end
-        if mode == "stand":
-            dbez, ddbez = np.zeros(2), np.zeros(2)
-        x_r = self.stance_foot - np.array([leg.l1[0] + bez[0], 0.0, leg.l1[2] + bez[1]])
-        v_r = -np.array([dbez[0], 0.0, dbez[1]])
-        a_r = -np.array([ddbez[0], 0.0, ddbez[1]])
-        x_r[1] = 0.0
-        x_gait = x_r.copy()  # the body position the gait's foot targets imply
+        # body reference x_r (world frame, continuous across steps)
+        x_gait, v_r, a_r = self._body_reference(ph)
+        self.x_r_gait = x_gait
+        x_r = x_gait.copy()
         if mode == "stand" and self.stand_reference == "support":
             # the whole-body CoM over the middle of the feet: balanced without thrust
             com = pin.centerOfMass(robot.model, self.data, q)
@@ -463,54 +612,79 @@ class WalkingController(Controller):
         x_r += self._reference_offset(observation.t)
 
         # body state (base origin = body CoM), world frame
-        rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        quat = pin.Quaternion(q[6], q[3], q[4], q[5])
+        rot = quat.toRotationMatrix()
         p_b = q[:3]
         v_b = rot @ v[:3]
         loads = np.maximum(observation.foot_force[:, 2], 0.0)
         share = loads / loads.sum() if loads.sum() > 1.0 else np.eye(2)[ph.stance]
-        pivot = self.stance_foot
+        pivot = self.anchor[ph.stance]
         if mode == "stand":
+            share = _static_share(p_b, self.anchor)
             # double support: the feet carry the weight straight up (no pendulum about the
             # centre of pressure, which would push the body further over the loaded foot);
             # the thrust does the horizontal part, as in the standing controller
             pivot = np.array([p_b[0], p_b[1], float(observation.foot_position[:, 2].mean())])
 
         self.feet_now = observation.foot_position
-        self._mode, self._stance = mode, ph.stance
         self.feet_force_now = observation.foot_force
+        self.leg_rotation = rot
         # applied reference: the ERG's (at its own rate, held between), or x_r itself
         if self.use_erg:
             if self.ticks % self.erg_every == 0 or self.x_w is None:
-                self._erg_update(p_b, v_b, pivot, x_r, v_r, a_r, share)
+                self._erg_update(
+                    observation, mode, ph.stance, p_b, v_b, pivot, x_r, v_r, a_r, share
+                )
             assert self.x_w is not None
-            x_w = self.x_w
+            x_w, v_w, a_w = self.x_w, self.v_w, self.a_w
         else:
-            x_w = x_r
+            x_w, v_w, a_w = x_r, v_r, a_r
         self.ticks += 1
-        vl = self.vlip.command(p_b, v_b, pivot, x_w, v_r, a_r)
-        # the support feet follow the applied reference: shift their targets by x_w - x_gait
-        shift = np.array([x_w[0] - x_gait[0], 0.0, x_w[2] - x_gait[2]])
-        if np.any(shift):
-            rel = rel.copy()
-            for k in range(2):  # standing: both feet; walking: the stance foot
-                if mode == "stand" or k == ph.stance:
-                    rel[k] -= shift
+        vl = self.vlip.command(p_b, v_b, pivot, x_w, v_w, a_w)
+
+        # foot targets, torso frame, relative to the torso origin: the support feet where
+        # their anchors are relative to the applied reference (torso upright: the joints
+        # hold the pitch); the swing foot on its curve in the gravity-aligned frame, turned
+        # into the torso frame by the measured pitch so that it lands where the gait puts it
+        pitch = math.asin(max(-1.0, min(1.0, 2.0 * (q[6] * q[4] - q[5] * q[3]))))
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        targets = np.zeros((2, 3))
+        rates = np.zeros((2, 3))
+        for k, leg in enumerate(robot.params.legs):
+            if mode == "walk" and k == ph.swing:
+                rel, rel_vel = self._swing_target(ph)
+                # planned about the applied reference, so it lands where the gait puts it
+                # in the world whatever the body's tracking error
+                u = np.array(
+                    [
+                        x_w[0] - p_b[0] + leg.l1[0] + rel[0],
+                        rel[1],
+                        x_w[2] - p_b[2] + leg.l1[2] + rel[2],
+                    ]
+                )
+                # R_y(pitch)^T u: the gait frame's vector in torso axes
+                targets[k] = (cp * u[0] - sp * u[2], u[1], sp * u[0] + cp * u[2])
+                dx, dz = rel_vel[0], rel_vel[2]
+                rates[k] = (cp * dx - sp * dz, 0.0, sp * dx + cp * dz)
+            else:
+                rel = self._support_target(k, x_w)
+                targets[k] = (rel[0] + leg.l1[0], rel[1], rel[2] + leg.l1[2])
+                rates[k] = (-v_w[0], 0.0, -v_w[2])
 
         # IK and joint references; each solve starts where the last tick's joint rates
         # lead (one Gauss-Newton iteration fewer than from the last solution)
-        foot_targets = _foot_targets_torso(robot, rel)
         q_ref = np.zeros(robot.nv - 6)
         qd_ref = np.zeros(robot.nv - 6)
         unreachable = 0
         for k, sl in enumerate(self.leg_slices):
             guess = self.ik_joints[k] + self._tick * self.ik_rates[k]
-            res = self.ik.solve(k, foot_targets[k], guess)
+            res = self.ik.solve(k, targets[k], guess)
             self.ik_joints[k] = res.joints
             self.leg_jacobians[k] = res.jacobian
             unreachable += not res.reachable
             q_ref[sl] = res.joints
             try:
-                qd_ref[sl] = solve3(res.jacobian, rel_vel[k])
+                qd_ref[sl] = solve3(res.jacobian, rates[k])
             except np.linalg.LinAlgError:
                 qd_ref[sl] = 0.0
             self.ik_rates[k] = qd_ref[sl]
@@ -527,22 +701,25 @@ class WalkingController(Controller):
             )[:3]
             tau_ff -= share[k] * (jac.T @ vl.leg_force)
         # the joint PD runs in the loop's servo, every simulation step (JointTargets)
-        targets = JointTargets(q_ref, qd_ref, self.kp_vec, self.kd_vec)
+        joint_targets = JointTargets(q_ref, qd_ref, self.kp_vec, self.kd_vec)
 
         thrust = np.zeros((self.n_thrusters, 3))
         if self.use_thrust:
             thrust[:] = vl.thrust / self.n_thrusters  # eq:thruster_walking, central part
         return Command(
             joint_torques=tau_ff[6:],
-            joint_targets=targets,
+            joint_targets=joint_targets,
             thrust=thrust,
             mode=mode,
             signals={
                 "x_r": x_r,
                 "x_w": x_w,
+                "v_w": v_w,
                 "p_B": p_b,
                 "cycle": float(ph.cycle),
                 "stance": float(ph.stance),
+                "step_phase": ph.s,
+                "late_s": ph.late,
                 "vlip_lambda": vl.lam,
                 "vlip_grf": vl.leg_force,
                 "ik_unreachable": float(unreachable),

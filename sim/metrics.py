@@ -19,7 +19,6 @@ __all__ = ["SLIP_DISTANCE", "compute_metrics", "write_metrics", "quaternion_to_r
 
 SLIP_DISTANCE = 0.002
 """A loaded stance foot that slides farther than this from where it settled slips [m]."""
-_STANCE_SETTLE = 0.02  # [s] after touchdown before the foot's anchor is taken (impact)
 _MIN_LOAD = 1.0  # [N] normal force for a foot to count as loaded
 
 
@@ -50,22 +49,20 @@ def _stance_analysis(record: Record, dt: float) -> tuple[int, float]:
     """Slip events and the largest slide of a loaded stance foot [m].
 
     A stance phase is a run of steps in which a foot is loaded (in contact, > 1 N). Its
-    anchor is where the foot is 20 ms after touchdown (past the impact transient); the
-    phase slips once if the foot later slides more than ``SLIP_DISTANCE`` from it.
+    anchor is where the foot is at the first loaded instant (nothing of the touchdown is
+    left out); the phase slips once if the foot later slides more than ``SLIP_DISTANCE``
+    from it, in the ground plane.
     """
     pos = record["foot_pos"][:, :, :2]
     grf = record["grf"]
     surface = record["foot_surface"]
-    settle = max(1, int(round(_STANCE_SETTLE / dt)))
     events = 0
     worst = 0.0
     for k in range(pos.shape[1]):
         loaded = (surface[:, k] >= 0) & (np.linalg.norm(grf[:, k], axis=1) > _MIN_LOAD)
         edges = np.flatnonzero(np.diff(np.r_[0, loaded.astype(np.int8), 0]))
         for start, stop in zip(edges[::2], edges[1::2], strict=True):
-            if stop - start <= settle:
-                continue
-            slide = np.linalg.norm(pos[start + settle : stop, k] - pos[start + settle, k], axis=1)
+            slide = np.linalg.norm(pos[start:stop, k] - pos[start, k], axis=1)
             worst = max(worst, float(slide.max()))
             events += int(slide.max() > SLIP_DISTANCE)
     return events, worst
@@ -80,18 +77,12 @@ def _forward_speed(x: np.ndarray, walking: np.ndarray, dt: float) -> float:
 
 
 def _erg_metrics(signals: dict[str, np.ndarray]) -> dict[str, Any]:
-    """The ERG's constraint values: of the applied reference (``h_w``) and of the target
-    (``h_r``). ``min_h_w`` leaves out the ERG ticks at a change of the support set (a step
-    boundary), where the measured forces the prediction is anchored to still belong to the
-    previous support; ``min_h_w_all`` keeps them."""
+    """The ERG's constraint values over every one of its ticks, nothing left out: of the
+    applied reference (``h_w``) and of the target (``h_r``)."""
     h_w, h_r = signals.get("h_w"), signals.get("h_r")
     changed = signals.get("erg_support_changed")
-    settled = h_w
-    if h_w is not None and changed is not None:
-        settled = h_w[changed == 0.0]
     return {
-        "min_h_w": _finite_min(settled),
-        "min_h_w_all": _finite_min(h_w),
+        "min_h_w": _finite_min(h_w),
         "min_h_r": _finite_min(h_r),
         "erg_support_changes": (
             int(np.count_nonzero(np.diff(np.r_[0.0, changed]) > 0)) if changed is not None else None

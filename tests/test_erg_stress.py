@@ -66,11 +66,14 @@ def test_with_the_erg_the_feet_stay_in_the_pyramid_and_slide_less(runs) -> None:
 
 
 def test_the_erg_also_governs_walking() -> None:
-    """In the walk scenario the ERG (with the reference rate fed forward) smooths the jump
-    of the body reference at each touchdown and the robot walks on."""
+    """In the walk scenario with the ERG on, the applied reference keeps every loaded foot's
+    rows over every ERG tick (nothing left out), follows the continuous body reference,
+    and no foot slips."""
     record, m = run(True, "walk", 4.0)
     assert record.status == "ok"
     assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
-    assert m["min_h_r"] < 0.0  # touchdowns: the reference jumps
+    assert m["min_h_w"] >= -1e-6
+    assert m["slip_events"] == 0
     lag = np.linalg.norm(record.signals["x_r"] - record.signals["x_w"], axis=1)
-    assert lag.max() > 0.02 and np.median(lag) < 0.01
+    assert np.median(lag) < 0.01
+    assert np.abs(np.diff(record.signals["x_w"], axis=0)).max() < 0.01

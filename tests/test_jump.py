@@ -14,7 +14,6 @@ from harpy_control import HarpyModel
 from harpy_control.record import Record
 from harpy_control.registry import make_controller
 from harpy_control.supervisor import ModeSupervisor, Segment
-from harpy_control.walking_controller import WalkingController
 from sim.metrics import compute_metrics
 
 
@@ -83,23 +82,6 @@ def test_metrics_recomputed_from_the_record_equal_the_run(jump_run) -> None:
     again = compute_metrics(rec)
     for key in ("flight_rms_com_error_m", "landing_min_foot_ahead_m", "jumps", "cycles_completed"):
         assert again[key] == m[key]
-
-
-def test_a_walk_starts_from_the_feet_side_by_side() -> None:
-    """The start offsets: zero from the gait posture; otherwise each foot keeps its offset
-    until its first swing and blends it out during that swing."""
-    w = WalkingController(steps=3, stand_time=0.0)
-    period = w.gait.period
-    w_off = [w._offset_weights(t)[0] for t in (0.0, 0.5 * period, period, 1.5 * period, 3.0)]
-    swing0 = 1 - w.gait.first_stance
-    stance0 = w.gait.first_stance
-    assert w_off[0][swing0] == 1.0 and 0.0 < w_off[1][swing0] < 1.0 and w_off[2][swing0] == 0.0
-    assert w_off[1][stance0] == 1.0 and 0.0 < w_off[3][stance0] < 1.0 and w_off[4][stance0] == 0
-    h = 1e-6
-    for t in (0.2, 0.9, 1.3):
-        w1, dw = w._offset_weights(t)
-        w2, _ = w._offset_weights(t + h)
-        np.testing.assert_allclose((w2 - w1) / h, dw, atol=1e-4)
 
 
 @pytest.mark.parametrize(
