@@ -115,7 +115,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise HarpyError(f"--duration {duration} must be positive and finite")
     robot = HarpyModel.load(args.urdf)
     controllers = scenario.build_controllers()
-    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    sim = Simulator(
+        robot,
+        controllers,
+        scenario.terrain,
+        scenario.ground,
+        dt=scenario.dt,
+        disturbances=scenario.disturbances,
+    )
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
     show = not args.no_progress and sys.stderr.isatty()
     progress = _ProgressBar(f"{scenario.name}") if show else None

@@ -16,6 +16,7 @@ kinematics in it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,8 @@ import pinocchio as pin
 
 from harpy_control.exceptions import RobotDescriptionError
 from harpy_control.robot_model import HarpyModel
+from sim.disturbances import Push
+from sim.friction_patches import patch_at
 from sim.ground import GroundModel, GroundParams
 from sim.terrain import NO_CONTACT, Terrain
 
@@ -113,6 +116,11 @@ class Dynamics:
             )
         )
         self._ground_c = _ground_constants(ground.params)
+        # friction patches, the one on top first: (x0, x1, y0, y1, the ground law's constants)
+        self._patches = [
+            (p.x[0], p.x[1], p.y[0], p.y[1], _ground_constants(p.ground(ground.params)))
+            for p in reversed(terrain.patches)
+        ]
         self._release_rate = -1.0 / ground.params.release_time
         self._thrust_one_joint = len(set(self._thr_joint)) == 1 and self._thr_joint[0] == 1
         boxes = terrain.boxes
@@ -124,6 +132,32 @@ class Dynamics:
             max((b[2] for b in self._box_xy), default=-np.inf),
         )
         self.hold(np.zeros((len(robot.thruster_ids), 3)))
+        self._pushes: tuple[Push, ...] = ()
+        self._pushed: set[int] = set()  # joints whose force a push wrote
+
+    def push(self, pushes: Sequence[Push]) -> None:
+        """Hold these pushes (world forces at link points) for the evaluations that follow;
+        an empty sequence ends them. Each acts as the spatial force of
+        :meth:`Push.wrench` on its joint, the generalized force ``J^T f``."""
+        self._pushes = tuple(pushes)
+        for j in self._pushed - {p.joint for p in self._pushes}:
+            if j not in self._foot_joint:  # a foot's joint force is rewritten anyway
+                self._fext[j].vector[:] = 0.0
+        self._pushed = {p.joint for p in self._pushes}
+
+    def _apply_pushes(self) -> None:
+        """Add the held pushes to the joints' forces (after the feet's are written)."""
+        sums: dict[int, np.ndarray] = {}
+        for p in self._pushes:
+            w = p.wrench(self.data)
+            sums[p.joint] = sums[p.joint] + w if p.joint in sums else w
+        for j, w in sums.items():
+            if j in self._foot_joint:
+                k = self._foot_joint.index(j)
+                self._foot_wrench[k][:] += w
+                self._loaded[k] = True  # so the next evaluation clears it
+            else:
+                self._fext[j].vector[:] = w
 
     # ------------------------------------------------------------------ the hot path
     def hold(self, thrust: np.ndarray) -> None:
@@ -175,6 +209,7 @@ class Dynamics:
         normal, loaded = self._normal, self._loaded
         box_top, boxes = self._box_top, self._box_xy
         box_x0, box_x1 = self._box_x
+        patches = self._patches
         bristles = bristle.ravel().tolist()
         for k, (fid, wrench, aligned, (rx, ry, rz)) in enumerate(self._foot_loop):
             # the foot frame's placement, rotation and position in one read
@@ -203,6 +238,13 @@ class Dynamics:
                 vx, vy, vz = pin.getFrameVelocity(model, data, fid, _LWA).linear.tolist()
                 vel[k] = (vx, vy, vz)
                 surface = 0
+                if patches:  # a friction patch under the foot: its constants
+                    for x0, x1, y0, y1, consts in patches:
+                        if x0 <= px <= x1 and y0 <= py <= y1:
+                            k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s = consts
+                            break
+                    else:
+                        k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s = self._ground_c
                 # GroundModel.force on flat ground (normal z, tangents x and y), the same
                 # arithmetic in the same order, the Stribeck curve inlined
                 fz = k_g * -pz
@@ -236,6 +278,8 @@ class Dynamics:
             lz = r02 * fx + r12 * fy + r22 * fz
             wrench[:] = (lx, ly, lz, ry * lz - rz * ly, rz * lx - rx * lz, rx * ly - ry * lx)
             loaded[k] = True
+        if self._pushes:
+            self._apply_pushes()
         if self._thrust_one_joint:  # as accelerate(), inlined: this is the hot path
             np.dot(self._thrust_map, self._oMi[1].rotation.T.reshape(9), out=tau[:6])
             return pin.aba(model, data, q, v, tau, self._fext), np.array(zdot)
@@ -333,7 +377,11 @@ class Dynamics:
                 rate = -1.0 / self.ground.params.release_time
                 zdot[k] = rate * bristle[k]
                 continue
-            f, dz, fnk = self.ground.force(contact, vk.tolist(), bristle[k].tolist())
+            params = None
+            if contact.surface == 0:  # the floor: a friction patch there, if any
+                patch = patch_at(self.terrain.patches, float(pk[0]), float(pk[1]))
+                params = None if patch is None else patch.ground(self.ground.params)
+            f, dz, fnk = self.ground.force(contact, vk.tolist(), bristle[k].tolist(), params)
             force[k] = f
             zdot[k] = dz
             fn[k] = fnk
@@ -368,6 +416,8 @@ class Dynamics:
                 rx * fy - ry * fx,
             )
             self._loaded[k] = True
+        if self._pushes:
+            self._apply_pushes()
         tau = self._tau
         tau[6:] = joint_torques
         if self._thrust_one_joint:

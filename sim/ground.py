@@ -93,7 +93,11 @@ class GroundModel:
         self.params = params if params is not None else GroundParams()
 
     def force(
-        self, contact: Contact, velocity: tuple[float, float, float], bristle: tuple[float, float]
+        self,
+        contact: Contact,
+        velocity: tuple[float, float, float],
+        bristle: tuple[float, float],
+        params: GroundParams | None = None,
     ) -> tuple[tuple[float, float, float], tuple[float, float], float]:
         """Contact force on the point, world frame.
 
@@ -101,11 +105,13 @@ class GroundModel:
             contact: The terrain query for the point.
             velocity: The point's world-frame velocity [m/s].
             bristle: Bristle deflections along the contact's two tangents [m].
+            params: The surface's parameters where they differ from the model's own (a
+                friction patch); ``None``: the model's.
 
         Returns:
             ``(force [N], d bristle/dt [m/s], normal force [N])``.
         """
-        p = self.params
+        p = self.params if params is None else params
         z1, z2 = bristle
         if contact.surface == NO_CONTACT:
             rate = -1.0 / p.release_time

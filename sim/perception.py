@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from harpy_control.terrain_view import Friction, Obstacle
+from sim.friction_patches import patch_at
 from sim.ground import GroundParams
 from sim.terrain import Terrain
 
@@ -33,4 +34,10 @@ class TerrainPerception:
         return self._terrain.height_at(x, y)
 
     def friction_at(self, x: float, y: float) -> Friction:
+        """The friction under ``(x, y)``: a patch's on the floor, the ground's elsewhere
+        (box tops included)."""
+        if self._terrain.patches and self._terrain.height_at(x, y) <= 0.0:
+            patch = patch_at(self._terrain.patches, x, y)
+            if patch is not None:
+                return Friction(patch.mu_s, patch.mu_c)
         return self._friction

@@ -25,6 +25,19 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
     center = [1.0, 0.0, 0.1]
     size = [0.2, 1.0, 0.2]
 
+    [[terrain.patches]]       # ground with its own friction (sim/friction_patches.py)
+    name = "ice"
+    x = [2.0, 3.5]
+    y = [-1.0, 1.0]
+    mu_s = 0.3
+    mu_c = 0.27
+
+    [[disturbances]]          # a push (sim/disturbances.py)
+    t = 3.0
+    duration = 0.1
+    force = [0.0, 20.0, 0.0]
+    link = "torso"
+
     [[controllers]]
     spec = "standing_pd"      # registered name, entry point, module:Class or file.py:Class
     [controllers.params]
@@ -48,6 +61,8 @@ from harpy_control.exceptions import ScenarioError
 from harpy_control.registry import make_controller
 from harpy_control.robot_model import HarpyModel
 from harpy_control.standing_controller import standing_posture
+from sim.disturbances import Disturbance, parse_disturbances
+from sim.friction_patches import parse_patches
 from sim.ground import GroundParams
 from sim.terrain import Box, Terrain
 
@@ -64,6 +79,7 @@ _TOP_KEYS = {
     "ground",
     "terrain",
     "controllers",
+    "disturbances",
 }
 _INITIAL_KEYS = {"posture", "foot_height", "base_xy", "base_yaw", "base_velocity", "drop_height"}
 _POSTURES = {"controller", "standing"}
@@ -139,6 +155,7 @@ class Scenario:
     controllers: tuple[ControllerSpec, ...]
     raw: dict[str, Any]
     description: str = ""
+    disturbances: tuple[Disturbance, ...] = ()
 
     def build_controllers(self) -> list[Controller]:
         return [c.build() for c in self.controllers]
@@ -202,7 +219,8 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
     ground_raw = _table(raw.get("ground", {}), "ground", ground_keys)
     ground = GroundParams(**{k: _number(v, f"ground.{k}") for k, v in ground_raw.items()})
 
-    terrain_raw = _table(raw.get("terrain", {}), "terrain", {"boxes"})
+    terrain_raw = _table(raw.get("terrain", {}), "terrain", {"boxes", "patches"})
+    patches = parse_patches(terrain_raw.get("patches", []))
     boxes_raw = terrain_raw.get("boxes", [])
     if not isinstance(boxes_raw, list):
         raise ScenarioError("terrain.boxes must be an array of tables")
@@ -239,10 +257,11 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
         cycle_period=cycle,
         initial=initial,
         ground=ground,
-        terrain=Terrain(boxes),
+        terrain=Terrain(boxes, patches),
         controllers=tuple(controllers),
         raw=raw,
         description=str(raw.get("description", "")),
+        disturbances=parse_disturbances(raw.get("disturbances", [])),
     )
 
 

@@ -23,6 +23,7 @@ from harpy_control.controller import Command, Controller, JointTargets, Observat
 from harpy_control.exceptions import ScenarioError
 from harpy_control.record import SIGNAL_PREFIX, Record
 from harpy_control.robot_model import HarpyModel
+from sim.disturbances import Disturbance, Push, resolve_pushes
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel, GroundParams
 from sim.integrator import rk4_step
@@ -118,6 +119,8 @@ class Simulator:
         ground: Ground model parameters; the paper's when ``None``.
         dt: Integration step [s].
         limits: When to stop a run.
+        disturbances: Pushes on links (:mod:`sim.disturbances`), recorded as
+            ``disturbance_force`` and ``disturbance_point`` (N x n_pushes x 3, world).
     """
 
     def __init__(
@@ -128,6 +131,7 @@ class Simulator:
         ground: GroundParams | None = None,
         dt: float = 5e-4,
         limits: SimulationLimits | None = None,
+        disturbances: Sequence[Disturbance] = (),
     ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ScenarioError(f"dt = {dt!r} s must be a positive number")
@@ -144,6 +148,7 @@ class Simulator:
         self._tilt_quick = math.sin(math.radians(self.limits.max_tilt_deg) / 2.0)
         self.n_joints = robot.nv - 6
         self.n_thrusters = len(robot.thruster_ids)
+        self.pushes = resolve_pushes(robot, disturbances)
 
     def _decimation(self, controller: Controller) -> int:
         if controller.rate_hz is None:
@@ -217,6 +222,11 @@ class Simulator:
             "foot_surface": np.zeros((n, nf), dtype=np.int64),
             "bristle": np.zeros((n, nf, 2)),
         }
+        pushes = self.pushes
+        if pushes:
+            rec["disturbance_force"] = np.zeros((n, len(pushes), 3))
+            rec["disturbance_point"] = np.zeros((n, len(pushes), 3))
+        pushing: list[Push] = []
         # what changes only at controller ticks is stored then and forward-filled
         held_rec = _Signals(n)
         signals = _Signals(n)
@@ -279,6 +289,11 @@ class Simulator:
         for i in range(n):
             t = i * dt
             due = i == next_due
+            if pushes:  # the pushes acting over this step (held through its RK4 stages)
+                now_pushing = [p for p in pushes if p.disturbance.active(t)]
+                if now_pushing != pushing:
+                    pushing = now_pushing
+                    dyn.push(pushing)
             if servo_on and not due:  # the joint servo on the state at the step's start
                 raw = servo(t, q, v)
             a1, zd = evaluate(q, v, z, tau_full)
@@ -367,6 +382,11 @@ class Simulator:
             r_foot[i] = dyn._pos
             r_surface[i] = surface
             r_bristle[i] = z
+            if pushes:
+                for k, p in enumerate(pushes):
+                    rec["disturbance_point"][i, k] = p.world_point(dyn.data)
+                    if p in pushing:
+                        rec["disturbance_force"][i, k] = p.disturbance.force
             rows = i + 1
             q, v, z = rk4_step(model, rhs, q, v, z, dt, first=(a1, zd))
             # |v| <= max_speed implies every rate within it, and finite (NaN fails both)

@@ -1,4 +1,5 @@
-"""Terrain: flat ground at z = 0 plus axis-aligned boxes (obstacles).
+"""Terrain: flat ground at z = 0 plus axis-aligned boxes (obstacles), and patches of the
+ground with their own friction (:mod:`sim.friction_patches`).
 
 A contact query finds, for a point, the solid it penetrates and the surface it is nearest
 to exit through: the ground, or a box's top, side or bottom. Surface ids are ``0`` for the
@@ -10,10 +11,14 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from harpy_control.exceptions import ScenarioError
+
+if TYPE_CHECKING:
+    from sim.friction_patches import FrictionPatch
 
 __all__ = ["Box", "Contact", "Terrain", "GROUND", "NO_CONTACT"]
 
@@ -86,10 +91,16 @@ _FREE = Contact(NO_CONTACT, 0.0, _UP, _TANGENTS[2])
 
 
 class Terrain:
-    """Flat ground at z = 0 plus boxes."""
+    """Flat ground at z = 0 plus boxes, and friction patches on the ground.
 
-    def __init__(self, boxes: Iterable[Box] = ()) -> None:
+    Args:
+        boxes: The obstacles.
+        patches: Rectangles of the ground with their own friction (the last on top).
+    """
+
+    def __init__(self, boxes: Iterable[Box] = (), patches: Iterable[FrictionPatch] = ()) -> None:
         self.boxes: tuple[Box, ...] = tuple(boxes)
+        self.patches: tuple[FrictionPatch, ...] = tuple(patches)
         self._lower = np.array([b.lower for b in self.boxes]).reshape(-1, 3)
         self._upper = np.array([b.upper for b in self.boxes]).reshape(-1, 3)
 

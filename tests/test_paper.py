@@ -31,7 +31,8 @@ def test_the_main_job_meets_the_done_when(paper_run) -> None:
     assert m["cycles_completed"] == 16
     assert m["obstacle_contacts"] == 0
     assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
-    assert m["min_h_w"] >= -1e-6  # over the ERG's ticks with a settled support set
+    assert m["min_h_w"] >= -1e-6  # over every ERG tick, nothing left out
+    assert m["slip_events"] == 0  # counted from each foot's first loaded instant
     assert m["min_h_r"] < 0.0  # the ERG had work to do
     assert m["jumps"] == 2 and m["flight_rms_com_error_m"] < 0.05
     assert m["landing_min_foot_ahead_m"] >= 0.0
