@@ -57,6 +57,7 @@ from harpy_control.robot_model import HarpyModel
 from harpy_control.standing_controller import standing_posture
 from harpy_control.step_clock import StepClock, StepPhase
 from harpy_control.support_phase_in import SupportPhaseIn
+from harpy_control.terrain_view import TerrainView
 from harpy_control.vlip import VLIP
 
 __all__ = ["WalkingController", "gait_posture"]
@@ -87,6 +88,24 @@ def _static_share(body: np.ndarray, feet: np.ndarray) -> np.ndarray:
         return np.array([0.5, 0.5])
     w0 = min(max(float((body[:2] - feet[1, :2]).dot(d)) / dd, 0.0), 1.0)
     return np.array([w0, 1.0 - w0])
+
+
+def _clear_of_edges(terrain: TerrainView, x: float, y: float, margin: float) -> float:
+    """How far to move a landing point along x [m] so that the surface is level within
+    ``margin`` of it on either side: the smallest shift (in 5 mm steps, up to three margins,
+    forward first) that keeps a point foot off a step's edge; 0 where the ground is level
+    or no such point is near."""
+    if margin <= 0.0:
+        return 0.0
+    for i in range(int(round(3.0 * margin / 0.005)) + 1):
+        for shift in (0.005 * i, -0.005 * i) if i else (0.0,):
+            h = terrain.height_at(x + shift, y)
+            if (
+                terrain.height_at(x + shift - margin, y) == h
+                and terrain.height_at(x + shift + margin, y) == h
+            ):
+                return shift
+    return 0.0
 
 
 def gait_posture(
@@ -149,6 +168,8 @@ class WalkingController(Controller):
         touchdown_phase: Smallest step phase at which a touch ends the step.
         descent_rate: Speed at which a late swing foot keeps descending [m/s].
         max_descent: How far below the swing curve's end it descends at most [m].
+        edge_margin: A landing point is moved fore-aft until the terrain is level this far
+            on either side of it (a point foot on a step's edge slides off it) [m].
         reference_steps: ``[t, dx, dz]`` rows: from time ``t`` [s] on, the body reference
             is offset by ``(dx, dz)`` [m] (a sharp reference change, for stress tests).
         stand_reference: Body reference while standing: ``"gait"`` (where the gait's
@@ -186,6 +207,7 @@ class WalkingController(Controller):
         touchdown_phase: float = 0.5,
         descent_rate: float = 0.15,
         max_descent: float = 0.08,
+        edge_margin: float = 0.04,
         reference_steps: Sequence[Sequence[float]] = (),
         stand_reference: str = "gait",
         finish: str = "gait",
@@ -213,6 +235,7 @@ class WalkingController(Controller):
         self.touchdown_phase = float(touchdown_phase)
         self.descent_rate = float(descent_rate)
         self.max_descent = float(max_descent)
+        self.edge_margin = float(edge_margin)
         self.reference_steps = sorted(tuple(map(float, row)) for row in reference_steps)
         if any(len(row) != 3 for row in self.reference_steps):
             raise ValueError("reference_steps rows must be [t, dx, dz]")
@@ -247,6 +270,7 @@ class WalkingController(Controller):
             "touchdown_phase": self.touchdown_phase,
             "descent_rate": self.descent_rate,
             "max_descent": self.max_descent,
+            "edge_margin": self.edge_margin,
             "reference_steps": [list(r) for r in self.reference_steps],
             "stand_reference": self.stand_reference,
             "finish": self.finish,
@@ -315,6 +339,7 @@ class WalkingController(Controller):
         self.lateral_offset = local[:, 1] - np.asarray(self.gait.foot_y)
         self.swing_offset = np.zeros(3)  # the swing foot's start, relative to the curve's
         self.step_rise = 0.0  # terrain height at the landing point over the stance foot's [m]
+        self.step_shift = 0.0  # landing point moved fore-aft, clear of terrain edges [m]
         # the body reference starts where the body is; the stance curve takes over during
         # the first step (offset e, blended out)
         q = observation.q
@@ -474,7 +499,8 @@ class WalkingController(Controller):
         land_x = float(end_body[0] + leg.l1[0] + self.gait.swing.points[4][0])
         land_y = float(self.anchor[sw, 1])
         terrain = observation.terrain
-        self.step_rise = terrain.height_at(land_x, land_y) - terrain.height_at(
+        self.step_shift = _clear_of_edges(terrain, land_x, land_y, self.edge_margin)
+        self.step_rise = terrain.height_at(land_x + self.step_shift, land_y) - terrain.height_at(
             float(self.anchor[st, 0]), float(self.anchor[st, 1])
         )
 
@@ -511,6 +537,8 @@ class WalkingController(Controller):
         vel = vel - (df / period) * self.swing_offset
         pos[2] += f * self.step_rise
         vel[2] += (df / period) * self.step_rise
+        pos[0] += f * self.step_shift
+        vel[0] += (df / period) * self.step_shift
         if ph.late > 0.0:
             depth = self.descent_rate * ph.late
             if depth < self.max_descent:
