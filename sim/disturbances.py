@@ -33,6 +33,7 @@ from harpy_control.robot_model import HarpyModel
 __all__ = ["Disturbance", "Push", "parse_disturbances", "resolve_pushes"]
 
 _KEYS = {"t", "duration", "force", "link"}
+_EDGE = 1e-9  # [s] round-off allowed at a push's start and end
 
 
 @dataclass(frozen=True)
@@ -52,8 +53,10 @@ class Disturbance:
     link: str | None = None
 
     def active(self, t: float) -> bool:
-        """Whether the push acts at time ``t`` [s] (from ``t`` included to its end excluded)."""
-        return self.t <= t < self.t + self.duration
+        """Whether the push acts at time ``t`` [s] (from ``t`` included to its end excluded,
+        each to within 1 ns: a step time ``i dt`` that rounds past either edge belongs to
+        the side it is meant to)."""
+        return self.t - _EDGE <= t < self.t + self.duration - _EDGE
 
     @property
     def impulse(self) -> np.ndarray:
