@@ -227,6 +227,9 @@ def build_animation(
         (p, frames.thruster_pos[:, i], thrust[:, i]) for i, p in enumerate(scene.thrust_arrows)
     ]
     arrows += [(p, feet[:, i], grf[:, i]) for i, p in enumerate(scene.grf_arrows)]
+    if scene.push_arrows:  # pushes: at the point they act on, while they act
+        push, where = record["disturbance_force"][rows], record["disturbance_point"][rows]
+        arrows += [(p, where[:, i], push[:, i]) for i, p in enumerate(scene.push_arrows)]
     for path, anchors, forces in arrows:
         animation.clips[Path(tuple(path.strip("/").split("/")))] = _arrow_clip(
             fps, keys, anchors, forces, style

@@ -53,6 +53,7 @@ __all__ = [
     "build_scene",
     "node_path",
     "scenario_boxes",
+    "scenario_patches",
 ]
 
 log = logging.getLogger(__name__)
@@ -94,6 +95,8 @@ class SceneStyle:
             "reference": 0x9467BD,
             "ground": 0xD9D9D9,
             "obstacle": 0x8C564B,
+            "patch": 0x9EDAE5,
+            "push": 0x1F77B4,
         }
     )
 
@@ -132,6 +135,8 @@ class ReplayScene:
         com_trail: The CoM trail's segments.
         reference_marker: Node path of the reference marker, or ``None`` without ``x_r``.
         obstacles: Obstacle name -> node path.
+        patches: Friction patch name -> node path.
+        push_arrows: Arrow node paths, one per push of the record (``disturbance_force``).
     """
 
     commands: list[Any]
@@ -143,6 +148,8 @@ class ReplayScene:
     com_trail: tuple[TrailSegment, ...]
     reference_marker: str | None
     obstacles: dict[str, str]
+    patches: dict[str, str] = field(default_factory=dict)
+    push_arrows: tuple[str, ...] = ()
 
 
 def node_path(*parts: str) -> str:
@@ -293,6 +300,31 @@ def scenario_boxes(record: Record) -> list[dict[str, Any]]:
     return out
 
 
+def scenario_patches(record: Record) -> list[dict[str, Any]]:
+    """The friction patches of the record's scenario, each with ``name``, ``lower``,
+    ``upper`` (x, y corners) and ``mu_s``.
+
+    Raises:
+        RecordError: A patch lacks its x and y extents as [low, high] pairs.
+    """
+    terrain = record.scenario.get("terrain") or {}
+    patches = (terrain.get("patches") or []) if isinstance(terrain, dict) else []
+    out = []
+    for i, patch in enumerate(patches):
+        name = str(patch.get("name", f"patch{i}")) if isinstance(patch, dict) else f"patch{i}"
+        try:
+            x = np.asarray(patch["x"], dtype=float).reshape(2)
+            y = np.asarray(patch["y"], dtype=float).reshape(2)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise RecordError(
+                f"scenario terrain.patches[{i}] ('{name}') needs x and y as [low, high]"
+            ) from exc
+        if not (np.all(np.isfinite([x, y])) and x[0] < x[1] and y[0] < y[1]):
+            raise RecordError(f"scenario terrain.patches[{i}] ('{name}'): bad x or y extent")
+        out.append({"name": name, "lower": np.array([x[0], y[0]]), "upper": np.array([x[1], y[1]])})
+    return out
+
+
 def build_scene(
     record: Record,
     robot: HarpyModel,
@@ -350,6 +382,16 @@ def build_scene(
         material = mg.MeshPhongMaterial(color=colors["obstacle"])
         b.add(path, mg.Mesh(mg.Box(box["size"].tolist()), material), pose)
         obstacles[box["name"]] = path
+    # friction patches: a thin slab on the ground's top face
+    patches: dict[str, str] = {}
+    taken = set()
+    for patch in scenario_patches(record):
+        path = node_path("terrain", "patches", _safe_name(patch["name"], taken))
+        pose = np.eye(4)
+        pose[:3, 3] = [*(0.5 * (patch["lower"] + patch["upper"])), 0.0]  # on the top face
+        slab = mg.Box([*(patch["upper"] - patch["lower"]).tolist(), 2e-3])
+        b.add(path, mg.Mesh(slab, mg.MeshPhongMaterial(color=colors["patch"])), pose)
+        patches[patch["name"]] = path
 
     # force arrows, hidden until the animation shows them
     taken = set()
@@ -362,6 +404,13 @@ def build_scene(
         _arrow(b, path, colors["thrust"], style.arrow_radius)
     for path in grf_arrows:
         _arrow(b, path, colors["grf"], style.arrow_radius)
+    pushes = record.arrays.get("disturbance_force")
+    push_arrows = tuple(
+        node_path("forces", "push", f"{k:02d}")
+        for k in range(0 if pushes is None else pushes.shape[1])
+    )
+    for path in push_arrows:
+        _arrow(b, path, colors["push"], 1.5 * style.arrow_radius)
 
     # CoM: a marker and a trail in segments, each shown from its first frame on
     com_marker = node_path("com", "marker")
@@ -418,6 +467,8 @@ def build_scene(
         com_trail=tuple(segments),
         reference_marker=reference_marker,
         obstacles=obstacles,
+        patches=patches,
+        push_arrows=push_arrows,
     )
 
 
