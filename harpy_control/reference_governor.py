@@ -124,6 +124,9 @@ class ExplicitReferenceGovernor:
         # then copies, skipped
         identity = np.array_equal(self.P, np.eye(dim))
         self._P_inv: np.ndarray | None = None if identity else np.linalg.inv(self.P)
+        # with a deceleration limit: the speed of the last update's own motion (beyond
+        # the carry along the desired reference's rate) [1/s]
+        self.law_rate = np.zeros(dim)
 
     def lyapunov(self, x_r: np.ndarray, x_w: np.ndarray) -> float:
         e = x_r - x_w
@@ -224,6 +227,18 @@ class ExplicitReferenceGovernor:
                 tau = -h_k / r_k
         return max(0.0, tau)
 
+    def _braked(self, J: np.ndarray, h: list[float], step: np.ndarray, decel: float) -> float:
+        """Largest fraction in [0, 1] of ``step`` (made over one period) whose speed toward
+        each row's boundary is at most ``sqrt(2 decel dist)``, ``dist = h_k / |J_k|``."""
+        frac = 1.0
+        for row, h_k in zip(J, h, strict=True):
+            norm = math.sqrt(float(row.dot(row)))
+            toward = -float(row.dot(step)) / (norm * self.dt) if norm > 0.0 else 0.0
+            if toward > 0.0:
+                allowed = math.sqrt(2.0 * decel * max(h_k, 0.0) / norm)
+                frac = min(frac, allowed / toward)
+        return max(0.0, frac)
+
     def update(
         self,
         x_w: np.ndarray,
@@ -231,6 +246,7 @@ class ExplicitReferenceGovernor:
         J: np.ndarray,
         d: np.ndarray,
         x_r_rate: np.ndarray | None = None,
+        deceleration: float | None = None,
     ) -> ERGStep:
         """One step of the ERG at the controller's rate.
 
@@ -247,9 +263,18 @@ class ExplicitReferenceGovernor:
                 with it as far as the constraints allow (the law of eq:erg_update is derived
                 for a constant ``x_r``; without this a moving reference is tracked with a lag
                 of about ``x_r' / alpha``).
+            deceleration: With it [m/s^2], the applied reference moves as a tracker can
+                follow: from a feasible ``x_w`` its whole step nears each boundary no
+                faster than a stop at this deceleration allows (its speed toward a row at
+                most ``sqrt(2 a dist)``, ``dist`` the distance to the row's boundary), so
+                it comes to rest on the boundary instead of reaching it at full speed; and
+                the law's own motion (beyond the carry along ``x_r_rate``) changes its
+                speed by at most ``a dt`` per update, so it catches up with ``x_r``
+                gently. ``None``: neither limit (the paper's law).
         """
         x_w = np.asarray(x_w, dtype=float)
         x_r = np.asarray(x_r, dtype=float)
+        x_start = x_w
         carried = 1.0
         if x_r_rate is not None and np.asarray(x_r_rate).any():
             carry = self.dt * np.asarray(x_r_rate, dtype=float)
@@ -265,6 +290,13 @@ class ExplicitReferenceGovernor:
         v, br = self._velocity(x_r - x_w, J, h_r_list, h_w_list, violated)
         step = self.dt * v
         clipped = False
+        if deceleration is not None:
+            # the law's own motion (beyond the carry along x_r's rate) changes its speed
+            # by at most a dt per update: x_w catches up with x_r gently
+            change = step / self.dt - self.law_rate
+            size = math.sqrt(float(change.dot(change)))
+            if size > deceleration * self.dt:
+                step = self.dt * (self.law_rate + change * (deceleration * self.dt / size))
         new = x_w + step
         if h_w_list and min(h_w_list) > -self.tol:
             h_w_list = _clamped(h_w_list)
@@ -278,8 +310,23 @@ class ExplicitReferenceGovernor:
                 tangent = self._tangent(J, self._blocking(violated, h_b), x_r - boundary)
                 rest = (1.0 - tau) * self.dt * (self.alpha_t * tangent)
                 new = boundary + self._fraction(h_b, J.dot(rest).tolist(), rest) * rest
+        if deceleration is not None:
+            # the whole motion (carry and law) nears each boundary no faster than a stop
+            # at the deceleration allows
+            h_start = (J.dot(x_start) + d).tolist()
+            frac = 1.0
+            if h_start and min(h_start) > -self.tol:
+                frac = self._braked(J, _clamped(h_start), new - x_start, deceleration)
+            new = x_start + frac * (new - x_start)
+            carried *= frac
+            self.law_rate = (new - x_start - carried * self.dt * _rate(x_r_rate)) / self.dt
         h_new = J.dot(new) + d  # the applied reference's own constraint values
         return ERGStep(new, h_r, h_new, self.lyapunov(x_r, new), br, clipped, carried)
+
+
+def _rate(x_r_rate: np.ndarray | None) -> np.ndarray | float:
+    """The desired reference's rate, 0 without one."""
+    return 0.0 if x_r_rate is None else np.asarray(x_r_rate, dtype=float)
 
 
 def _violated(h: list[float]) -> list[int]:

@@ -49,6 +49,7 @@ from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait
 from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.grf_constraints import GRFConstraints, double_support_split_matrix
 from harpy_control.inverse_kinematics import LegIK
+from harpy_control.lean_constraints import lean_rows
 from harpy_control.linalg3 import inv3, solve3
 from harpy_control.profiles import smoothstep
 from harpy_control.reference_governor import ExplicitReferenceGovernor
@@ -204,6 +205,8 @@ class WalkingController(Controller):
         mu: float | None = None,
         min_normal_force: float = 5.0,
         erg_phase_in: float = 0.1,
+        erg_lean: bool = True,
+        erg_deceleration_g: float = 0.3,
         touchdown_phase: float = 0.5,
         descent_rate: float = 0.15,
         max_descent: float = 0.08,
@@ -232,6 +235,10 @@ class WalkingController(Controller):
         self.mu = None if mu is None else float(mu)
         self.min_normal_force = float(min_normal_force)
         self.erg_phase_in = float(erg_phase_in)
+        self.erg_lean = bool(erg_lean)
+        self.erg_deceleration_g = float(erg_deceleration_g)
+        if not self.erg_deceleration_g > 0.0:
+            raise ValueError(f"erg_deceleration_g = {erg_deceleration_g!r} must be positive")
         self.touchdown_phase = float(touchdown_phase)
         self.descent_rate = float(descent_rate)
         self.max_descent = float(max_descent)
@@ -267,6 +274,8 @@ class WalkingController(Controller):
             "mu": self.mu,
             "min_normal_force": self.min_normal_force,
             "erg_phase_in": self.erg_phase_in,
+            "erg_lean": self.erg_lean,
+            "erg_deceleration_g": self.erg_deceleration_g,
             "touchdown_phase": self.touchdown_phase,
             "descent_rate": self.descent_rate,
             "max_descent": self.max_descent,
@@ -301,6 +310,11 @@ class WalkingController(Controller):
         self.ticks = 0
         self.erg_signals: dict[str, Any] = {}
         self.phase_in = SupportPhaseIn(self.erg_phase_in)
+        # the lean rows of the current stance: (foot, step), the CoM's offset from the
+        # body's origin and the CoM's height over the foot when the stance began [m]
+        self.lean_foot: tuple[int, int] | None = None
+        self.lean_height: float | None = None
+        self.lean_offset = np.zeros(3)
         n = robot.nv - 6
         self.kp_vec, self.kd_vec = np.zeros(n), np.zeros(n)
         self.leg_slices = []
@@ -579,11 +593,29 @@ class WalkingController(Controller):
         rows = GRFConstraints.from_affine_feet(
             feet, jacobians, x_w, mus, self.min_normal_force, support, normal_rows=carrying
         )
+        J, d0 = rows.J, rows.d
+        if self.erg_lean and mode == "walk" and int(support.sum()) == 1:
+            # one point foot: its force leans as the whole-body CoM over it, whatever the
+            # thrust; its fore-aft rows on the lean of the CoM that x_w puts over its
+            # anchor (lean_constraints), fixed through the stance
+            k = int(np.flatnonzero(support)[0])
+            c = self.anchor[k]
+            if self.lean_height is None or self.lean_foot != (k, self.clock.cycle):
+                self.lean_foot = (k, self.clock.cycle)
+                com = pin.centerOfMass(self.robot.model, self.data, observation.q)
+                self.lean_offset = np.array([com[0] - p_b[0], 0.0, com[2] - p_b[2]])
+                self.lean_height = float(x_w[2] + self.lean_offset[2] - c[2])
+            weight = self.robot.params.total_mass * self.robot.params.gravity
+            lj, ld = lean_rows(float(mus[k]), c, self.lean_offset, weight, self.lean_height)
+            J, d0 = J.copy(), d0.copy()
+            J[0:2], d0[0:2] = lj, ld
         key = (tuple(support.tolist()), tuple(carrying.tolist()))
-        h_now = rows.J.dot(x_w) + rows.d
+        h_now = J.dot(x_w) + d0
         slack = self.phase_in.slack(observation.t, key, h_now, self.min_normal_force)
-        d = rows.d + slack
-        res = self.erg.update(x_w, x_r, rows.J, d, x_r_rate=v_r)
+        d = d0 + slack
+        # x_w comes to rest on a boundary and catches up with x_r no harder than this
+        brake = self.erg_deceleration_g * self.robot.params.gravity if self.erg_lean else None
+        res = self.erg.update(x_w, x_r, J, d, x_r_rate=v_r, deceleration=brake)
         # the applied reference's rates: the part of the desired reference's motion that
         # it followed (the governor's own slow correction toward x_r is not fed forward)
         self.v_w = res.carried * v_r

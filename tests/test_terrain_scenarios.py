@@ -3,13 +3,15 @@ as steps) and ``ice`` (a mu_s = 0.3 patch of floor)."""
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
 from harpy_control import HarpyModel
 from harpy_control.bezier_gait import BezierGait
 from sim.metrics import compute_metrics
-from sim.scenario import load_scenario
+from sim.scenario import load_scenario, parse_scenario
 from sim.simulator import Simulator
 
 
@@ -58,13 +60,41 @@ def test_every_step_ends_on_a_touchdown_at_its_tread(steps_run) -> None:
         assert record["foot_surface"][i, k] >= 0
 
 
-def test_on_ice_the_target_reference_asks_for_more_friction_than_there_is() -> None:
+@pytest.fixture(scope="module")
+def ice_runs():
+    """``ice`` as it is (the ERG on) and the same walk with ``erg = false``."""
+    governed = run("ice")
+    raw = copy.deepcopy(governed[0].raw)
+    raw["controllers"][0]["params"]["erg"] = False
+    scenario = parse_scenario(raw, "ice_without_erg")
+    robot = HarpyModel.load()
+    controllers = scenario.build_controllers()
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    record = sim.run(q0, v0, scenario.duration, scenario=scenario.raw)
+    return governed, (scenario, record, compute_metrics(record))
+
+
+def _slides(record) -> list[tuple[float, float]]:
+    """(where the foot was first loaded [m], its largest slide from there [m]) per stance
+    phase of each foot, computed here from the recorded feet (not by sim.metrics)."""
+    pos, grf, surf = record["foot_pos"], record["grf"], record["foot_surface"]
+    out = []
+    for k in range(2):
+        loaded = (surf[:, k] >= 0) & (np.linalg.norm(grf[:, k], axis=1) > 1.0)
+        edges = np.flatnonzero(np.diff(np.r_[0, loaded.astype(np.int8), 0]))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            slide = np.linalg.norm(pos[a:b, k, :2] - pos[a, k, :2], axis=1).max()
+            out.append((float(pos[a, k, 0]), float(slide)))
+    return out
+
+
+def test_on_ice_the_target_reference_asks_for_more_friction_than_there_is(ice_runs) -> None:
     """Walking across the ice with the ERG, the target reference violates the friction the
-    governor assumes on the patch (0.75 of its mu_s) for more than 0.5 s, and the patch is
-    felt: the feet slide on it, not on the floor around it. (The governor does not yet
-    prevent those slides: see the README.)"""
-    scenario, record, m = run("ice")
-    assert record.status == "ok"
+    governor assumes on the patch (0.75 of its mu_s) for more than 0.5 s, and each foot's
+    assumed friction is the surface's under it."""
+    (scenario, record, m), _ = ice_runs
+    assert record.status == "ok" and not m["fell"]
     (patch,) = scenario.terrain.patches
     s = record.signals
     rows = np.arange(len(record["t"]))
@@ -75,18 +105,46 @@ def test_on_ice_the_target_reference_asks_for_more_friction_than_there_is() -> N
     h_r = np.where(np.isnan(s["h_r"]), np.inf, s["h_r"]).min(axis=1)
     dt = float(record.meta["dt"])
     assert np.sum((h_r < 0.0) & on_ice & walking) * dt >= 0.5
-    stance_mu = s["erg_mu"][rows, stance]  # the friction assumed under the stance foot
-    np.testing.assert_allclose(stance_mu[on_ice & walking], 0.75 * patch.mu_s)
-    np.testing.assert_allclose(stance_mu[~on_ice & walking], 0.75 * 0.6)
-    # slides of more than 2 mm happen on the ice, or a step from it while the other foot
-    # is on it (the same gait on the plain floor has none: tests/test_walking.py)
+    # the friction assumed under the stance foot, at the ERG's ticks (100 Hz from t = 0;
+    # held in between, while a foot may step off the patch)
+    t = record["t"]
+    period = 1.0 / scenario.controllers[0].build().erg_rate_hz
+    ticks = np.abs(t / period - np.round(t / period)) < 1e-6
+    stance_mu = s["erg_mu"][rows, stance]
+    np.testing.assert_allclose(stance_mu[on_ice & walking & ticks], 0.75 * patch.mu_s)
+    np.testing.assert_allclose(stance_mu[~on_ice & walking & ticks], 0.75 * 0.6)
+
+
+def test_on_ice_the_governor_keeps_every_tick_feasible_and_the_feet_nearly_stuck(
+    ice_runs,
+) -> None:
+    """With the ERG the applied reference satisfies every row at every ERG tick (the
+    single-support fore-aft rows on the CoM's lean, lean_constraints) and the robot walks
+    the 13 steps without falling; the feet slide less than a fifth of what they slide
+    without it. (Slides of 2-6 mm remain, at touchdowns and lift-offs in double support:
+    the done-when's 0 slip events is not met; see the README.)"""
+    (scenario, record, m), (_, record_off, m_off) = ice_runs
+    h_w = record.signals["h_w"]
+    ticks = np.isfinite(h_w).any(axis=1)
+    assert ticks.sum() > 500
+    assert np.nanmin(h_w[ticks]) >= -1e-6 and m["min_h_w"] >= -1e-6
+    assert int(np.nanmax(record.signals["cycle"])) == scenario.controllers[0].params["steps"]
+    on = max(slide for _, slide in _slides(record))
+    off = max(slide for _, slide in _slides(record_off))
+    assert on < 0.2 * off
+    # what slides is on the ice, or a step from it (the same gait on the plain floor has
+    # no slide over 2 mm: tests/test_walking.py)
+    (patch,) = scenario.terrain.patches
     reach = BezierGait().step_length
-    pos, grf, surf = record["foot_pos"], record["grf"], record["foot_surface"]
-    for k in range(2):
-        loaded = (surf[:, k] >= 0) & (np.linalg.norm(grf[:, k], axis=1) > 1.0)
-        edges = np.flatnonzero(np.diff(np.r_[0, loaded.astype(np.int8), 0]))
-        for a, b in zip(edges[::2], edges[1::2], strict=True):
-            slide = np.linalg.norm(pos[a:b, k, :2] - pos[a, k, :2], axis=1).max()
-            if slide > 0.002:
-                assert patch.x[0] - reach <= pos[a, k, 0] <= patch.x[1] + reach
-    assert m["slip_events"] > 0
+    for x, slide in _slides(record):
+        if slide > 0.002:
+            assert patch.x[0] - reach <= x <= patch.x[1] + reach
+
+
+def test_on_ice_without_the_governor_the_feet_slide(ice_runs) -> None:
+    """The same walk with ``erg = false``: the target reference is applied as it is, and
+    the stance feet slide on the ice by centimetres."""
+    _, (_, record, m) = ice_runs
+    assert "h_w" not in record.signals or np.isnan(record.signals["h_w"]).all()
+    assert m["slip_events"] > 0 and m["fell"] is False
+    assert max(slide for _, slide in _slides(record)) > 0.02
