@@ -12,9 +12,11 @@ Each tick:
 3. with ``erg=True``, the Explicit Reference Governor (100 Hz, zero-order hold) turns
    ``x_r`` into the applied reference ``x_w`` that keeps the predicted force of every loaded
    foot in the friction pyramid of the surface under it (eq:erg_constraints), a new support
-   set phased in (:class:`~harpy_control.support_phase_in.SupportPhaseIn`); otherwise
-   ``x_w = x_r``. ``x_w`` is applied with its own rates (the part of ``x_r``'s motion it
-   followed);
+   set phased in (:class:`~harpy_control.support_phase_in.SupportPhaseIn`); in single
+   support the fore-aft rows are on the lean of the CoM over the point foot
+   (:mod:`~harpy_control.lean_constraints`), and ``x_w`` comes to rest on a boundary no
+   harder than ``erg_deceleration_g``; otherwise ``x_w = x_r``. ``x_w`` is applied with
+   its own rates (the part of ``x_r``'s motion it followed);
 4. foot targets: a support foot's is its anchor relative to ``x_w`` with the torso upright
    (the joint PD holds the pitch); the swing foot's is the swing curve about ``x_w`` in the
    gravity-aligned frame, turned into the torso frame by the measured pitch, so it lands
@@ -166,6 +168,14 @@ class WalkingController(Controller):
         min_normal_force: ``u_z,min`` per supporting foot [N].
         erg_phase_in: Time over which a new support set's rows tighten to their true
             value (:class:`~harpy_control.support_phase_in.SupportPhaseIn`) [s].
+        erg_lean: In single support, the ERG's fore-aft friction rows are on the lean of
+            the whole-body CoM that ``x_w`` puts over the stance foot
+            (:func:`~harpy_control.lean_constraints.lean_rows`) instead of on the force
+            predicted at the current state.
+        erg_deceleration_g: The applied reference nears a constraint boundary no faster
+            than a stop at this deceleration allows, and catches up with ``x_r`` changing
+            its own speed by no more than it (``ExplicitReferenceGovernor.update``'s
+            ``deceleration``) [g]; 0: the paper's law, which may stop it dead.
         touchdown_phase: Smallest step phase at which a touch ends the step.
         descent_rate: Speed at which a late swing foot keeps descending [m/s].
         max_descent: How far below the swing curve's end it descends at most [m].
@@ -237,8 +247,8 @@ class WalkingController(Controller):
         self.erg_phase_in = float(erg_phase_in)
         self.erg_lean = bool(erg_lean)
         self.erg_deceleration_g = float(erg_deceleration_g)
-        if not self.erg_deceleration_g > 0.0:
-            raise ValueError(f"erg_deceleration_g = {erg_deceleration_g!r} must be positive")
+        if not self.erg_deceleration_g >= 0.0:
+            raise ValueError(f"erg_deceleration_g = {erg_deceleration_g!r} must be >= 0")
         self.touchdown_phase = float(touchdown_phase)
         self.descent_rate = float(descent_rate)
         self.max_descent = float(max_descent)
@@ -614,7 +624,7 @@ class WalkingController(Controller):
         slack = self.phase_in.slack(observation.t, key, h_now, self.min_normal_force)
         d = d0 + slack
         # x_w comes to rest on a boundary and catches up with x_r no harder than this
-        brake = self.erg_deceleration_g * self.robot.params.gravity if self.erg_lean else None
+        brake = self.erg_deceleration_g * self.robot.params.gravity or None
         res = self.erg.update(x_w, x_r, J, d, x_r_rate=v_r, deceleration=brake)
         # the applied reference's rates: the part of the desired reference's motion that
         # it followed (the governor's own slow correction toward x_r is not fed forward)
