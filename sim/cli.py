@@ -124,7 +124,6 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from sim.metrics import compute_metrics, write_metrics
     from sim.scenario import ControllerSpec, load_scenario
-    from sim.simulator import Simulator
 
     scenario = load_scenario(args.scenario)
     if args.controller:
@@ -134,10 +133,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise HarpyError(f"--duration {duration} must be positive and finite")
     robot = _load_robot(args)
     controllers = scenario.build_controllers()
-    sim = Simulator(
-        robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt,
-        faults=scenario.faults, noise=scenario.noise, seed=scenario.seed,
-    )  # fmt: skip
+    sim = scenario.simulator(robot, controllers)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
     show = not args.no_progress and sys.stderr.isatty()
     progress = _ProgressBar(f"{scenario.name}") if show else None

@@ -27,6 +27,18 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
 
     [plot]
     window = [2.0, 4.0]       # [s], Fig. 5's panel (c) (default: automatic)
+    [[terrain.patches]]       # ground with its own friction (sim/friction_patches.py)
+    name = "ice"
+    x = [2.0, 3.5]
+    y = [-1.0, 1.0]
+    mu_s = 0.3
+    mu_c = 0.27
+
+    [[disturbances]]          # a push (sim/disturbances.py)
+    t = 3.0
+    duration = 0.1
+    force = [0.0, 20.0, 0.0]
+    link = "torso"
 
     [[controllers]]
     spec = "standing_pd"      # registered name, entry point, module:Class or file.py:Class
@@ -49,7 +61,7 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -59,10 +71,15 @@ from harpy_control.exceptions import ScenarioError
 from harpy_control.registry import make_controller
 from harpy_control.robot_model import HarpyModel
 from harpy_control.standing_controller import standing_posture
+from sim.disturbances import Disturbance, parse_disturbances
 from sim.faults import ThrusterFault, parse_faults
+from sim.friction_patches import parse_patches
 from sim.ground import GroundParams
 from sim.noise import SensorNoise, parse_noise
 from sim.terrain import Box, Terrain
+
+if TYPE_CHECKING:
+    from sim.simulator import Simulator
 
 __all__ = ["SCENARIO_DIR", "ControllerSpec", "InitialState", "Scenario", "load_scenario"]
 
@@ -81,6 +98,7 @@ _TOP_KEYS = {
     "seed",
     "faults",
     "noise",
+    "disturbances",
 }
 _INITIAL_KEYS = {"posture", "foot_height", "base_xy", "base_yaw", "base_velocity", "drop_height"}
 _POSTURES = {"controller", "standing"}
@@ -159,9 +177,21 @@ class Scenario:
     seed: int = 0  # the run's seed (sensor noise draws from it)
     faults: tuple[ThrusterFault, ...] = ()  # sim/faults.py
     noise: SensorNoise | None = None  # sim/noise.py
+    disturbances: tuple[Disturbance, ...] = ()
 
     def build_controllers(self) -> list[Controller]:
         return [c.build() for c in self.controllers]
+
+    def simulator(self, robot: HarpyModel, controllers: Sequence[Controller]) -> Simulator:
+        """The loop of this scenario on ``robot``: its terrain, ground, step, pushes,
+        faults, noise and seed (what ``harpy run`` and ``harpy sweep`` simulate)."""
+        from sim.simulator import Simulator
+
+        return Simulator(
+            robot, list(controllers), self.terrain, self.ground, dt=self.dt,
+            faults=self.faults, noise=self.noise, seed=self.seed,
+            disturbances=self.disturbances,
+        )  # fmt: skip
 
 
 def _number(value: Any, where: str, positive: bool = False) -> float:
@@ -222,7 +252,8 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
     ground_raw = _table(raw.get("ground", {}), "ground", ground_keys)
     ground = GroundParams(**{k: _number(v, f"ground.{k}") for k, v in ground_raw.items()})
 
-    terrain_raw = _table(raw.get("terrain", {}), "terrain", {"boxes"})
+    terrain_raw = _table(raw.get("terrain", {}), "terrain", {"boxes", "patches"})
+    patches = parse_patches(terrain_raw.get("patches", []))
     boxes_raw = terrain_raw.get("boxes", [])
     if not isinstance(boxes_raw, list):
         raise ScenarioError("terrain.boxes must be an array of tables")
@@ -265,13 +296,14 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
         cycle_period=cycle,
         initial=initial,
         ground=ground,
-        terrain=Terrain(boxes),
+        terrain=Terrain(boxes, patches),
         controllers=tuple(controllers),
         raw=raw,
         description=str(raw.get("description", "")),
         seed=_seed(raw.get("seed", 0)),
         faults=parse_faults(raw.get("faults", [])),
         noise=parse_noise(raw.get("noise")),
+        disturbances=parse_disturbances(raw.get("disturbances", [])),
     )
 
 

@@ -23,6 +23,7 @@ from harpy_control.controller import Command, Controller, JointTargets, Observat
 from harpy_control.exceptions import ScenarioError
 from harpy_control.record import SIGNAL_PREFIX, Record
 from harpy_control.robot_model import HarpyModel
+from sim.disturbances import Disturbance, Push, resolve_pushes
 from sim.dynamics import Dynamics
 from sim.faults import FaultedThrust, ThrusterFault
 from sim.ground import GroundModel, GroundParams
@@ -136,6 +137,8 @@ class Simulator:
             limits.
         noise: Sensor noise on what controllers observe (:mod:`sim.noise`), or ``None``.
         seed: The run's seed (the noise's draws).
+        disturbances: Pushes on links (:mod:`sim.disturbances`), recorded as
+            ``disturbance_force`` and ``disturbance_point`` (N x n_pushes x 3, world).
     """
 
     def __init__(
@@ -149,6 +152,7 @@ class Simulator:
         faults: Sequence[ThrusterFault] = (),
         noise: SensorNoise | None = None,
         seed: int = 0,
+        disturbances: Sequence[Disturbance] = (),
     ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ScenarioError(f"dt = {dt!r} s must be a positive number")
@@ -167,6 +171,7 @@ class Simulator:
         self.n_thrusters = len(robot.thruster_ids)
         self.faults, self.noise, self.seed = tuple(faults), noise, int(seed)
         FaultedThrust(self.faults, robot, self.dt)  # a fault naming no thruster fails here
+        self.pushes = resolve_pushes(robot, disturbances)
 
     def _decimation(self, controller: Controller) -> int:
         if controller.rate_hz is None:
@@ -247,6 +252,11 @@ class Simulator:
             "foot_surface": np.zeros((n, nf), dtype=np.int64),
             "bristle": np.zeros((n, nf, 2)),
         }
+        pushes = self.pushes
+        if pushes:
+            rec["disturbance_force"] = np.zeros((n, len(pushes), 3))
+            rec["disturbance_point"] = np.zeros((n, len(pushes), 3))
+        pushing: list[Push] = []
         # what changes only at controller ticks is stored then and forward-filled
         held_rec = _Signals(n)
         signals = _Signals(n)
@@ -312,6 +322,11 @@ class Simulator:
         for i in range(n):
             t = i * dt
             due = i == next_due
+            if pushes:  # the pushes acting over this step (held through its RK4 stages)
+                now_pushing = [p for p in pushes if p.disturbance.active(t)]
+                if now_pushing != pushing:
+                    pushing = now_pushing
+                    dyn.push(pushing)
             if servo_on and not due:  # the joint servo on the state at the step's start
                 raw = servo(t, q, v)
             if faults is not None and not due and faults.changes(i):  # sim/faults.py
@@ -405,6 +420,11 @@ class Simulator:
             r_foot[i] = dyn._pos
             r_surface[i] = surface
             r_bristle[i] = z
+            if pushes:
+                for k, p in enumerate(pushes):
+                    rec["disturbance_point"][i, k] = p.world_point(dyn.data)
+                    if p in pushing:
+                        rec["disturbance_force"][i, k] = p.disturbance.force
             rows = i + 1
             if observer is not None and i % observe_every == 0:
                 observer(StepSample.of(t, q, v, dyn._pos, dyn._force, thrust))

@@ -125,21 +125,10 @@ def apply_values(
 
 
 def simulate(scenario: Any, robot: HarpyModel) -> Record:
-    """Run a parsed scenario on a robot, as ``harpy run`` does (its duration, faults,
-    noise and seed)."""
-    from sim.simulator import Simulator
-
+    """Run a parsed scenario on a robot, as ``harpy run`` does (its duration, pushes,
+    faults, noise and seed)."""
     controllers = scenario.build_controllers()
-    sim = Simulator(
-        robot,
-        controllers,
-        scenario.terrain,
-        scenario.ground,
-        dt=scenario.dt,
-        faults=scenario.faults,
-        noise=scenario.noise,
-        seed=scenario.seed,
-    )
+    sim = scenario.simulator(robot, controllers)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
     raw = dict(scenario.raw)
     raw.setdefault("name", scenario.name)
