@@ -249,14 +249,33 @@ class JumpController(Controller):
         """
         if target is None or self.fixed is not None:
             return
+        height, _ = self.flight_posture_offsets()
+        plan = self.planner.feasible_somewhere(
+            target, height, self.reference["period"], terrain.obstacles
+        )
+        if not plan.found:
+            raise self.planner.refuse(target, plan)
+
+    def flight_posture_offsets(self) -> tuple[float, float]:
+        """The CoM over the feet in the flight posture at the hanging pitch, feet on the
+        ground: its height above them and how far ahead of their middle it is [m]."""
         pitch = self.flight.mpc.theta_h
         q = self.robot.configuration((0.0, 0.0, 0.0), (0.0, pitch, 0.0), self.flight_joints)
         feet = self.robot.frame_positions(q, self.robot.foot_ids)
-        height = float(self.robot.com(q)[0][2] - feet[:, 2].min())  # feet on the ground
-        plan = self.planner.feasible_somewhere(target, height, self.reference["period"],
-                                               terrain.obstacles)  # fmt: skip
-        if not plan.found:
-            raise self.planner.refuse(target, plan)
+        com = self.robot.com(q)[0]
+        return float(com[2] - feet[:, 2].min()), float(com[0] - feet[:, 0].mean())
+
+    def preferred_lift_off(self, terrain: TerrainView, target: Obstacle | None) -> float | None:
+        """The CoM's x at lift-off [m] where this jump over ``target`` is cheapest
+        (:meth:`JumpPlanner.preferred_lift_off`); ``None`` for a fixed ``a, b``, free
+        ground, or an obstacle no lift-off clears."""
+        if target is None or self.fixed is not None:
+            return None
+        height, _ = self.flight_posture_offsets()
+        best = self.planner.preferred_lift_off(
+            target, height, self.reference["period"], terrain.obstacles
+        )
+        return None if best is None else best[0]
 
     def _reference(self, obs: Observation) -> FlightReference:
         """The flight from here: the fixed ``a``, ``b``, or the plan over the terrain."""

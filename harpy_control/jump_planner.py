@@ -212,6 +212,7 @@ class JumpPlan:
         clearance: Least planned gap between the robot's extent and a box [m]
             (``inf`` without boxes in reach).
         reason: Why not, when ``found`` is false.
+        cost: The plan's cost (:class:`PlannerParams`) [N].
     """
 
     found: bool
@@ -219,6 +220,7 @@ class JumpPlan:
     peak_thrust: float
     clearance: float
     reason: str = ""
+    cost: float = math.inf
 
 
 class JumpPlanner:
@@ -282,7 +284,7 @@ class JumpPlanner:
     def _peak(
         self, a: float, b: float, sink: float, base: dict[str, np.ndarray]
     ) -> tuple[float, float, bool]:
-        """Peak net thrust [N] of a reference, its cost (the peak plus twice the peak
+        """Peak net thrust [N] of a reference, its cost (the peak plus five times the peak
         fore-aft thrust [N]) and whether every bound holds."""
         fx = self.mass * a * base["ax"]
         fz = self.mass * (b * base["az_b"] + sink * base["az_s"] + self.gravity)
@@ -363,7 +365,7 @@ class JumpPlanner:
                         continue
                     ref = FlightReference((x0, z0), a, b, duration, t1, t2, p.sink)
                     gap = self._clearance(xs, zs + b * gain, boxes)
-                    plan = JumpPlan(ok, ref, peak, gap)
+                    plan = JumpPlan(ok, ref, peak, gap, cost=cost)
                     if ok and better:
                         best, best_cost = plan, cost
                     if fallback is None or peak < fallback.peak_thrust:
@@ -419,6 +421,29 @@ class JumpPlanner:
             if best is None or plan.peak_thrust < best.peak_thrust:
                 best = plan
         assert best is not None
+        return best
+
+    def preferred_lift_off(
+        self,
+        obstacle: Obstacle,
+        height: float,
+        duration: float,
+        obstacles: Sequence[Obstacle] = (),
+        y: float = 0.0,
+        gaps: Sequence[float] = tuple(round(0.1 * k, 1) for k in range(1, 16)),
+    ) -> tuple[float, JumpPlan] | None:
+        """Where the walk before a jump over ``obstacle`` should end: the CoM's x at
+        lift-off [m] whose plan is the cheapest of those that clear (the robot's front
+        ``gaps`` [m] before the near face; the CoM at ``height``), with that plan; ``None``
+        when no gap gives one. The cost is :meth:`plan`'s, so this is the lift-off the
+        planner itself would pick."""
+        others = [o for o in obstacles if o.name != obstacle.name]
+        best: tuple[float, JumpPlan] | None = None
+        for gap in gaps:
+            x0 = obstacle.lower[0] - self.envelope.front - float(gap)
+            plan = self.plan((x0, height), duration, [obstacle, *others], y, target=obstacle)
+            if plan.found and (best is None or plan.cost < best[1].cost):
+                best = (x0, plan)
         return best
 
     def refuse(self, obstacle: Obstacle, plan: JumpPlan) -> JumpInfeasible:

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING
 from harpy_control.controller import Command, Controller, Observation
 from harpy_control.jump_controller import JumpController
 from harpy_control.registry import register_controller
@@ -94,6 +95,14 @@ class ModeSupervisor(Controller):
         cycle_period: Gait cycle [s] (paper: 0.75).
         walking: Keyword arguments of every walking segment's controller.
         jump: Keyword arguments of every jump's controller (``a``, ``b`` per segment).
+        stride_range: Bounds of the stride scale of a walk before a planned jump. The walk
+            ends where the jump planner would lift off
+            (:meth:`JumpController.preferred_lift_off`): its Bezier points' fore-aft
+            coordinates are scaled (within these bounds of the gait's own) so that its
+            travel, ``(steps - 1)`` strides from feet side by side to feet side by side
+            (each step lands the swing foot one stride past the last landing; the first
+            starts beside, the last ends beside), brings the feet under the crouch's
+            CoM at that lift-off.
         rate_hz: Rate of the supervisor and the controllers it runs [Hz].
     """
 
@@ -105,6 +114,7 @@ class ModeSupervisor(Controller):
         cycle_period: float = 0.75,
         walking: Mapping[str, Any] | None = None,
         jump: Mapping[str, Any] | None = None,
+        stride_range: Sequence[float] = (0.8, 1.2),
         rate_hz: float | None = 100.0,
     ) -> None:
         if not schedule:
@@ -121,6 +131,10 @@ class ModeSupervisor(Controller):
         for bad in ("a", "b", "over", "period", "start_time", "rate_hz"):
             if bad in self.jump_options:
                 raise ValueError(f"jump.{bad} is set per segment by the supervisor")
+        lo, hi = (float(x) for x in stride_range)
+        if not (0.0 < lo <= 1.0 <= hi):
+            raise ValueError(f"stride_range = {list(stride_range)!r} must hold 1, within (0, inf)")
+        self.stride_range = (lo, hi)
         self.rate_hz = rate_hz
         self._t_crouch = self._jump({}, math.inf).t_crouch
 
@@ -133,18 +147,45 @@ class ModeSupervisor(Controller):
             "cycle_period": self.cycle_period,
             "walking": self.walking_options,
             "jump": self.jump_options,
+            "stride_range": list(self.stride_range),
             "rate_hz": self.rate_hz,
         }
 
     # ------------------------------------------------------------------ set-up
-    def _walking(self, steps: int) -> WalkingController:
+    def _walking(self, steps: int, stride_scale: float = 1.0) -> WalkingController:
+        options = dict(self.walking_options)
+        if stride_scale != 1.0:
+            for key, default in (("swing", PAPER_SWING), ("stance", PAPER_STANCE)):
+                points = options.get(key, default)
+                options[key] = [(stride_scale * x, z) for x, z in points]
         return WalkingController(
             steps=steps,
             stand_time=0.0,
             period=self.cycle_period,
             rate_hz=self.rate_hz,
-            **self.walking_options,
+            **options,
         )
+
+    def _stride(self) -> float:
+        """The gait's stride: how far the stance foot sweeps back in one step [m]."""
+        stance = self.walking_options.get("stance", PAPER_STANCE)
+        return float(stance[0][0] - stance[-1][0])
+
+    def _stride_scale(self, obs: Observation, steps: int) -> float:
+        """The stride scale of the walk that starts now (see ``stride_range``): 1 unless a
+        planned jump follows it, after stands only."""
+        goal = None
+        for k in range(self.index + 1, len(self.segments)):
+            if self.segments[k].mode == "jump":
+                goal = self._feet_goal.get(k)
+                break
+            if self.segments[k].mode != "stand":
+                break
+        if goal is None or steps < 2:
+            return 1.0
+        feet_x = float(np.mean(np.asarray(obs.foot_position)[:, 0]))
+        scale = (goal - feet_x) / ((steps - 1) * self._stride())
+        return float(np.clip(scale, *self.stride_range))
 
     def _jump(self, params: Mapping[str, Any], start: float, cycles: int = 2) -> JumpController:
         return JumpController(
@@ -170,6 +211,7 @@ class ModeSupervisor(Controller):
         self.cycles_done = 0
         self.finished = False
         self.pending: JumpController | None = None  # a jump crouching during a stand
+        self.stride_scale = 1.0  # of the current (or last) walk
         self._check_jumps(observation)
         self._next(observation)
 
@@ -184,7 +226,8 @@ class ModeSupervisor(Controller):
             key=lambda o: o.lower[0],
         )
         unnamed = 0
-        for seg in self.segments:
+        self._feet_goal: dict[int, float] = {}  # jump segment -> where its walk should end
+        for k, seg in enumerate(self.segments):
             if seg.mode != "jump" or "a" in seg.params:
                 continue
             probe = self._jump(seg.params, math.inf, seg.count)
@@ -195,6 +238,9 @@ class ModeSupervisor(Controller):
                 target = ahead[unnamed] if unnamed < len(ahead) else None
                 unnamed += 1
             probe.check(obs.terrain, target)
+            lift_off = probe.preferred_lift_off(obs.terrain, target)
+            if lift_off is not None:  # the feet's middle under that CoM, in the crouch
+                self._feet_goal[k] = lift_off - probe.flight_posture_offsets()[1]
 
     def _next(self, obs: Observation) -> None:
         """Close the current segment and start the next one at ``obs``."""
@@ -207,7 +253,8 @@ class ModeSupervisor(Controller):
             return
         seg = self.segments[self.index]
         if seg.mode == "walk":
-            self.active = self._walking(seg.count)
+            self.stride_scale = self._stride_scale(obs, seg.count)
+            self.active = self._walking(seg.count, self.stride_scale)
             self.active_t0 = obs.t
             self.active.reset(self.robot, self._local(obs))
         elif seg.mode == "jump":
@@ -263,6 +310,7 @@ class ModeSupervisor(Controller):
             cmd = self._step_active(observation)
         seg = min(self.index, len(self.segments) - 1)
         cmd.signals["segment"] = float(seg)
+        cmd.signals["stride_scale"] = self.stride_scale
         cmd.signals["cycles_completed"] = float(self.cycles_done)
         return cmd
 
