@@ -430,21 +430,33 @@ class JumpPlanner:
         duration: float,
         obstacles: Sequence[Obstacle] = (),
         y: float = 0.0,
-        gaps: Sequence[float] = tuple(round(0.1 * k, 1) for k in range(1, 16)),
+        step: float = 0.05,
+        reach: tuple[float, float] = (0.1, 1.5),
     ) -> tuple[float, JumpPlan] | None:
         """Where the walk before a jump over ``obstacle`` should end: the CoM's x at
-        lift-off [m] whose plan is the cheapest of those that clear (the robot's front
-        ``gaps`` [m] before the near face; the CoM at ``height``), with that plan; ``None``
-        when no gap gives one. The cost is :meth:`plan`'s, so this is the lift-off the
-        planner itself would pick."""
+        lift-off [m] in the middle of the widest run of lift-offs that clear (the robot's
+        front ``reach`` [m] before the near face, every ``step``; the CoM at ``height``),
+        with its plan; ``None`` when none clears. The middle, not the cheapest: a walk
+        ends where it is told only to a few centimetres, and the plan made at the actual
+        lift-off must still clear (the cheapest is often at the run's near end, where the
+        flight is slowest)."""
         others = [o for o in obstacles if o.name != obstacle.name]
-        best: tuple[float, JumpPlan] | None = None
+        gaps = np.arange(reach[0], reach[1] + 1e-9, step)
+        found = []
         for gap in gaps:
             x0 = obstacle.lower[0] - self.envelope.front - float(gap)
             plan = self.plan((x0, height), duration, [obstacle, *others], y, target=obstacle)
-            if plan.found and (best is None or plan.cost < best[1].cost):
-                best = (x0, plan)
-        return best
+            found.append((x0, plan) if plan.found else None)
+        best: list[tuple[float, JumpPlan]] = []
+        run: list[tuple[float, JumpPlan]] = []
+        for item in [*found, None]:
+            if item is None:
+                if len(run) > len(best):
+                    best = run
+                run = []
+            else:
+                run.append(item)
+        return best[len(best) // 2] if best else None
 
     def refuse(self, obstacle: Obstacle, plan: JumpPlan) -> JumpInfeasible:
         """The error that names the obstacle and what clearing it would need."""

@@ -177,7 +177,7 @@ class ModeSupervisor(Controller):
         goal = None
         for k in range(self.index + 1, len(self.segments)):
             if self.segments[k].mode == "jump":
-                goal = self._feet_goal.get(k)
+                goal = self.feet_goals.get(k)
                 break
             if self.segments[k].mode != "stand":
                 break
@@ -226,7 +226,7 @@ class ModeSupervisor(Controller):
             key=lambda o: o.lower[0],
         )
         unnamed = 0
-        self._feet_goal: dict[int, float] = {}  # jump segment -> where its walk should end
+        self.feet_goals: dict[int, float] = {}  # jump segment -> where its walk should end
         for k, seg in enumerate(self.segments):
             if seg.mode != "jump" or "a" in seg.params:
                 continue
@@ -240,7 +240,7 @@ class ModeSupervisor(Controller):
             probe.check(obs.terrain, target)
             lift_off = probe.preferred_lift_off(obs.terrain, target)
             if lift_off is not None:  # the feet's middle under that CoM, in the crouch
-                self._feet_goal[k] = lift_off - probe.flight_posture_offsets()[1]
+                self.feet_goals[k] = lift_off - probe.flight_posture_offsets()[1]
 
     def _next(self, obs: Observation) -> None:
         """Close the current segment and start the next one at ``obs``."""

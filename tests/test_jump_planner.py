@@ -188,3 +188,60 @@ def test_a_wall_is_no_plan_and_says_what_it_needs() -> None:
     assert plan.peak_thrust > 72.0
     err = planner.refuse(wall, plan)
     assert "'wall'" in str(err) and "3.00 m tall" in str(err)
+
+
+def test_the_preferred_lift_off_is_mid_feasible_and_moves_with_the_box() -> None:
+    """Where the walk should end: the middle of the lift-offs from which a plan clears
+    (scanned here by hand, 5 cm apart), so that a walk ending 10 cm either side still
+    has a plan; moving the box moves it by as much (nothing depends on where x = 0 is)."""
+    from harpy_control.terrain_view import Obstacle
+
+    planner = _planner()
+    box = Obstacle("b", (1.15, -0.3, 0.0), (1.45, 0.3, 0.25))
+    x0, plan = planner.preferred_lift_off(box, 0.70, 1.5)
+    assert plan.found and plan.reference.start[0] == x0
+    clear = [
+        g for g in np.arange(0.1, 1.5001, 0.05)
+        if planner.plan((box.lower[0] - 0.15 - g, 0.70), 1.5, [box], target=box).found
+    ]  # fmt: skip
+    gap = box.lower[0] - 0.15 - x0
+    assert min(clear) + 0.1 <= gap <= max(clear) - 0.1
+    for dx in (-0.1, 0.1):
+        assert planner.plan((x0 + dx, 0.70), 1.5, [box], target=box).found
+    moved = Obstacle("b", (1.45, -0.3, 0.0), (1.75, 0.3, 0.25))
+    x1, plan1 = planner.preferred_lift_off(moved, 0.70, 1.5)
+    assert x1 == pytest.approx(x0 + 0.3, abs=1e-9)
+    assert plan1.cost == pytest.approx(plan.cost, rel=1e-9)
+
+
+def test_the_walk_before_a_jump_ends_nearer_the_planned_lift_off() -> None:
+    """The supervisor scales the stride of the walk before a planned jump toward the
+    planner's lift-off, within its stride range: the first walk of ``paper`` ends nearer
+    that point than the unscaled gait's walk (both runs' records)."""
+    import copy
+
+    from harpy_control import HarpyModel
+    from sim.scenario import load_scenario, parse_scenario
+
+    robot = HarpyModel.load()
+
+    def lift_off(stride_range):
+        raw = copy.deepcopy(load_scenario("paper").raw)
+        raw["controllers"][0]["params"]["stride_range"] = list(stride_range)
+        sc = parse_scenario(raw, "paper")
+        ctrls = sc.build_controllers()
+        q0, v0 = sc.initial.state(robot, sc.ground, ctrls)
+        rec = sc.simulator(robot, ctrls).run(q0, v0, 3.1, scenario=raw)  # to the lift-off
+        names = [rec.mode_names[i] for i in rec["mode"]]
+        row = names.index("flight")
+        feet_x = float(rec["foot_pos"][row, :, 0].mean())
+        scale = float(np.nanmax(rec["signal/stride_scale"]))
+        return feet_x, ctrls[0].feet_goals[2], scale
+
+    free_x, goal, free_scale = lift_off((1.0, 1.0))
+    scaled_x, goal2, scale = lift_off((0.8, 1.2))
+    assert free_scale == 1.0 and goal2 == goal and scale != 1.0
+    assert abs(scaled_x - goal) < abs(free_x - goal), (free_x, scaled_x, goal, scale)
+    # toward the goal by a good part of what the travel law, (steps - 1) strides, asks
+    asked = 2 * 0.31 * (scale - 1.0)
+    assert 0.5 * abs(asked) <= abs(scaled_x - free_x) <= 1.5 * abs(asked)
