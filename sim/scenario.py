@@ -56,6 +56,7 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
 
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
 from collections.abc import Sequence
@@ -313,22 +314,61 @@ def _seed(value: Any) -> int:
     return value
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a built-in scenario by name, or a TOML file by path.
-
-    Raises:
-        ScenarioError: Not found, not TOML, or invalid.
-    """
+def _scenario_path(name_or_path: str | Path, relative_to: Path | None = None) -> Path:
+    """The file of a built-in scenario name or of a path (relative to ``relative_to``)."""
     path = Path(name_or_path)
+    if relative_to is not None and path.suffix and not path.is_absolute():
+        path = relative_to / path
     if not path.suffix and not path.exists():
         path = SCENARIO_DIR / f"{name_or_path}.toml"
         if not path.is_file():
             names = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
             raise ScenarioError(f"no scenario '{name_or_path}'; built-in scenarios: {names}")
+    return path
+
+
+def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on ``base``: tables merged key by key, everything else (arrays included)
+    replaced."""
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _read_raw(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A scenario file's tables, with its ``base`` (another scenario, by name or by a path
+    relative to the file) underneath: a variant names what it changes, nothing else."""
+    if path.resolve() in chain:
+        names = " -> ".join(str(p) for p in (*chain, path.resolve()))
+        raise ScenarioError(f"scenario '{path}': its bases form a cycle ({names})")
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario '{path}': {exc.strerror}") from exc
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"scenario '{path}' is not valid TOML: {exc}") from exc
-    return parse_scenario(raw, str(path))
+    base = raw.pop("base", None)
+    if base is None:
+        return raw
+    if not isinstance(base, str) or not base:
+        raise ScenarioError(f"scenario '{path}': base must be a scenario's name or path")
+    below = _read_raw(_scenario_path(base, path.parent), (*chain, path.resolve()))
+    return _merged(below, raw)
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name, or a TOML file by path.
+
+    A file may start from another scenario: ``base = "paper"`` (or a path relative to the
+    file) takes that scenario's tables, and the file's own replace or extend them (tables
+    merged key by key; arrays, such as ``[[disturbances]]``, replaced).
+
+    Raises:
+        ScenarioError: Not found, not TOML, or invalid; a cycle of bases.
+    """
+    path = _scenario_path(name_or_path)
+    return parse_scenario(_read_raw(path), str(path))
