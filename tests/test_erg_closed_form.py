@@ -74,13 +74,34 @@ def test_split_matrix_is_the_split_map() -> None:
     assert double_support_split_matrix(body, together) is None
 
 
+def joint_pd_stiffness(ctrl: WalkingController, k: int, h: float = 1e-7) -> np.ndarray:
+    """The stiffness [N/m] of leg ``k``'s joint PD felt by the body through a planted foot,
+    from the leg's forward kinematics alone: moving the body by ``dx`` (torso axes) moves
+    the foot by ``-dx`` relative to it, so the joint references change by ``dq = -J^-1
+    dx`` and the foot pushes back with ``J^-T K_p J^-1 dx``, with ``J`` the foot position's
+    Jacobian in the joints by central differences of ``LegIK.foot_position`` at the
+    controller's last IK solution (not the Jacobian the controller kept)."""
+    if ctrl.leg_jacobians[k] is None:  # before the leg's first IK solve: no posture yet
+        return np.zeros((3, 3))
+    joints = ctrl.ik_joints[k]
+    J = np.empty((3, 3))
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        plus = ctrl.ik.foot_position(k, joints + e)
+        minus = ctrl.ik.foot_position(k, joints - e)
+        J[:, j] = (plus - minus) / (2.0 * h)
+    kp = np.diag(ctrl.kp_vec[ctrl.leg_slices[k]])
+    return np.linalg.solve(J.T, kp) @ np.linalg.inv(J)
+
+
 def finite_difference_rows(
     ctrl: WalkingController, p_b, v_b, pivot, x_w, v_r, a_r, share, support
 ) -> tuple[GRFConstraints, bool]:
     """The rows as the controller first built them: :meth:`GRFConstraints.from_feet` on its
     foot-force model, evaluated (and whether the double-support split was applied)."""
     mask = ctrl.vlip.mask
-    stiff = [mask[:, None] * ctrl._leg_stiffness(k) * mask[None, :] for k in range(2)]
+    stiff = [mask[:, None] * joint_pd_stiffness(ctrl, k) * mask[None, :] for k in range(2)]
     share = np.where(support, share, 0.0)
     share = share / share.sum() if share.sum() > 0.0 else support / max(support.sum(), 1)
     vlip0 = ctrl.vlip.command(p_b, v_b, pivot, x_w, v_r, a_r).leg_force

@@ -138,7 +138,9 @@ def test_closed_loop_tracks_the_ballistic_reference(model) -> None:
     """From take-off at the reference's speed, legs at the landing lean: the whole jump
     (a = 0.9, b = 0.8, 1.5 s) on the nonlinear two-body model. Measured: RMS CoM error
     0.4 mm, largest 0.9 mm; the legs and torso stay within 0.01 deg of their targets."""
-    mpc = FlightMPC(model)
+    # no wall-clock deadline: every solve must succeed however loaded the machine is (the
+    # deadline's fallback has its own test; solve times are the bench's)
+    mpc = FlightMPC(model, deadline_us=math.inf)
     errors, states, statuses = fly(mpc, hover_state(mpc), 0.9, 0.8)
     assert set(statuses) == {"solved"}
     rms = float(np.sqrt(np.mean(errors**2)))
@@ -247,6 +249,46 @@ def test_structured_linearisation_equals_plain_finite_differences(model) -> None
     np.testing.assert_allclose(x[:2] + (dx, dz), model.com(x[:4]), atol=1e-15)
 
 
+def hand_targets(mpc: FlightMPC, c_ref, v_ref, a_ref) -> np.ndarray:
+    """The error-space targets from their definition, step by step: the CoM reference, the
+    legs' lean ``q_c`` and the torso's ``theta_h`` tilted rigidly by ``d = atan(a_x / (g +
+    a_z))`` (legs back, nose down), the tilt's rate by forward differences over the MPC's
+    step (held after the horizon), ``phi' = -theta'`` for a rigid tilt."""
+    rows = []
+    g = mpc.model.gravity
+    tilts = [math.atan2(ax, g + az) for ax, az in a_ref]
+    for k, (c, v, d) in enumerate(zip(c_ref, v_ref, tilts, strict=True)):
+        rate = (tilts[k + 1] - d) / mpc.dt if k + 1 < len(tilts) else 0.0
+        rows.append([c[0], c[1], mpc.q_c - d, mpc.theta_h + d, v[0], v[1], -rate, rate])
+    return np.array(rows)
+
+
+def test_targets_are_the_hand_computed_tilts(model) -> None:
+    """Accelerations whose tilts are 0, 45, 60 and 30 degrees (``a_x = g tan d``, and one
+    with ``a_z = g``: ``atan(g / 2g)``): the attitude targets and their rates by hand."""
+    mpc = FlightMPC(model, horizon=5)
+    g = model.gravity
+    a = np.array(
+        [[0.0, 0.0], [g, 0.0], [g * math.sqrt(3.0), 0.0], [g / math.sqrt(3.0), 0.0], [2.0 * g, g]]
+    )
+    d = np.array([0.0, math.pi / 4, math.pi / 3, math.pi / 6, math.atan(1.0)])
+    c = np.arange(10.0).reshape(5, 2)
+    v = -np.arange(10.0).reshape(5, 2)
+    goal = mpc.targets(c, v, a)
+    np.testing.assert_array_equal(goal[:, :2], c)
+    np.testing.assert_array_equal(goal[:, 4:6], v)
+    np.testing.assert_allclose(goal[:, 2], mpc.q_c - d, atol=1e-15)
+    np.testing.assert_allclose(goal[:, 3], mpc.theta_h + d, atol=1e-15)
+    rates = np.array([math.pi / 4, math.pi / 12, -math.pi / 6, math.pi / 12, 0.0]) / mpc.dt
+    np.testing.assert_allclose(goal[:, 7], rates, rtol=1e-12, atol=1e-9)  # theta'
+    np.testing.assert_allclose(goal[:, 6], -rates, rtol=1e-12, atol=1e-9)  # phi' = -theta'
+    np.testing.assert_allclose(goal, hand_targets(mpc, c, v, a), atol=1e-9)
+    # without accelerations: the balanced posture, at rest
+    still = mpc.targets(c, v)
+    np.testing.assert_array_equal(still[:, 2:4], [[mpc.q_c, mpc.theta_h]] * 5)
+    np.testing.assert_array_equal(still[:, 6:], 0.0)
+
+
 @pytest.mark.parametrize("horizon", [1, 2, 3, 5, 10, 13])
 def test_condensed_qp_is_the_cost_along_the_linear_prediction(model, horizon: int) -> None:
     """H and g (unit-scaled) equal the cost's quadratic form built plainly: the prediction
@@ -267,7 +309,7 @@ def test_condensed_qp_is_the_cost_along_the_linear_prediction(model, horizon: in
 
     Ad, Bd, cd = mpc._linearise(x, u_prev)
     E, e0 = mpc.error_map(x)
-    goal = mpc.targets(*horizon_ref)
+    goal = hand_targets(mpc, *horizon_ref)
     Gam = np.zeros((8 * N, n))
     for j in range(N):  # the response of every error to each input
         for i in range(3):

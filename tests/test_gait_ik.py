@@ -105,3 +105,30 @@ def test_unreachable_target_gives_the_closest_posture_and_a_flag(robot: HarpyMod
     assert res.joints[2] == pytest.approx(knee_lo)
     assert gradient[2] < 0.0  # wants to extend further than the limit allows
     np.testing.assert_allclose(gradient[:2], 0.0, atol=1e-4)  # |err| = 0.52 m: 1e-4 rad
+
+
+@pytest.mark.parametrize("period", [0.6, 0.75, 1.3])
+def test_gait_time_derivatives_equal_finite_differences_in_time(period: float) -> None:
+    """The gait's velocities and the stance curve's acceleration are derivatives in *time*:
+    central differences of the positions over t (not over the phase) give them, for
+    periods below and above 1 s (where dividing by T instead of T^2 is visible)."""
+    gait = BezierGait(period=period)
+    h = 1e-5 * period
+    for t in np.linspace(0.07, 0.93, 9) * period + period:  # inside the second cycle
+        s = (t - period) / period
+        pos, vel, _ = gait.stance_curve(s)
+        p_plus = gait.stance_curve((t + h - period) / period)[0]
+        p_minus = gait.stance_curve((t - h - period) / period)[0]
+        np.testing.assert_allclose(vel, (p_plus - p_minus) / (2 * h), rtol=1e-6, atol=1e-8)
+        v_plus = gait.stance_curve((t + h - period) / period)[1]
+        v_minus = gait.stance_curve((t - h - period) / period)[1]
+        acc = gait.stance_curve(s)[2]
+        np.testing.assert_allclose(acc, (v_plus - v_minus) / (2 * h), rtol=1e-5, atol=1e-6)
+        # the second difference of the positions alone (no derivative of the code's own)
+        acc_fd = (p_plus - 2 * pos + p_minus) / h**2
+        np.testing.assert_allclose(acc, acc_fd, rtol=1e-3, atol=2e-3)
+        # targets(): both feet's velocities are the time derivatives of their positions
+        tp, tv, _ = gait.targets(t)
+        plus, _, _ = gait.targets(t + h)
+        minus, _, _ = gait.targets(t - h)
+        np.testing.assert_allclose(tv, (plus - minus) / (2 * h), rtol=1e-6, atol=1e-8)

@@ -8,7 +8,7 @@ import pytest
 
 from harpy_control import HarpyModel
 from sim.dynamics import Dynamics
-from sim.ground import GroundModel
+from sim.ground import GroundModel, GroundParams
 from sim.integrator import _dexpinv, rk4_step
 from sim.terrain import Terrain
 
@@ -149,3 +149,47 @@ def test_dexpinv_brackets_equal_pinocchio_motion_cross() -> None:
         expected = w.copy()
         expected[:6] += 0.5 * b.vector + t.cross(b).vector / 12.0
         np.testing.assert_allclose(_dexpinv(theta, w), expected, rtol=1e-14, atol=1e-14)
+
+
+def test_rk4_is_fourth_order_with_the_feet_sliding_on_the_ground(robot: HarpyModel) -> None:
+    """Both feet pressed into the ground and sliding forward, the bristles deflecting: the
+    whole state ``(q, v, z)`` converges at fourth order (errors against a fine-step run
+    divide by 16 as dt halves). The normal damping is off and the feet keep sliding the
+    same way, so the right-hand side stays smooth over the interval; a stage that moves
+    the bristles by the wrong fraction of the step drops the order to 1 or 2."""
+    dyn = Dynamics(robot, Terrain(), GroundModel(GroundParams(d=0.0)))
+    q0 = robot.configuration((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), [0.0, 0.35, -0.7, 0.0, 0.35, -0.7])
+    q0[2] = -float(robot.frame_positions(q0, robot.foot_ids)[:, 2].min()) - 0.004
+    v0 = np.zeros(robot.nv)
+    v0[0] = 1.5  # [m/s] forward: every foot slides forward
+    z0 = np.full(4, 1e-4)
+    tau = np.zeros(robot.nv)
+    dyn.hold(np.zeros((2, 3)))
+    slides = []
+
+    def rhs(q, v, z):
+        tau[6:] = -100.0 * (q[7:] - q0[7:]) - v[6:]  # a joint PD holds the legs' posture
+        a, zdot = dyn.evaluate(q, v, z, tau)
+        cs = dyn.last_contacts(zdot)
+        assert (cs.surface == 0).all(), "both feet stay on the ground"
+        slides.append(cs.velocity[:, 0].min())
+        return a, zdot
+
+    def run_contact(dt: float, duration: float = 0.004):
+        q, v, z = q0.copy(), v0.copy(), z0.copy()
+        for _ in range(int(round(duration / dt))):
+            q, v, z = rk4_step(robot.model, rhs, q, v, z, dt)
+        return q, v, z
+
+    q_ref, v_ref, z_ref = run_contact(2.5e-6)
+    errors = []
+    for dt in (1e-4, 5e-5, 2.5e-5):
+        q, v, z = run_contact(dt)
+        errors.append(
+            np.linalg.norm(pin.difference(robot.model, q_ref, q))
+            + 1e-2 * np.linalg.norm(v - v_ref)
+            + 10.0 * np.linalg.norm(z - z_ref)
+        )
+    assert min(slides) > 0.0  # the feet never stopped: no |v| kink in the interval
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert ratios == pytest.approx([16.0, 16.0], rel=0.25)

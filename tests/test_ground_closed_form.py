@@ -1,0 +1,160 @@
+"""The LuGre bristle law against closed forms, in both of its copies.
+
+A point mass ``m`` resting with a fixed normal force ``f_n`` on the ground model and pushed
+sideways by ``F(t)``:
+
+* **pre-sliding** (a small step ``F``): while the deflection is far below break-away,
+  ``dz/dt = v`` and the friction is a spring-damper, ``m x'' + (f_n sigma1 + mu_v) x' +
+  f_n sigma0 x = F``: the under-damped oscillator's closed form;
+* **break-away under a slow force ramp**: quasi-statically ``f_n sigma0 z = F``, and
+  ``dx = dz / (1 - sigma0 z / mu_s)`` gives the LuGre pre-sliding curve
+  ``x = -(mu_s / sigma0) ln(1 - F / (mu_s f_n))``; the mass slides once ``F`` reaches
+  ``mu_s f_n``.
+
+The fused flat-ground kernel of :class:`sim.dynamics.Dynamics` (the law's second copy) is
+checked against the paper's formulas written out here, not against ``GroundModel``.
+The mass is integrated by a classical RK4 written in this file.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from harpy_control import HarpyModel
+from sim.dynamics import Dynamics
+from sim.ground import GroundModel, GroundParams
+from sim.terrain import Terrain
+
+P = GroundParams()
+MASS = 4.0  # [kg]
+FN = MASS * 9.81  # [N]
+TERRAIN = Terrain()
+CONTACT = TERRAIN.contact((0.0, 0.0, -FN / P.k))  # the depth that carries FN at rest
+
+
+def slide(force, duration: float, dt: float, model: GroundModel | None = None):
+    """RK4 of the point mass ``(x, v, z)`` under the tangential load ``force(t)`` [N].
+    Returns the times, positions, velocities and deflections (arrays)."""
+    model = model or GroundModel(P)
+
+    def rhs(t: float, s: np.ndarray) -> np.ndarray:
+        _, v, z = s
+        f, dz, fn = model.force(CONTACT, (float(v), 0.0, 0.0), (float(z), 0.0))
+        assert fn == pytest.approx(FN, rel=1e-12)
+        return np.array((v, (force(t) + f[0]) / MASS, dz[0]))
+
+    n = int(round(duration / dt))
+    out = np.zeros((n + 1, 3))
+    s = np.zeros(3)
+    for i in range(n):
+        t = i * dt
+        k1 = rhs(t, s)
+        k2 = rhs(t + dt / 2, s + dt / 2 * k1)
+        k3 = rhs(t + dt / 2, s + dt / 2 * k2)
+        k4 = rhs(t + dt, s + dt * k3)
+        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[i + 1] = s
+    t = np.arange(n + 1) * dt
+    return t, out[:, 0], out[:, 1], out[:, 2]
+
+
+def oscillator_step_response(t: np.ndarray, force: float) -> np.ndarray:
+    """``m x'' + c x' + K x = F`` from rest, in closed form (under-damped)."""
+    K = FN * P.sigma0
+    c = FN * P.sigma1 + P.mu_v
+    w0 = math.sqrt(K / MASS)
+    zeta = c / (2.0 * math.sqrt(K * MASS))
+    assert zeta < 0.1  # the ground's bristle is lightly damped: the closed form below holds
+    wd = w0 * math.sqrt(1.0 - zeta**2)
+    decay = np.exp(-zeta * w0 * t)
+    ringing = np.cos(wd * t) + zeta / math.sqrt(1.0 - zeta**2) * np.sin(wd * t)
+    return force / K * (1.0 - decay * ringing)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_pre_sliding_is_the_damped_spring_of_the_bristle(sign: float) -> None:
+    """A step of 0.1 % of the static limit: the bristle rings at ``sqrt(f_n sigma0 / m)``
+    and decays at ``(f_n sigma1 + mu_v) / 2m`` (over 1.2 s to half its first swing; with
+    the bristle damping's sign flipped it would grow threefold)."""
+    force = sign * 1e-3 * P.mu_s * FN
+    t, x, _, z = slide(lambda _t: force, duration=1.2, dt=2e-4)
+    expected = oscillator_step_response(t, force)
+    amplitude = abs(force) / (FN * P.sigma0)
+    np.testing.assert_allclose(z, expected, rtol=0.0, atol=1.5e-2 * amplitude)
+    # the mass follows its bristle but for LuGre's pre-sliding drift: |v| z / g integrated,
+    # always in the push's direction and small this far below break-away
+    drift = sign * (x - z) / amplitude
+    assert drift.min() >= -1e-12 and drift.max() < 0.1
+    late = np.abs(z[t > 1.0] - force / (FN * P.sigma0)).max()
+    assert late < 0.65 * amplitude
+
+
+def test_break_away_under_a_slow_force_ramp() -> None:
+    """The pre-sliding curve ``-(mu_s/sigma0) ln(1 - F/(mu_s f_n))`` up to 90 % of the
+    static limit, then sliding once the load passes ``mu_s f_n`` (and not before 97 %)."""
+    limit = P.mu_s * FN
+    ramp_time = 2.5
+    rate = 1.2 * limit / ramp_time
+    t, x, v, _ = slide(lambda tt: rate * tt, duration=ramp_time, dt=2.5e-4)
+    load = rate * t / limit
+    pre = load <= 0.9
+    curve = -(P.mu_s / P.sigma0) * np.log(1.0 - load[pre])
+    # (atol: the ramp's start rings the bristle by r / (K w) = 3 um)
+    np.testing.assert_allclose(x[pre], curve, rtol=0.02, atol=5e-6)
+    sliding = np.nonzero(v > P.v_s)[0]
+    assert len(sliding) > 0, "the mass never broke away"
+    assert 0.97 <= load[sliding[0]] <= 1.03
+    # once sliding, the kinetic friction is below the load: the mass keeps accelerating
+    assert v[-1] > 10 * P.v_s
+
+
+def paper_flat_ground(p: GroundParams, pos, vel, bristle):
+    """eq:ground_model with the LuGre bristle, flat ground, written out: force, dz/dt."""
+    depth = -pos[2]
+    fn = p.k * depth + p.d * max(-vel[2], 0.0)
+    out_force, out_dz = [], []
+    for axis in (0, 1):
+        v, z = vel[axis], bristle[axis]
+        g = p.mu_c + (p.mu_s - p.mu_c) * math.exp(-((v / p.v_s) ** 2))
+        dz = v - p.sigma0 * abs(v) * z / g
+        out_force.append(-fn * (p.sigma0 * z + p.sigma1 * dz) - p.mu_v * v)
+        out_dz.append(dz)
+    return np.array([*out_force, fn]), np.array(out_dz)
+
+
+def test_fused_flat_ground_kernel_is_the_paper_law(robot: HarpyModel) -> None:
+    """The Dynamics kernel's forces and bristle rates, and the acceleration they give, equal
+    the paper's law evaluated at the feet's own Pinocchio kinematics (ABA of ``J^T f``)."""
+    rng = np.random.default_rng(4)
+    params = GroundParams(sigma1=0.3, mu_v=0.5)  # bristle damping well above the viscous term
+    dyn = Dynamics(robot, Terrain(), GroundModel(params))
+    model, data = robot.model, robot.model.createData()
+    for _ in range(6):
+        q = robot.configuration(
+            (0.0, 0.0, 0.0), rng.normal(scale=0.01, size=3), [0.0, 0.35, -0.7, 0.0, 0.35, -0.7]
+        )
+        q[2] = -float(robot.frame_positions(q, robot.foot_ids)[:, 2].min()) - 0.003
+        v = rng.normal(scale=0.2, size=robot.nv)
+        bristle = rng.normal(scale=2e-4, size=(2, 2))
+        tau = np.zeros(robot.nv)
+        dyn.hold(np.zeros((2, 3)))
+        a, zdot = dyn.evaluate(q, v, bristle.ravel(), tau)
+        cs = dyn.last_contacts(zdot)
+        pin.forwardKinematics(model, data, q, v)
+        forces = np.zeros((2, 3))
+        for k, fid in enumerate(robot.foot_ids):
+            pos = pin.updateFramePlacement(model, data, fid).translation
+            vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
+            if pos[2] >= 0.0:
+                assert cs.surface[k] < 0
+                continue
+            forces[k], dz = paper_flat_ground(params, pos, vel, bristle[k])
+            np.testing.assert_allclose(zdot.reshape(2, 2)[k], dz, rtol=1e-12, atol=1e-15)
+        assert (cs.surface == 0).sum() >= 1
+        np.testing.assert_allclose(cs.force, forces, rtol=1e-12, atol=1e-10)
+        expected = pin.aba(model, data, q, v, robot.generalized_force(q, robot.foot_ids, forces))
+        np.testing.assert_allclose(a, expected, rtol=1e-10, atol=1e-8)
