@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from bench import bench_dynamics, bench_erg, bench_mpc, bench_paper, bench_viz, bench_walking
-from bench.report import MACHINE
+from bench.report import MACHINE, add_quick
 
 BLOCKS = (
     ("dynamics and the stand loop", bench_dynamics),
@@ -29,6 +29,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="every benchmark, one table per block")
     parser.add_argument("--repeats", type=int, default=None, help="repeats per block")
     parser.add_argument("--json", default=None, help="write all figures to this file")
+    add_quick(parser)
     args = parser.parse_args(argv)
     everything: dict[str, Any] = {"machine": MACHINE}
     with tempfile.TemporaryDirectory() as tmp:
@@ -37,6 +38,7 @@ def main(argv: list[str] | None = None) -> None:
             name = module.__name__.split(".")[-1]
             out = Path(tmp) / f"{name}.json"
             extra = [] if args.repeats is None else ["--repeats", str(args.repeats)]
+            extra += ["--quick"] if args.quick else []
             module.main([*extra, "--json", str(out)])
             everything[name] = json.loads(out.read_text(encoding="utf-8"))
     if args.json:

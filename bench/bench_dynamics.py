@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.report import emit, parse_args, per_call_us
+from bench.report import emit, parse_args, per_call_us, require_ok
 from harpy_control import HarpyModel
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel
@@ -25,7 +25,7 @@ from sim.scenario import load_scenario
 from sim.simulator import Simulator
 
 
-def run(repeats: int = 5) -> dict[str, Any]:
+def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
     scenario = load_scenario("stand")
     robot = HarpyModel.load()
     q, v = scenario.initial.state(robot, scenario.ground)
@@ -47,7 +47,7 @@ def run(repeats: int = 5) -> dict[str, Any]:
         c = dyn.contacts(qs, vs, zs)
         return dyn.acceleration(qs, vs, tau, thrust, c.force), c.bristle_rate
 
-    calls = 5000
+    calls = 40 if quick else 5000
     out: dict[str, Any] = {
         "contacts_us": per_call_us(lambda: dyn.contacts(q, v, z), calls, repeats),
         "acceleration_us": per_call_us(
@@ -60,13 +60,14 @@ def run(repeats: int = 5) -> dict[str, Any]:
         ),
     }
     rtfs, walls = [], []
-    duration = 2.0
+    duration = 0.05 if quick else 2.0
     for _ in range(max(1, repeats // 2)):
         sim = Simulator(
             robot, scenario.build_controllers(), scenario.terrain, scenario.ground, scenario.dt
         )
         q0, v0 = scenario.initial.state(robot, scenario.ground)
         record = sim.run(q0, v0, duration, scenario=scenario.raw)
+        require_ok(record, "'stand'")
         rtfs.append(record.meta["rtf"])
         walls.append(record.meta["wall_s"])
     out["stand_rtf"] = statistics.median(rtfs)
@@ -78,7 +79,7 @@ def run(repeats: int = 5) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(__doc__, argv, repeats=5)
-    res = run(args.repeats)
+    res = run(args.repeats, args.quick)
     rows = [
         ("one dynamics evaluation (fused)", f"{res['dynamics_eval_us']:.2f} us"),
         ("  the same in two calls", f"{res['two_call_eval_us']:.2f} us"),

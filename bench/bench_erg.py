@@ -45,7 +45,7 @@ def standing_constraints() -> tuple[GRFConstraints, np.ndarray, np.ndarray]:
     return cons, body.copy(), body + np.array([0.04, 0.0, 0.0])
 
 
-def run(repeats: int = 7) -> dict[str, Any]:
+def run(repeats: int = 7, quick: bool = False) -> dict[str, Any]:
     cons, x_w, x_r = standing_constraints()
     J, d = cons.J, cons.d
     erg = ExplicitReferenceGovernor(3, alpha=5.0, dt=0.01)
@@ -65,7 +65,7 @@ def run(repeats: int = 7) -> dict[str, Any]:
     def qpsolvers_solve() -> None:
         qpsolvers.solve_qp(P, -P @ x_r, G=-J, h=d, solver="proxqp", eps_abs=1e-9)
 
-    calls = 2000
+    calls = 20 if quick else 2000
     erg_us = per_call_samples(lambda: erg.update(x_w, x_r, J, d), calls, repeats)
     qp_us = per_call_samples(proxqp_solve, calls, repeats)
     qps_us = per_call_samples(qpsolvers_solve, calls // 4, repeats)
@@ -83,7 +83,7 @@ def run(repeats: int = 7) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(__doc__, argv, repeats=7)
-    res = run(args.repeats)
+    res = run(args.repeats, args.quick)
     print(f"constraints: {res['rows']} rows on a 3-D reference (Harpy standing, 2 feet)")
     rows = [
         ("one ERG update", f"{res['erg_update_us']:.1f} us"),

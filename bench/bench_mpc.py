@@ -162,7 +162,8 @@ def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
     return solver, (N, ca)
 
 
-def run(repeats: int = 3) -> dict[str, Any]:
+def run(repeats: int = 3, quick: bool = False) -> dict[str, Any]:
+    flight = 20 if quick else 150  # MPC ticks of each flight
     tb = TwoBodyModel.from_robot(HarpyModel.load(), KNEE)
     res: dict[str, Any] = {"horizon": 10, "knee_rad": KNEE}
 
@@ -171,7 +172,7 @@ def run(repeats: int = 3) -> dict[str, Any]:
     captured: list[tuple[np.ndarray, ...]] = []
     for _ in range(repeats):
         mpc = FlightMPC(tb)
-        out = fly(mpc, 150)
+        out = fly(mpc, flight)
         ticks += out["tick_us"]
         solves += out["solve_us"]
         rms.append(out["rms_m"])
@@ -202,7 +203,7 @@ def run(repeats: int = 3) -> dict[str, Any]:
             H, g = probe.qp_matrices()
             captured.append((H.copy(), g.copy(), *probe.bounds(), probe.plan.ravel().copy()))
 
-    fly(mpc, 150, on_tick=capture)
+    fly(mpc, flight, on_tick=capture)
     backends: dict[str, Any] = {}
     for name in BACKENDS:
         if name not in qpsolvers.available_solvers:
@@ -221,7 +222,7 @@ def run(repeats: int = 3) -> dict[str, Any]:
     res["qpsolvers"] = backends
 
     # -- the nonlinear MPC by IPOPT
-    built = _nlp(mpc)
+    built = None if quick else _nlp(mpc)
     if built is not None:
         solver, (N, ca) = built
         nlp_us: list[float] = []
@@ -264,9 +265,9 @@ def run(repeats: int = 3) -> dict[str, Any]:
 
     # -- the tick against the horizon
     scan = {}
-    for n in (10, 20, 40, 80):
+    for n in (10, 20) if quick else (10, 20, 40, 80):
         mpc = FlightMPC(tb, horizon=n)
-        out = fly(mpc, 40)
+        out = fly(mpc, 5 if quick else 40)
         scan[n] = {
             "tick_us_p50": _pct(out["tick_us"], 50),
             "solve_us_p50": _pct(out["solve_us"], 50),
@@ -277,7 +278,7 @@ def run(repeats: int = 3) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(__doc__, argv, repeats=3)
-    res = run(args.repeats)
+    res = run(args.repeats, args.quick)
     rows = [
         ("MPC tick p50 (horizon 10)", f"{res['mpc_tick_us_p50']:.0f} us"),
         ("MPC tick p99", f"{res['mpc_tick_us_p99']:.0f} us"),

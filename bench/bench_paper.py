@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.report import emit, parse_args
+from bench.report import emit, parse_args, require_ok
 from harpy_control import HarpyModel
 from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.standing_controller import StandingController
@@ -56,11 +56,13 @@ def _run(
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=step)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
     record = sim.run(q0, v0, duration or scenario.duration, scenario=scenario.raw)
+    require_ok(record, f"'{name}'" + (" with the trivial controller" if trivial else ""))
     return {"wall_s": record.meta["wall_s"], "rtf": record.meta["rtf"], "status": record.status}
 
 
-def run(repeats: int = 5) -> dict[str, Any]:
-    paper = [_run("paper") for _ in range(max(1, repeats))]
+def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
+    full = 0.2 if quick else None  # --quick: 0.2 s of each run instead of all of it
+    paper = [_run("paper", duration=full) for _ in range(max(1, repeats))]
     rtfs = [r["rtf"] for r in paper]
     res: dict[str, Any] = {
         "paper_rtf": statistics.median(rtfs),
@@ -70,19 +72,21 @@ def run(repeats: int = 5) -> dict[str, Any]:
         "paper_wall_s": statistics.median(r["wall_s"] for r in paper),
         "paper_status": paper[0]["status"],
     }
-    alone = [_run("paper", trivial=True) for _ in range(max(1, repeats // 2))]
+    alone = [_run("paper", duration=full, trivial=True) for _ in range(max(1, repeats // 2))]
     res["loop_alone_rtf"] = statistics.median(r["rtf"] for r in alone)
     res["loop_alone_status"] = alone[0]["status"]
-    res["wall_vs_sim_time"] = {s: _run("paper", duration=s)["wall_s"] for s in (2.0, 4.0, 8.0)}
+    spans = (0.05, 0.1, 0.2) if quick else (2.0, 4.0, 8.0)
+    res["wall_vs_sim_time"] = {s: _run("paper", duration=s)["wall_s"] for s in spans}
     res["wall_vs_dt"] = {
-        dt: _run("paper", duration=3.0, dt=dt)["wall_s"] for dt in (2.5e-4, 5e-4, 1e-3)
+        dt: _run("paper", duration=0.1 if quick else 3.0, dt=dt)["wall_s"]
+        for dt in (2.5e-4, 5e-4, 1e-3)
     }
     return res
 
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(__doc__, argv, repeats=5)
-    res = run(args.repeats)
+    res = run(args.repeats, args.quick)
     rows = [
         ("`paper` real-time factor (all controllers), median", f"{res['paper_rtf']:.2f} x"),
         (

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench.report import emit
+from bench.report import add_quick, emit, require_ok
 from harpy_control import HarpyModel
 from harpy_control.record import Record
 from sim.scenario import load_scenario
@@ -34,7 +34,9 @@ def stand_record(duration: float) -> Record:
         robot, scenario.build_controllers(), scenario.terrain, scenario.ground, scenario.dt
     )
     q0, v0 = scenario.initial.state(robot, scenario.ground)
-    return sim.run(q0, v0, duration, scenario=scenario.raw)
+    record = sim.run(q0, v0, duration, scenario=scenario.raw)
+    require_ok(record, "'stand'")
+    return record
 
 
 def run(
@@ -69,8 +71,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--record", default=None, help="export this record instead")
     parser.add_argument("--json", default=None, help="also write the figures as JSON")
+    add_quick(parser)
     args = parser.parse_args(argv)
     record = Record.load(args.record) if args.record else None
+    if args.quick:  # a short record, exported once
+        args.duration, args.repeats = 0.2, 1
     res = run(args.duration, args.fps, args.repeats, record)
     commands = res["html_bytes"] - res["viewer_js_bytes"]
     rows = [

@@ -41,7 +41,7 @@ def least_thrust_for_exact_tracking(robot: HarpyModel, gait: BezierGait) -> floa
     return float(np.mean(values) / (robot.params.total_mass * robot.params.gravity))
 
 
-def run(repeats: int = 5) -> dict[str, Any]:
+def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
     robot = HarpyModel.load()
     gait = BezierGait()
     ik = LegIK(robot)
@@ -60,7 +60,7 @@ def run(repeats: int = 5) -> dict[str, Any]:
     walking.reset(robot, obs)
     frontal = FrontalStabilizer()
     frontal.reset(robot, obs)
-    calls = 2000
+    calls = 20 if quick else 2000
     return {
         "ik_warm_us": per_call_us(lambda: ik.solve(0, nxt, warm), calls, repeats),
         "ik_cold_us": per_call_us(
@@ -74,7 +74,7 @@ def run(repeats: int = 5) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(__doc__, argv, repeats=5)
-    res = run(args.repeats)
+    res = run(args.repeats, args.quick)
     rows = [
         ("one IK solve, warm (next tick's target)", f"{res['ik_warm_us']:.1f} us"),
         ("one IK solve, cold", f"{res['ik_cold_us']:.1f} us"),

@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["MACHINE", "per_call_samples", "per_call_us", "parse_args", "emit"]
+__all__ = ["MACHINE", "per_call_samples", "per_call_us", "parse_args", "emit", "require_ok"]
 
 MACHINE = f"{platform.machine()} {platform.processor() or ''} python {platform.python_version()}"
 
@@ -32,11 +32,35 @@ def per_call_us(fn: Callable[[], object], calls: int, repeats: int) -> float:
 
 
 def parse_args(doc: str | None, argv: list[str] | None, repeats: int) -> argparse.Namespace:
-    """``--repeats N`` and ``--json F`` for a benchmark module with docstring ``doc``."""
+    """``--repeats N``, ``--json F`` and ``--quick`` for a benchmark module with docstring
+    ``doc``."""
     parser = argparse.ArgumentParser(description=(doc or "").splitlines()[0])
     parser.add_argument("--repeats", type=int, default=repeats)
     parser.add_argument("--json", default=None, help="also write the figures as JSON")
+    add_quick(parser)
     return parser.parse_args(argv)
+
+
+def add_quick(parser: argparse.ArgumentParser) -> None:
+    """The ``--quick`` flag: every figure from the least work (a smoke test of the bench)."""
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="the least work per figure: checks that the bench runs; its figures mean nothing",
+    )
+
+
+def require_ok(record: Any, what: str) -> None:
+    """Stop the bench when a run it times did not end ``ok`` (a fall or a divergence is
+    not the speed of the loop).
+
+    Raises:
+        SystemExit: With one line naming the run and how it ended.
+    """
+    if record.status != "ok":
+        raise SystemExit(
+            f"bench: {what} ended '{record.status}' ({record.message}); its timing means nothing"
+        )
 
 
 def emit(rows: Sequence[tuple[str, str]], res: dict[str, Any], json_path: str | None) -> None:

@@ -40,8 +40,10 @@ class Record:
         urdf: The URDF text the run used.
         scenario: The scenario, as a JSON-compatible dict.
         mode_names: Name of each value of ``arrays["mode"]``.
-        status: ``"ok"``, ``"fell"`` or ``"diverged"``.
-        message: Why the run ended early, or ``""``.
+        status: ``"ok"``, ``"fell"``, ``"diverged"``, ``"error"`` (a controller raised),
+            ``"interrupted"`` (stopped by a signal) or ``"commands_replaced"`` (see
+            :meth:`sim.simulator.Simulator.run`).
+        message: Why the run ended early (or what was replaced), or ``""``.
         meta: Run facts that are not per step (``dt``, ``wall_s``, ``total_mass``, ...).
     """
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import inspect
+import numbers
 import sys
 from collections.abc import Callable, Mapping
 from importlib.metadata import entry_points
@@ -121,22 +122,56 @@ def resolve_controller(spec: str) -> type[Controller]:
     return obj
 
 
+def _check_integers(spec: str, cls: type[Controller], params: Mapping[str, Any]) -> None:
+    """Parameters annotated ``int`` (counts: steps, iterations) take whole numbers >= 0."""
+    for name, par in inspect.signature(cls).parameters.items():
+        if name not in params or par.annotation not in (int, "int"):
+            continue
+        value = params[name]
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+            raise ScenarioError(
+                f"controller '{spec}': parameter {name} = {value!r} must be a whole number >= 0"
+            )
+
+
 def make_controller(spec: str, params: Mapping[str, Any] | None = None) -> Controller:
     """Instantiate a controller from a spec and keyword parameters.
 
     Raises:
-        ControllerNotFound: See :func:`resolve_controller`.
-        ScenarioError: The parameters do not fit the controller's constructor, or the
-            constructor rejects their values (its ``ValueError``, with the controller named).
+        ControllerNotFound: See :func:`resolve_controller`; or the class does not implement
+            the contract (an abstract method such as ``step`` is missing).
+        ScenarioError: The parameters do not fit the controller's constructor (the unknown
+            names and the accepted ones), an integer parameter is not a whole number >= 0,
+            or the constructor rejects their values (its ``ValueError`` or ``TypeError``,
+            with the controller named).
     """
     cls = resolve_controller(spec)
+    if inspect.isabstract(cls):
+        missing = sorted(getattr(cls, "__abstractmethods__", ()))
+        raise ControllerNotFound(
+            f"controller '{spec}' ({cls.__qualname__}) does not implement {', '.join(missing)}"
+            " (a Controller needs reset() and step())"
+        )
     params = dict(params or {})
     factory: Callable[..., Controller] = cls
+    signature = inspect.signature(cls)
     try:
-        inspect.signature(cls).bind(**params)
+        signature.bind(**params)
     except TypeError as exc:
-        raise ScenarioError(f"controller '{spec}': bad parameters {sorted(params)}: {exc}") from exc
+        takes_any = any(p.kind is p.VAR_KEYWORD for p in signature.parameters.values())
+        accepted = [
+            n
+            for n, p in signature.parameters.items()
+            if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+        ]
+        unknown = sorted(set(params) - set(accepted)) if not takes_any else []
+        if unknown:
+            raise ScenarioError(
+                f"controller '{spec}': unknown parameter(s) {unknown}; accepted: {accepted}"
+            ) from exc
+        raise ScenarioError(f"controller '{spec}': {exc}") from exc
+    _check_integers(spec, cls, params)
     try:
         return factory(**params)
-    except ValueError as exc:
+    except (ValueError, TypeError) as exc:
         raise ScenarioError(f"controller '{spec}': {exc}") from exc

@@ -20,7 +20,6 @@ import logging
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import NoReturn
 
@@ -103,16 +102,23 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from harpy_control.interrupt import stop_on_signals
     from sim.metrics import compute_metrics, write_metrics
-    from sim.scenario import ControllerSpec, load_scenario
+    from sim.run_options import check_output_path, select_controllers
+    from sim.scenario import load_scenario
     from sim.simulator import Simulator
 
-    scenario = load_scenario(args.scenario)
-    if args.controller:
-        scenario = replace(scenario, controllers=tuple(ControllerSpec(s) for s in args.controller))
+    scenario = select_controllers(load_scenario(args.scenario), args.controller, args.param)
     duration = scenario.duration if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0):
         raise HarpyError(f"--duration {duration} must be positive and finite")
+    for path, what in (
+        (args.log, "record"),
+        (args.metrics, "metrics"),
+        (args.html, "replay"),
+        (args.plot, "plot"),
+    ):
+        check_output_path(path, what)
     robot = HarpyModel.load(args.urdf)
     controllers = scenario.build_controllers()
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
@@ -122,9 +128,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     raw = dict(scenario.raw)
     raw.setdefault("name", scenario.name)
     raw["duration"] = duration
-    if args.controller:
-        raw["controllers"] = [{"spec": s} for s in args.controller]
-    record = sim.run(q0, v0, duration, scenario=raw, progress=progress)
+    with stop_on_signals() as stop:  # SIGINT/SIGTERM end the loop; what it did is written
+        record = sim.run(
+            q0, v0, duration, scenario=raw, progress=progress, should_stop=stop.requested
+        )
     if args.log:
         record.save(args.log)
     metrics = compute_metrics(record)
@@ -140,12 +147,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{metrics['settled_total_grf_z_n']:.2f} N (weight {metrics['weight_n']:.2f} N)"
     )
     print(summary)
+    if stop:
+        print(f"harpy: {stop.name}: the run so far was written", file=sys.stderr)
+        _view_outputs(record, args, live=False)
+        return stop.exit_code
     _view_outputs(record, args)
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
 
 
-def _view_outputs(record: Record, args: argparse.Namespace) -> None:
-    """``--html``, ``--plot`` and ``--view`` of a record; ``viz`` is imported only here."""
+def _view_outputs(record: Record, args: argparse.Namespace, live: bool = True) -> None:
+    """``--html``, ``--plot`` and (if ``live``) ``--view`` of a record; ``viz`` is imported
+    only here."""
     if args.html:
         from viz.html_export import export_html
 
@@ -158,7 +170,7 @@ def _view_outputs(record: Record, args: argparse.Namespace) -> None:
         from viz.plots import save_plot
 
         print(f"plot: {save_plot(record, args.plot)}")
-    if args.view:
+    if args.view and live:
         from viz.live import serve_replay
 
         sys.stdout.flush()
@@ -168,6 +180,10 @@ def _view_outputs(record: Record, args: argparse.Namespace) -> None:
 def cmd_replay(args: argparse.Namespace) -> int:
     if not (args.html or args.plot or args.view):
         raise HarpyError("replay: nothing to do; give --html F.html, --plot F.png or --view")
+    from sim.run_options import check_output_path
+
+    check_output_path(args.html, "replay")
+    check_output_path(args.plot, "plot")
     record = Record.load(args.record)
     _view_outputs(record, args)
     return EXIT_OK
@@ -187,7 +203,9 @@ def _add_view_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--html", type=Path, default=None, help="write a self-contained HTML replay (meshcat)"
     )
-    parser.add_argument("--plot", type=Path, default=None, help="write plots of the run (.png)")
+    parser.add_argument(
+        "--plot", type=Path, default=None, help="write plots of the run (.png, .pdf or .svg)"
+    )
     parser.add_argument(
         "--view",
         action="store_true",
@@ -212,7 +230,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="SPEC",
-        help="controller to run instead of the scenario's (name, module:Class, file.py:Class)",
+        help="controller to run instead of the scenario's (name, module:Class, file.py:Class);"
+        " one the scenario names keeps its parameters there",
+    )
+    run.add_argument(
+        "--param",
+        action="append",
+        default=None,
+        metavar="NAME.KEY=VALUE",
+        help="set one parameter of the run's controller NAME (VALUE as in TOML)",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_view_flags(run)

@@ -197,12 +197,21 @@ class Simulator:
         duration: float,
         scenario: dict[str, Any] | None = None,
         progress: Callable[[float], None] | None = None,
+        should_stop: Callable[[], bool] | None = None,
     ) -> Record:
         """Simulate from ``(q0, v0)`` for ``duration`` seconds.
 
+        Args:
+            should_stop: Polled every step; once it returns true the run ends there, with
+                status ``"interrupted"`` (e.g. :meth:`harpy_control.interrupt.StopRequest.
+                requested` inside :func:`~harpy_control.interrupt.stop_on_signals`).
+
         Returns:
-            The record; ``status`` is ``"ok"``, ``"fell"``, ``"diverged"`` or ``"error"``
-            (a controller raised; ``message`` says which and why).
+            The record; ``status`` is ``"ok"``, ``"fell"``, ``"diverged"``, ``"error"`` (a
+            controller raised, in ``reset`` or ``step``; ``message`` says which and why),
+            ``"interrupted"`` (``should_stop``) or ``"commands_replaced"`` (the run went to
+            its end, but some controller's non-finite commands were replaced by its previous
+            ones; ``message`` counts them). It holds at least the initial state's row.
         """
         robot, dyn, dt = self.robot, self.dynamics, self.dt
         model = robot.model
@@ -249,7 +258,12 @@ class Simulator:
             0.0, q, v, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0, self.perception
         )
         for c in self.controllers:
-            c.reset(robot, obs0)
+            try:
+                c.reset(robot, obs0)
+            except Exception as exc:  # as a failing step: the run ends, the record is kept
+                status, message = "error", f"controller '{c.name}' failed in reset: {exc}"
+                break
+        replaced: dict[str, list] = {}  # controller -> [count, first time, fields]
         wall0 = time.perf_counter()
         rows = 0
         surface = list(cs0.surface)
@@ -276,7 +290,7 @@ class Simulator:
 
         decimation = self.decimation
         next_due = 0  # the next step at which some controller ticks
-        for i in range(n):
+        for i in range(n if status == "ok" else 0):
             t = i * dt
             due = i == next_due
             if servo_on and not due:  # the joint servo on the state at the step's start
@@ -315,13 +329,16 @@ class Simulator:
                         if val is not None and not np.all(np.isfinite(val))
                     ]
                     if bad:
-                        log.warning(
-                            "t=%.4f s: controller '%s' returned non-finite %s; holding its "
-                            "previous command",
-                            t,
-                            ctrl.name,
-                            bad,
-                        )
+                        count = replaced.setdefault(ctrl.name, [0, t, bad])
+                        count[0] += 1
+                        if count[0] == 1:  # once; the rest are counted, and the status says so
+                            log.warning(
+                                "t=%.4f s: controller '%s' returned non-finite %s; holding its "
+                                "previous command (further ones are counted)",
+                                t,
+                                ctrl.name,
+                                bad,
+                            )
                         prev = held[k]
                         cmd = Command(
                             prev.joint_torques, prev.thrust, cmd.signals, cmd.mode,
@@ -388,11 +405,25 @@ class Simulator:
                     break
             if progress is not None and (i + 1) % 200 == 0:
                 progress((i + 1) / n)
+            if should_stop is not None and should_stop():
+                status, message = "interrupted", f"stopped on request at t = {t + dt:.4f} s"
+                break
         wall = time.perf_counter() - wall0
+        if rows == 0:  # failed before its first step was stored: keep the initial state
+            r_q[0], r_v[0], r_grf[0], r_foot[0] = q, v, cs0.force, cs0.position
+            r_surface[0] = cs0.surface
+            rows = 1
         if progress is not None:
             progress(1.0)
         if status != "ok":
             log.warning("run stopped: %s", message)
+        if replaced and status == "ok":
+            status = "commands_replaced"
+            message = "; ".join(
+                f"controller '{name}' returned non-finite {fields} at {count} ticks (first at "
+                f"t = {first:.4f} s); its previous command was held"
+                for name, (count, first, fields) in replaced.items()
+            )
         arrays = {k: val[:rows] for k, val in rec.items()}
         # the limits as applied at each step: the same clip, on all rows at once
         asked = arrays["tau"]

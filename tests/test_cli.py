@@ -109,11 +109,12 @@ def test_user_controller_from_a_file(tmp_path: Path) -> None:
     assert Record.load(tmp_path / "x.npz").meta["controllers"][0]["name"] == "mine"
 
 
-def test_an_unwritable_output_exits_2_after_writing_the_log(tmp_path: Path) -> None:
+def test_an_unwritable_output_exits_2_before_simulating(tmp_path: Path) -> None:
+    """Checked up front: no simulation whose results could not be written, so no record."""
     proc = harpy(
         "run", "stand", "--duration", "0.05", "--log", "ok.npz",
         "--metrics", str(tmp_path / "missing" / "m.json"), cwd=tmp_path,
     )  # fmt: skip
     assert proc.returncode == 2
     assert "cannot write metrics" in proc.stderr and "Traceback" not in proc.stderr
-    assert Record.load(tmp_path / "ok.npz").status == "ok"  # the record was kept
+    assert not (tmp_path / "ok.npz").exists()

@@ -167,11 +167,29 @@ class FailsAtOnce(Controller):
         raise RuntimeError("no")
 
 
-def test_a_run_that_fails_at_its_first_step_still_has_metrics(robot, stand_scenario) -> None:
-    record = run_stand(robot, stand_scenario, 0.1, extra=[FailsAtOnce()])
+class FailsInReset(FailsAtOnce):
+    name = "test_fails_in_reset"
+
+    def reset(self, robot, observation) -> None:
+        raise KeyError("no posture")
+
+
+@pytest.mark.parametrize("failing", [FailsAtOnce, FailsInReset])
+def test_a_run_that_fails_at_its_first_step_still_has_metrics(
+    robot, stand_scenario, failing
+) -> None:
+    """The record then holds the initial state (one row), so that every metric, the plot
+    and the replay have something to show."""
+    q0, v0 = stand_scenario.initial.state(robot, stand_scenario.ground)
+    record = run_stand(robot, stand_scenario, 0.1, extra=[failing()])
     m = compute_metrics(record)
-    assert record.status == "error" and len(record["t"]) == 0
-    assert m["duration_s"] == 0.0 and m["status"] == "error" and "no" in m["message"]
+    assert record.status == "error" and len(record["t"]) == 1
+    np.testing.assert_array_equal(record["q"][0], q0)
+    feet = robot.frame_positions(q0, robot.foot_ids)
+    np.testing.assert_allclose(record["foot_pos"][0], feet, atol=1e-12)  # where they started
+    assert m["status"] == "error" and "no" in m["message"] and failing.name in m["message"]
+    assert np.isfinite(m["max_abs_roll_deg"]) and m["cycles_completed"] == 0
+    assert ("in reset" in m["message"]) == (failing is FailsInReset)
 
 
 def test_signals_are_copied_when_a_controller_reuses_its_array(robot) -> None:
@@ -268,3 +286,33 @@ def test_a_run_without_controllers_is_a_passive_drop(robot, stand_scenario) -> N
     t = record["t"]
     g = robot.params.gravity
     np.testing.assert_allclose(record["q"][:, 2], q0[2] + 2.0 - 0.5 * g * t**2, atol=1e-9)
+
+
+class NaNEveryOtherTick(Controller):
+    """Thrust that is NaN at every other tick (a test double)."""
+
+    name = "test_nan_thrust"
+    rate_hz = 100.0
+
+    def reset(self, robot, observation) -> None:
+        self.ticks = 0
+
+    def step(self, observation) -> Command:
+        self.ticks += 1
+        value = np.nan if self.ticks % 2 == 0 else 0.0
+        return Command(thrust=np.full((2, 3), value))
+
+
+def test_replaced_commands_are_counted_once_and_the_status_says_so(
+    robot, stand_scenario, caplog
+) -> None:
+    """0.3 s at 100 Hz: 30 ticks, 15 of them NaN. One warning (not 15), and the run that
+    reached its end reports ``commands_replaced`` with the count, not ``ok``."""
+    with caplog.at_level("WARNING", logger="sim.simulator"):
+        record = run_stand(robot, stand_scenario, 0.3, extra=[NaNEveryOtherTick()])
+    assert len(caplog.records) == 1 and "non-finite" in caplog.records[0].getMessage()
+    assert record.status == "commands_replaced"
+    assert "'test_nan_thrust' returned non-finite ['thrust'] at 15 ticks" in record.message
+    assert "t = 0.0100 s" in record.message  # the first NaN: the second tick
+    assert len(record["t"]) == 600 and np.isfinite(record["thrust"]).all()
+    assert compute_metrics(record)["status"] == "commands_replaced"

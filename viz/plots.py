@@ -282,16 +282,41 @@ def plot_fig5(record: Record, key_period: float = 0.3) -> Any:
     return fig
 
 
-def save_plot(record: Record, path: str | Path, dpi: int = 100) -> Path:
-    """Write the figure of a run as PNG, atomically (a temporary file, then rename): the
-    Fig. 5 layout (:func:`plot_fig5`) for a run with flight phases, :func:`plot_record`'s
-    panels otherwise.
+PLOT_FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
+"""The figure's file format by the path's suffix (case-insensitive)."""
+
+
+def plot_format(path: str | Path) -> str:
+    """The format :func:`save_plot` writes ``path`` in, by its suffix.
 
     Raises:
-        HarpyError: The file cannot be written.
+        HarpyError: The suffix is none of :data:`PLOT_FORMATS`.
+    """
+    fmt = PLOT_FORMATS.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise HarpyError(
+            f"cannot write plot '{path}': unknown suffix '{Path(path).suffix}'; "
+            f"use one of {', '.join(PLOT_FORMATS)}"
+        )
+    return fmt
+
+
+def save_plot(record: Record, path: str | Path, dpi: int = 100) -> Path:
+    """Write the figure of a run as PNG, PDF or SVG (by the suffix, :func:`plot_format`),
+    atomically (a temporary file, then rename): the Fig. 5 layout (:func:`plot_fig5`) for a
+    run with flight phases, :func:`plot_record`'s panels otherwise.
+
+    Raises:
+        HarpyError: The suffix is not a known format, or the file cannot be written.
     """
     path = Path(path)
+    fmt = plot_format(path)
     fig = plot_fig5(record) if "flight" in record.mode_names else plot_record(record)
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi)
+    # no creation date in PDF and SVG, SVG ids from a fixed salt: same record, same bytes
+    import matplotlib
+
+    metadata = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}.get(fmt)
+    with matplotlib.rc_context({"svg.hashsalt": "harpy"}):
+        fig.savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
     return write_atomic(path, lambda fh: fh.write(buffer.getvalue()), "plot")

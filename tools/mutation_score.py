@@ -1,0 +1,220 @@
+"""Mutation score of the physics and control core: mutmut over a copy of the tree.
+
+Usage (from the repository root; CPU heavy, so nice it on a shared machine)::
+
+    nice -n 19 python tools/mutation_score.py                   # the whole core
+    nice -n 19 python tools/mutation_score.py sim/ground.py     # one module, to size a run
+    python tools/mutation_score.py --report-only --workdir DIR  # re-read a finished run
+
+The tree's tracked files are copied to ``--workdir`` (default: a fresh temporary
+directory), a ``[tool.mutmut]`` section naming the modules and a small, targeted test
+selection (``TESTS``: unit tests with closed-form and finite-difference references, no
+scenario runs) is appended to the copy's ``pyproject.toml``, and ``mutmut run`` mutates the
+modules there; the tree itself is never written. mutmut runs each mutant against the tests
+that cover the mutated function only.
+
+The kill rate is ``killed / (mutants - equivalent)``; a timeout or a crash of the tests
+counts as killed, a mutant that no test covers as a survivor. The mutants judged
+equivalent (the program behaves the same) are listed in ``tools/mutation_equivalents.toml``
+with the reason, keyed by mutmut's name and the mutated line, so an entry that no longer
+matches its mutant (the source moved) is reported as stale and not subtracted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import tomllib
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: The physics and control core: ground, integrator, dynamics, gait, IK, VLIP, governor,
+#: GRF constraints, the flight model and the MPC.
+CORE = (
+    "sim/ground.py",
+    "sim/integrator.py",
+    "sim/dynamics.py",
+    "harpy_control/bezier_gait.py",
+    "harpy_control/inverse_kinematics.py",
+    "harpy_control/leg_kinematics.py",
+    "harpy_control/vlip.py",
+    "harpy_control/reference_governor.py",
+    "harpy_control/grf_constraints.py",
+    "harpy_control/two_body_model.py",
+    "harpy_control/flight_mpc.py",
+)
+
+#: The tests mutmut may run (it picks, per mutant, those that cover the mutated function).
+TESTS = (
+    "tests/test_ground.py",
+    "tests/test_ground_closed_form.py",
+    "tests/test_integrator.py",
+    "tests/test_dynamics.py",
+    "tests/test_gait_ik.py",
+    "tests/test_vlip_frontal.py",
+    "tests/test_reference_governor.py",
+    "tests/test_erg_closed_form.py",
+    "tests/test_grf_constraints.py",
+    "tests/test_two_body_model.py",
+    "tests/test_flight_mpc.py",
+    "tests/test_linalg3.py",
+)
+
+EQUIVALENTS = ROOT / "tools" / "mutation_equivalents.toml"
+KILLED = {"killed", "timeout", "segfault", "caught by type check"}
+
+
+def copy_tree(workdir: Path) -> None:
+    """Copy the tracked files of the tree (as they are on disk) into ``workdir``."""
+    files = subprocess.run(
+        ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True
+    ).stdout.split(b"\0")
+    for name in filter(None, files):
+        rel = Path(name.decode())
+        src = ROOT / rel
+        if not src.is_file():
+            continue
+        dst = workdir / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, dst)
+
+
+def configure(workdir: Path, modules: list[str], tests: list[str]) -> None:
+    """Append the mutmut section to the copy's pyproject.toml."""
+    as_toml = lambda xs: "[" + ", ".join(json.dumps(x) for x in xs) + "]"  # noqa: E731
+    section = f"""
+
+[tool.mutmut]
+source_paths = ["sim", "harpy_control"]
+only_mutate = {as_toml(modules)}
+also_copy = ["urdf", "viz", "examples", "bench"]
+pytest_add_cli_args_test_selection = {as_toml(tests)}
+pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-x", "-W", "ignore"]
+"""
+    with open(workdir / "pyproject.toml", "a", encoding="utf-8") as fh:
+        fh.write(section)
+
+
+def mutmut(workdir: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:
+    """Run the mutmut beside this interpreter in ``workdir``."""
+    exe = Path(sys.executable).with_name("mutmut")
+    return subprocess.run([str(exe), *args], cwd=workdir, text=True, **kwargs)
+
+
+def results(workdir: Path) -> dict[str, str]:
+    """Status of every mutant (mutmut's ``.meta`` files), by mutant name."""
+    from mutmut.stats import status_by_exit_code
+
+    out: dict[str, str] = {}
+    for meta in sorted((workdir / "mutants").rglob("*.py.meta")):
+        data = json.loads(meta.read_text(encoding="utf-8"))
+        for key, code in data["exit_code_by_key"].items():
+            out[key] = status_by_exit_code[code]
+    return out
+
+
+def mutated_line(workdir: Path, name: str) -> str:
+    """The ``+`` line of a mutant's diff, stripped (what the equivalents file quotes)."""
+    diff = mutmut(workdir, "show", name, capture_output=True).stdout
+    plus = [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("+") and ln[1:2] != "+"]
+    return plus[0] if plus else ""
+
+
+def load_equivalents() -> dict[str, dict[str, str]]:
+    """The equivalent mutants: name -> {line, reason}."""
+    if not EQUIVALENTS.exists():
+        return {}
+    with open(EQUIVALENTS, "rb") as fh:
+        return {e["mutant"]: e for e in tomllib.load(fh).get("equivalent", [])}
+
+
+def report(workdir: Path, modules: list[str]) -> float:
+    """Print the kill rate per module and overall, the survivors, and return the rate [%]."""
+    status = results(workdir)
+    if not status:
+        raise SystemExit(f"no mutmut results under {workdir / 'mutants'}")
+    equivalents = load_equivalents()
+    equivalent: set[str] = set()
+    for name, entry in equivalents.items():
+        if status.get(name) not in ("survived", "no tests"):
+            continue
+        if mutated_line(workdir, name) == entry["line"].strip():
+            equivalent.add(name)
+        else:
+            print(f"stale equivalent entry (its mutant changed): {name}")
+    by_module: dict[str, Counter] = {}
+    survivors: list[str] = []
+    for name, st in sorted(status.items()):
+        module = name.split("__mutmut_")[0].rsplit(".", 1)[0]
+        c = by_module.setdefault(module, Counter())
+        c["total"] += 1
+        if name in equivalent:
+            c["equivalent"] += 1
+        elif st in KILLED:
+            c["killed"] += 1
+        else:
+            c["survived"] += 1
+            survivors.append(f"{name}: {st}")
+    total = Counter()
+    print(f"{'module':38s} {'mutants':>8s} {'killed':>7s} {'equiv':>6s} {'surv':>5s} {'rate':>7s}")
+    for module, c in sorted(by_module.items()):
+        total.update(c)
+        rate = 100.0 * c["killed"] / max(1, c["total"] - c["equivalent"])
+        print(
+            f"{module:38s} {c['total']:8d} {c['killed']:7d} {c['equivalent']:6d} "
+            f"{c['survived']:5d} {rate:6.1f}%"
+        )
+    rate = 100.0 * total["killed"] / max(1, total["total"] - total["equivalent"])
+    print(
+        f"{'all':38s} {total['total']:8d} {total['killed']:7d} {total['equivalent']:6d} "
+        f"{total['survived']:5d} {rate:6.1f}%"
+    )
+    (workdir / "survivors.txt").write_text("\n".join(survivors) + "\n", encoding="utf-8")
+    print(
+        f"kill rate of non-equivalent mutants: {rate:.1f} % ({len(survivors)} survivors, "
+        f"listed in {workdir / 'survivors.txt'}; `mutmut show NAME` there shows one)"
+    )
+    return rate
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: see the module docstring."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "modules", nargs="*", help=f"files to mutate (default: {len(CORE)} core modules)"
+    )
+    ap.add_argument("--workdir", type=Path, help="where the copy and mutmut's results go")
+    ap.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
+    ap.add_argument("--report-only", action="store_true", help="only read a finished run")
+    args = ap.parse_args(argv)
+    modules = args.modules or list(CORE)
+    for m in modules:
+        if not (ROOT / m).is_file():
+            ap.error(f"no such module: {m}")
+    workdir = args.workdir or Path(tempfile.mkdtemp(prefix="harpy-mutation-"))
+    if not args.report_only:
+        if workdir.exists() and any(workdir.iterdir()):
+            ap.error(f"--workdir {workdir} is not empty (use --report-only to read it)")
+        workdir.mkdir(parents=True, exist_ok=True)
+        copy_tree(workdir)
+        tests = [t for t in TESTS if (workdir / t).is_file()]
+        configure(workdir, modules, tests)
+        print(f"mutating {len(modules)} modules in {workdir} against {len(tests)} test files")
+        run = mutmut(
+            workdir, "run", "--max-children", str(args.max_children), stdout=subprocess.DEVNULL
+        )
+        if run.returncode != 0:
+            print(f"mutmut run exited with {run.returncode}", file=sys.stderr)
+            return 1
+    report(workdir, modules)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
