@@ -344,3 +344,22 @@ def test_block_inverse_of_the_mass_matrix(model) -> None:
     for q, th in rng.uniform(-math.pi, math.pi, size=(50, 2)):
         M = model.mass_matrix(np.array([0.0, 0.0, q, th]))
         np.testing.assert_allclose(_inverse_mass(M), np.linalg.inv(M), rtol=1e-12, atol=1e-12)
+
+
+def test_ballistic_horizon_is_the_closed_form_at_each_step() -> None:
+    """``x = x0 + a t``, ``z = z0 + b (1 - cos(w t)) / w``, ``w = 2 pi / T``, at ``t + k dt``
+    for ``k = 1..n``; the rates ``(a, b sin(w t))``. Hand values at the quarter periods."""
+    ref = BallisticReference((0.3, 0.7), 0.9, 0.8, period=1.2)
+    pos, vel = ref.horizon(0.0, 0.3, 4)  # t = T/4, T/2, 3T/4, T
+    w = 2.0 * math.pi / 1.2
+    np.testing.assert_allclose(pos[:, 0], 0.3 + 0.9 * np.array([0.3, 0.6, 0.9, 1.2]))
+    np.testing.assert_allclose(pos[:, 1], 0.7 + 0.8 / w * np.array([1.0, 2.0, 1.0, 0.0]))
+    np.testing.assert_allclose(vel[:, 0], 0.9)
+    np.testing.assert_allclose(vel[:, 1], 0.8 * np.array([1.0, 0.0, -1.0, 0.0]), atol=1e-12)
+    assert ref.apex() == pytest.approx(2.0 * 0.8 / w)  # the top, at T/2
+    pos, vel = ref.horizon(0.05, 0.01, 7)
+    assert pos.shape == vel.shape == (7, 2)
+    for k in range(7):
+        t = 0.05 + 0.01 * (k + 1)
+        np.testing.assert_allclose(pos[k], ref.position(t), rtol=1e-14)
+        np.testing.assert_allclose(vel[k], ref.velocity(t), rtol=1e-14)

@@ -132,3 +132,28 @@ def test_gait_time_derivatives_equal_finite_differences_in_time(period: float) -
         plus, _, _ = gait.targets(t + h)
         minus, _, _ = gait.targets(t - h)
         np.testing.assert_allclose(tv, (plus - minus) / (2 * h), rtol=1e-6, atol=1e-8)
+
+
+def test_sagittal_ik_round_trips_and_clamps_to_the_reach(robot: HarpyModel) -> None:
+    """FK(IK(p)) = p across the leg's reach; beyond it, the closest point along the same
+    direction (on the reach's boundary) and the flag; the knee solution inside its limits."""
+    from harpy_control.leg_kinematics import sagittal_leg_fk
+
+    leg = robot.params.legs[0]
+    bounds = (float(robot.params.lower_limits[2]), float(robot.params.upper_limits[2]))
+    rng = np.random.default_rng(8)
+    for _ in range(40):
+        dist = rng.uniform(0.3, leg.max_reach - 1e-3)  # the knee within its limits there
+        angle = rng.uniform(-0.6, 0.6)  # from straight down, forward positive
+        x, z = dist * np.sin(angle), -dist * np.cos(angle)
+        res = sagittal_leg_ik(leg, x, z, bounds)
+        assert res.reachable and bounds[0] <= res.knee <= bounds[1]
+        np.testing.assert_allclose(sagittal_leg_fk(leg, res.hip, res.knee), (x, z), atol=1e-12)
+        assert -np.pi <= res.hip < np.pi
+    for dist, edge in ((1.5 * leg.max_reach, leg.max_reach), (0.5 * leg.min_reach, leg.min_reach)):
+        x, z = 0.3 * dist, -0.9 * dist
+        res = sagittal_leg_ik(leg, x, z, bounds)
+        assert not res.reachable
+        fx, fz = sagittal_leg_fk(leg, res.hip, res.knee)
+        assert np.hypot(fx, fz) == pytest.approx(edge, rel=1e-9)
+        np.testing.assert_allclose(np.arctan2(fx, -fz), np.arctan2(x, -z), atol=1e-9)

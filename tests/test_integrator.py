@@ -28,9 +28,11 @@ def make_rhs(robot: HarpyModel, tau=None, thrust=None):
     return rhs
 
 
-def tumbling_state(robot: HarpyModel) -> tuple[np.ndarray, np.ndarray]:
+def tumbling_state(robot: HarpyModel, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """A tumbling state; its rates from their own seed, so that no test depends on the
+    order the tests run in."""
     q = robot.configuration((0.0, 0.0, 20.0), (0.1, 0.2, 0.3), [0.1, -0.2, 1.0, -0.1, 0.3, 1.2])
-    v = RNG.normal(size=robot.nv) * 2.0
+    v = np.random.default_rng(seed).normal(size=robot.nv) * 2.0
     return q, v
 
 
@@ -83,7 +85,7 @@ def test_rk4_is_fourth_order_on_the_manifold(robot: HarpyModel) -> None:
     rhs = make_rhs(robot)
     q_ref, v_ref = run(robot, rhs, q0, v0, 2e-4, 1.0)
     errors = []
-    for dt in (0.02, 0.01, 0.005):
+    for dt in (0.005, 0.0025, 0.00125):
         q, v = run(robot, rhs, q0, v0, dt, 1.0)
         errors.append(
             np.linalg.norm(pin.difference(robot.model, q_ref, q)) + np.linalg.norm(v - v_ref)
