@@ -206,11 +206,14 @@ def main(argv: list[str] | None = None) -> int:
         tests = [t for t in TESTS if (workdir / t).is_file()]
         configure(workdir, modules, tests)
         print(f"mutating {len(modules)} modules in {workdir} against {len(tests)} test files")
-        run = mutmut(
-            workdir, "run", "--max-children", str(args.max_children), stdout=subprocess.DEVNULL
-        )
+        log = workdir / "mutmut.log"
+        with open(log, "w", encoding="utf-8") as fh:
+            run = mutmut(
+                workdir, "run", "--max-children", str(args.max_children), stdout=fh, stderr=fh
+            )
         if run.returncode != 0:
-            print(f"mutmut run exited with {run.returncode}", file=sys.stderr)
+            tail = log.read_text(encoding="utf-8", errors="replace")[-2000:]
+            print(f"{tail}\nmutmut run exited with {run.returncode} (log: {log})", file=sys.stderr)
             return 1
     report(workdir, modules)
     return 0
