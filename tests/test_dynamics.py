@@ -12,6 +12,15 @@ from sim.ground import GroundModel
 from sim.terrain import Box, Terrain
 
 RNG = np.random.default_rng(11)
+
+
+@pytest.fixture(autouse=True)
+def _fresh_rng() -> None:
+    """Every test draws the same numbers whatever ran before it (mutmut reorders tests)."""
+    global RNG
+    RNG = np.random.default_rng(11)
+
+
 BOX = Box(center=(0.05, 0.0, 0.02), size=(0.3, 0.6, 0.04), name="step")
 
 
@@ -35,7 +44,8 @@ def state(robot: HarpyModel, height: float, rpy=(0.0, 0.0, 0.0)) -> tuple[np.nda
 def test_fused_evaluation_equals_the_two_call_path(robot, terrain, height, touching) -> None:
     dyn = Dynamics(robot, terrain, GroundModel())
     for _ in range(5):
-        q, v = state(robot, height, RNG.normal(scale=0.005, size=3))
+        # tilts of at most 3 mrad: 0.5 mm over the feet's spread, well inside the 2 mm press
+        q, v = state(robot, height, RNG.uniform(-0.003, 0.003, size=3))
         bristle = RNG.normal(scale=1e-4, size=(2, 2))
         joint_tau = RNG.normal(scale=2.0, size=robot.nv - 6)
         thrust = RNG.normal(scale=10.0, size=(2, 3))

@@ -13,11 +13,13 @@ scenario runs) is appended to the copy's ``pyproject.toml``, and ``mutmut run`` 
 modules there; the tree itself is never written. mutmut runs each mutant against the tests
 that cover the mutated function only.
 
-The kill rate is ``killed / (mutants - equivalent)``; a timeout or a crash of the tests
+The kill rate is ``killed / (mutants - equivalent - unchecked)``; a timeout or a crash of the tests
 counts as killed, a mutant that no test covers as a survivor. The mutants judged
 equivalent (the program behaves the same) are listed in ``tools/mutation_equivalents.toml``
 with the reason, keyed by mutmut's name and the mutated line, so an entry that no longer
-matches its mutant (the source moved) is reported as stale and not subtracted.
+matches its mutant (the source moved) is reported as stale and not subtracted; a function
+listed there as unreachable (code that no valid input runs) has its mutants subtracted only
+while no test reaches it. ``docs/mutation.md`` has the figures and the reasons.
 """
 
 from __future__ import annotations
@@ -126,12 +128,17 @@ def mutated_line(workdir: Path, name: str) -> str:
     return plus[0] if plus else ""
 
 
-def load_equivalents() -> dict[str, dict[str, str]]:
-    """The equivalent mutants: name -> {line, reason}."""
+def load_equivalents() -> tuple[dict[str, dict[str, str]], dict[str, str]]:
+    """The equivalent mutants (name -> {line, reason}) and the unreachable functions
+    (mutmut's function name -> reason: their mutants count as equivalent only while no
+    selected test reaches them, status "no tests")."""
     if not EQUIVALENTS.exists():
-        return {}
+        return {}, {}
     with open(EQUIVALENTS, "rb") as fh:
-        return {e["mutant"]: e for e in tomllib.load(fh).get("equivalent", [])}
+        data = tomllib.load(fh)
+    one = {e["mutant"]: e for e in data.get("equivalent", [])}
+    dead = {e["function"]: e["reason"] for e in data.get("unreachable", [])}
+    return one, dead
 
 
 def report(workdir: Path, modules: list[str]) -> float:
@@ -139,8 +146,12 @@ def report(workdir: Path, modules: list[str]) -> float:
     status = results(workdir)
     if not status:
         raise SystemExit(f"no mutmut results under {workdir / 'mutants'}")
-    equivalents = load_equivalents()
-    equivalent: set[str] = set()
+    equivalents, unreachable = load_equivalents()
+    equivalent: set[str] = {
+        name
+        for name, st in status.items()
+        if st == "no tests" and name.split("__mutmut_")[0] in unreachable
+    }
     for name, entry in equivalents.items():
         if status.get(name) not in ("survived", "no tests"):
             continue
@@ -154,32 +165,40 @@ def report(workdir: Path, modules: list[str]) -> float:
         module = name.split("__mutmut_")[0].rsplit(".", 1)[0]
         c = by_module.setdefault(module, Counter())
         c["total"] += 1
-        if name in equivalent:
+        if st == "not checked":  # a run stopped early: neither killed nor survived
+            c["unchecked"] += 1
+        elif name in equivalent:
             c["equivalent"] += 1
         elif st in KILLED:
             c["killed"] += 1
         else:
             c["survived"] += 1
             survivors.append(f"{name}: {st}")
-    total = Counter()
-    print(f"{'module':38s} {'mutants':>8s} {'killed':>7s} {'equiv':>6s} {'surv':>5s} {'rate':>7s}")
+    total: Counter = Counter()
+    print(
+        f"{'module':34s} {'mutants':>8s} {'killed':>7s} {'equiv':>6s} {'surv':>5s} "
+        f"{'unchecked':>9s} {'rate':>7s}"
+    )
+
+    def line(name: str, c: Counter) -> float:
+        rate = 100.0 * c["killed"] / max(1, c["killed"] + c["survived"])
+        print(
+            f"{name:34s} {c['total']:8d} {c['killed']:7d} {c['equivalent']:6d} "
+            f"{c['survived']:5d} {c['unchecked']:9d} {rate:6.1f}%"
+        )
+        return rate
+
     for module, c in sorted(by_module.items()):
         total.update(c)
-        rate = 100.0 * c["killed"] / max(1, c["total"] - c["equivalent"])
-        print(
-            f"{module:38s} {c['total']:8d} {c['killed']:7d} {c['equivalent']:6d} "
-            f"{c['survived']:5d} {rate:6.1f}%"
-        )
-    rate = 100.0 * total["killed"] / max(1, total["total"] - total["equivalent"])
-    print(
-        f"{'all':38s} {total['total']:8d} {total['killed']:7d} {total['equivalent']:6d} "
-        f"{total['survived']:5d} {rate:6.1f}%"
-    )
+        line(module, c)
+    rate = line("all", total)
     (workdir / "survivors.txt").write_text("\n".join(survivors) + "\n", encoding="utf-8")
     print(
         f"kill rate of non-equivalent mutants: {rate:.1f} % ({len(survivors)} survivors, "
         f"listed in {workdir / 'survivors.txt'}; `mutmut show NAME` there shows one)"
     )
+    if total["unchecked"]:
+        print(f"{total['unchecked']} mutants not checked (the run was stopped): rerun to finish")
     return rate
 
 
