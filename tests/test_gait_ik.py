@@ -157,3 +157,33 @@ def test_sagittal_ik_round_trips_and_clamps_to_the_reach(robot: HarpyModel) -> N
         fx, fz = sagittal_leg_fk(leg, res.hip, res.knee)
         assert np.hypot(fx, fz) == pytest.approx(edge, rel=1e-9)
         np.testing.assert_allclose(np.arctan2(fx, -fz), np.arctan2(x, -z), atol=1e-9)
+
+
+def test_sagittal_ik_corners(robot: HarpyModel) -> None:
+    """Exactly at the reach's ends (reachable, the leg straight or folded), at the hip joint
+    itself (no direction: straight down at the shortest reach), and with limits that admit
+    both knee solutions or neither (the one nearer the middle of the range)."""
+    from harpy_control.leg_kinematics import sagittal_leg_fk
+
+    leg = robot.params.legs[0]
+    bounds = (float(robot.params.lower_limits[2]), float(robot.params.upper_limits[2]))
+    for reach in (leg.max_reach, leg.min_reach):
+        res = sagittal_leg_ik(leg, 0.0, -reach, (-np.pi, np.pi))
+        assert res.reachable
+        np.testing.assert_allclose(
+            sagittal_leg_fk(leg, res.hip, res.knee), (0.0, -reach), atol=1e-7
+        )
+    res = sagittal_leg_ik(leg, 0.0, 0.0, bounds)
+    assert not res.reachable
+    np.testing.assert_allclose(
+        sagittal_leg_fk(leg, res.hip, res.knee), (0.0, -leg.min_reach), atol=1e-9
+    )
+    x, z = 0.1, -0.5
+    both = sagittal_leg_ik(leg, x, z, (-np.pi, np.pi))  # both solutions inside: nearer 0
+    other = sagittal_leg_ik(leg, x, z, bounds)  # the positive knee, inside the real limits
+    assert both.reachable and other.reachable
+    for r in (both, other):
+        np.testing.assert_allclose(sagittal_leg_fk(leg, r.hip, r.knee), (x, z), atol=1e-12)
+    assert abs(both.knee) <= abs(other.knee) and both.knee * other.knee < 0.0
+    neither = sagittal_leg_ik(leg, x, z, (2.9, 3.1))  # no solution inside: nearer 3.0
+    assert neither.knee == pytest.approx(other.knee)

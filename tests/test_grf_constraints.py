@@ -86,3 +86,32 @@ def test_per_foot_constraints_equal_the_rows_applied_to_each_foot() -> None:
     np.testing.assert_allclose(cons.values(x), expected, atol=1e-6)
     one = GRFConstraints.from_feet(feet, 0.5, 4.0, np.array([False, True]), around=x0)
     np.testing.assert_allclose(one.values(x), expected[5:], atol=1e-6)
+
+
+def test_constraints_with_the_double_support_split_are_the_rows_on_the_split() -> None:
+    """``from_model`` with ``normal_split``: the pyramid on the total force, then each
+    supporting foot's normal force from the split minus ``u_z,min``; values, Jacobian and
+    the force at the linearisation point all by hand on an affine model."""
+    from harpy_control.grf_constraints import double_support_split
+
+    body = np.array([0.02, 0.0, 0.7])
+    feet = np.array([[0.17, 0.04, 0.0], [-0.14, -0.04, 0.0]])
+    split = double_support_split(body, feet)
+    G = np.array([[300.0, 0.0, 10.0], [0.0, 80.0, 0.0], [20.0, 0.0, 500.0]])
+    f_at_zero = np.array([1.0, -0.5, 40.0])
+
+    def model(x):
+        return f_at_zero + G @ x
+
+    x0 = np.array([0.01, 0.002, -0.01])
+    for shares, rows in ((np.array([0.6, 0.4]), 6), (np.array([0.0, 1.0]), 5)):
+        cons = GRFConstraints.from_model(model, 0.5, 4.0, shares, around=x0, normal_split=split)
+        assert cons.J.shape == (rows, 3)
+        np.testing.assert_allclose(cons.G, G, rtol=1e-9)
+        np.testing.assert_allclose(cons.f0, f_at_zero, atol=1e-9)
+        for x in (x0, x0 + [0.02, -0.01, 0.005], np.zeros(3)):
+            f = model(x)
+            normal = split(f)
+            expected = [*(friction_pyramid_rows(0.5) @ f)]
+            expected += [normal[k] - 4.0 for k in range(2) if shares[k] > 0.0]
+            np.testing.assert_allclose(cons.values(x), expected, atol=1e-7)

@@ -109,16 +109,21 @@ def mutmut(workdir: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run([str(exe), *args], cwd=workdir, text=True, **kwargs)
 
 
-def results(workdir: Path) -> dict[str, str]:
-    """Status of every mutant (mutmut's ``.meta`` files), by mutant name."""
+def results(workdirs: list[Path]) -> tuple[dict[str, str], dict[str, Path]]:
+    """Status of every mutant (mutmut's ``.meta`` files) by mutant name, and the run it
+    comes from: the first of ``workdirs`` (runs over the same tree) that checked it."""
     from mutmut.stats import status_by_exit_code
 
     out: dict[str, str] = {}
-    for meta in sorted((workdir / "mutants").rglob("*.py.meta")):
-        data = json.loads(meta.read_text(encoding="utf-8"))
-        for key, code in data["exit_code_by_key"].items():
-            out[key] = status_by_exit_code[code]
-    return out
+    where: dict[str, Path] = {}
+    for workdir in workdirs:
+        for meta in sorted((workdir / "mutants").rglob("*.py.meta")):
+            data = json.loads(meta.read_text(encoding="utf-8"))
+            for key, code in data["exit_code_by_key"].items():
+                st = status_by_exit_code[code]
+                if out.get(key, "not checked") == "not checked":
+                    out[key], where[key] = st, workdir
+    return out, where
 
 
 def mutated_line(workdir: Path, name: str) -> str:
@@ -141,9 +146,14 @@ def load_equivalents() -> tuple[dict[str, dict[str, str]], dict[str, str]]:
     return one, dead
 
 
-def report(workdir: Path, modules: list[str]) -> float:
+def report(workdirs: list[Path], modules: list[str]) -> float:
     """Print the kill rate per module and overall, the survivors, and return the rate [%]."""
-    status = results(workdir)
+    workdir = workdirs[0]
+    status, where = results(workdirs)
+    wanted = {m.removesuffix(".py").replace("/", ".") for m in modules}
+    status = {
+        k: v for k, v in status.items() if k.split("__mutmut_")[0].rsplit(".", 1)[0] in wanted
+    }
     if not status:
         raise SystemExit(f"no mutmut results under {workdir / 'mutants'}")
     equivalents, unreachable = load_equivalents()
@@ -155,7 +165,7 @@ def report(workdir: Path, modules: list[str]) -> float:
     for name, entry in equivalents.items():
         if status.get(name) not in ("survived", "no tests"):
             continue
-        if mutated_line(workdir, name) == entry["line"].strip():
+        if mutated_line(where[name], name) == entry["line"].strip():
             equivalent.add(name)
         else:
             print(f"stale equivalent entry (its mutant changed): {name}")
@@ -211,6 +221,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workdir", type=Path, help="where the copy and mutmut's results go")
     ap.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
     ap.add_argument("--report-only", action="store_true", help="only read a finished run")
+    ap.add_argument(
+        "--also",
+        type=Path,
+        action="append",
+        default=[],
+        help="with --report-only: another run's workdir over the same tree (a mutant's "
+        "status is taken from the first run that checked it)",
+    )
     args = ap.parse_args(argv)
     modules = args.modules or list(CORE)
     for m in modules:
@@ -234,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
             tail = log.read_text(encoding="utf-8", errors="replace")[-2000:]
             print(f"{tail}\nmutmut run exited with {run.returncode} (log: {log})", file=sys.stderr)
             return 1
-    report(workdir, modules)
+    report([workdir, *args.also], modules)
     return 0
 
 
