@@ -187,3 +187,36 @@ def test_sagittal_ik_corners(robot: HarpyModel) -> None:
     assert abs(both.knee) <= abs(other.knee) and both.knee * other.knee < 0.0
     neither = sagittal_leg_ik(leg, x, z, (2.9, 3.1))  # no solution inside: nearer 3.0
     assert neither.knee == pytest.approx(other.knee)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"period": 0.0}, "gait period 0.0 s must be positive"),
+        ({"period": float("nan")}, "gait period nan s must be positive"),
+        ({"first_stance": 2}, "first_stance 2 must be 0 (left) or 1 (right)"),
+        ({"swing": ((0.1, -0.6), (0.0, -0.5))}, "three (x, z) pairs"),
+        ({"swing": ((-0.21, -0.6, 0.0), (-0.2, -0.5, 0.0), (0.1, -0.6, 0.0))}, "pairs each"),
+        ({"swing": ((-0.21, -0.60), (-0.20, -0.50), (0.12, -0.60))}, "swing must start"),
+    ],
+)
+def test_gait_rejects_bad_parameters_naming_them(kwargs, needle: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        BezierGait(**kwargs)
+    assert needle in str(info.value)
+
+
+def test_gait_phase_from_either_first_stance() -> None:
+    """Cycle, phase in [0, 1) and stance leg at hand-picked times, both first legs; the
+    feet's lateral rates are zero (a planar gait)."""
+    for first in (0, 1):
+        gait = BezierGait(period=0.5, first_stance=first)
+        for t, cycle, s in ((0.0, 0, 0.0), (0.2, 0, 0.4), (0.5, 1, 0.0), (1.3, 2, 0.6)):
+            ph = gait.phase(t)
+            assert (ph.cycle, ph.stance, ph.swing) == (cycle, (first + cycle) % 2, 1 - ph.stance)
+            assert ph.s == pytest.approx(s)
+        assert gait.phase(-1.0).s == 0.0 and gait.phase(-1.0).cycle == 0
+        _, vel, _ = gait.targets(0.13)
+        np.testing.assert_array_equal(vel[:, 1], 0.0)
+    curve = BezierGait().stance
+    assert not curve.points.flags.writeable  # the control points cannot be changed by accident

@@ -190,3 +190,21 @@ def test_update_equals_the_plain_algorithm_on_random_constraints() -> None:
             seen_clipped.add(clipped)
             x_w = expected
     assert len(seen_branches) == 4 and seen_clipped == {False, True}
+
+
+def test_governor_gains_and_metric_by_hand() -> None:
+    """Each gain defaults to ``alpha``; ``P`` weighs the Lyapunov function ``e^T P e``; a
+    ``P`` that is not positive definite, or not of the reference's size, is refused."""
+    from harpy_control.reference_governor import ExplicitReferenceGovernor
+
+    erg = ExplicitReferenceGovernor(2, alpha=3.0, alpha_t=7.0)
+    assert (erg.alpha_r, erg.alpha_t, erg.alpha_n) == (3.0, 7.0, 3.0)
+    assert ExplicitReferenceGovernor(2, alpha_r=1.5, alpha_n=2.5).alpha_r == 1.5
+    e = np.array([0.3, -0.4])
+    assert erg.lyapunov(e, np.zeros(2)) == pytest.approx(0.25)
+    P = np.array([[2.0, 0.5], [0.5, 1.0]])
+    weighted = ExplicitReferenceGovernor(2, P=P)
+    assert weighted.lyapunov(e, np.zeros(2)) == pytest.approx(2 * 0.09 - 2 * 0.5 * 0.12 + 0.16)
+    for bad in (np.array([[1.0, 2.0], [2.0, 1.0]]), np.zeros((2, 2)), np.eye(3)):
+        with pytest.raises(ValueError, match="P must be a symmetric positive-definite"):
+            ExplicitReferenceGovernor(2, P=bad)
