@@ -158,3 +158,27 @@ def test_fused_flat_ground_kernel_is_the_paper_law(robot: HarpyModel) -> None:
         np.testing.assert_allclose(cs.force, forces, rtol=1e-12, atol=1e-10)
         expected = pin.aba(model, data, q, v, robot.generalized_force(q, robot.foot_ids, forces))
         np.testing.assert_allclose(a, expected, rtol=1e-10, atol=1e-8)
+
+
+def test_the_law_is_the_same_in_any_contact_frame() -> None:
+    """On a surface of any orientation (a box's side, a slope) the force is the flat law
+    applied in the contact's own frame: the normal force along ``n`` from the penetration
+    rate ``-v.n``, the bristle friction along each tangent from ``v.t_i``, then rotated to
+    the world. Random frames and velocities, pressing in and pulling out."""
+    from sim.terrain import Contact
+
+    rng = np.random.default_rng(21)
+    model = GroundModel(P)
+    for _ in range(20):
+        frame, _ = np.linalg.qr(rng.normal(size=(3, 3)))  # columns: n, t1, t2
+        n, t1, t2 = frame.T
+        contact = Contact(0, 0.004, n, (t1, t2))
+        velocity = rng.normal(scale=0.2, size=3)
+        bristle = rng.normal(scale=2e-4, size=2)
+        force, dz, fn = model.force(contact, tuple(velocity), tuple(bristle))
+        # the flat law with the contact frame's axes (t1, t2, n) as (x, y, z)
+        local = np.array([velocity @ t1, velocity @ t2, velocity @ n])
+        (f1, f2, f_n), dz_expected = paper_flat_ground(P, (0.0, 0.0, -0.004), local, bristle)
+        assert fn == pytest.approx(f_n, rel=1e-12)
+        np.testing.assert_allclose(dz, dz_expected, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(force, f_n * n + f1 * t1 + f2 * t2, rtol=1e-12, atol=1e-12)

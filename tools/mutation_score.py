@@ -30,6 +30,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import tomllib
 from collections import Counter
 from pathlib import Path
@@ -109,6 +110,16 @@ def mutmut(workdir: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run([str(exe), *args], cwd=workdir, text=True, **kwargs)
 
 
+def _read_meta(meta: Path) -> dict:
+    """One ``.meta`` file; a run still going may be rewriting it: read it again then."""
+    for _ in range(20):
+        try:
+            return json.loads(meta.read_text(encoding="utf-8"))
+        except json.JSONDecodeError:
+            time.sleep(0.1)
+    return json.loads(meta.read_text(encoding="utf-8"))
+
+
 def results(workdirs: list[Path]) -> tuple[dict[str, str], dict[str, Path]]:
     """Status of every mutant (mutmut's ``.meta`` files) by mutant name, and the run it
     comes from: the first of ``workdirs`` (runs over the same tree) that checked it."""
@@ -118,7 +129,7 @@ def results(workdirs: list[Path]) -> tuple[dict[str, str], dict[str, Path]]:
     where: dict[str, Path] = {}
     for workdir in workdirs:
         for meta in sorted((workdir / "mutants").rglob("*.py.meta")):
-            data = json.loads(meta.read_text(encoding="utf-8"))
+            data = _read_meta(meta)
             for key, code in data["exit_code_by_key"].items():
                 st = status_by_exit_code[code]
                 if out.get(key, "not checked") == "not checked":
