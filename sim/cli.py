@@ -25,7 +25,6 @@ import logging
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import NoReturn
 
@@ -122,15 +121,22 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from harpy_control.interrupt import stop_on_signals
     from sim.metrics import compute_metrics, write_metrics
-    from sim.scenario import ControllerSpec, load_scenario
+    from sim.run_options import check_output_path, select_controllers
+    from sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
-    if args.controller:
-        scenario = replace(scenario, controllers=tuple(ControllerSpec(s) for s in args.controller))
+    scenario = select_controllers(load_scenario(args.scenario), args.controller, args.param)
     duration = scenario.duration if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0):
         raise HarpyError(f"--duration {duration} must be positive and finite")
+    for path, what in (
+        (args.log, "record"),
+        (args.metrics, "metrics"),
+        (args.html, "replay"),
+        (args.plot, "plot"),
+    ):
+        check_output_path(path, what)
     robot = _load_robot(args)
     controllers = scenario.build_controllers()
     sim = scenario.simulator(robot, controllers)
@@ -140,13 +146,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     raw = dict(scenario.raw)
     raw.setdefault("name", scenario.name)
     raw["duration"] = duration
-    if args.controller:
-        raw["controllers"] = [{"spec": s} for s in args.controller]
     live = _live_run(args, robot, raw, q0, duration, sim.dt)
     observing = {"observer": live, "observe_every": live.every} if live is not None else {}
     try:
-        record = sim.run(q0, v0, duration, scenario=raw, progress=progress, **observing)
-    except BaseException:  # Ctrl-C or a crash: the viewer stops with the run
+        with stop_on_signals() as stop:  # SIGINT/SIGTERM end the loop; what it did is written
+            record = sim.run(
+                q0, v0, duration, scenario=raw, progress=progress,
+                should_stop=stop.requested, **observing,
+            )  # fmt: skip
+    except BaseException:  # a crash: the viewer stops with the run
         if live is not None:
             live.close()
         raise
@@ -165,6 +173,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{metrics['settled_total_grf_z_n']:.2f} N (weight {metrics['weight_n']:.2f} N)"
     )
     print(summary)
+    if stop:
+        print(f"harpy: {stop.name}: the run so far was written", file=sys.stderr)
+        _view_outputs(record, args, live, serve=False)
+        return stop.exit_code
     _view_outputs(record, args, live)
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
 
@@ -188,8 +200,12 @@ def _live_run(
     )  # fmt: skip
 
 
-def _view_outputs(record: Record, args: argparse.Namespace, live: object | None = None) -> None:
-    """``--html``, ``--plot`` and ``--view`` of a record; ``viz`` is imported only here."""
+def _view_outputs(
+    record: Record, args: argparse.Namespace, live: object | None = None, serve: bool = True
+) -> None:
+    """``--html``, ``--plot`` and ``--view`` of a record; ``viz`` is imported only here.
+    ``live``: the run's live viewer, which then holds the replay (not when ``serve`` is
+    false: an interrupted run stops its viewer)."""
     if args.html:
         from viz.html_export import export_html
 
@@ -204,12 +220,12 @@ def _view_outputs(record: Record, args: argparse.Namespace, live: object | None 
         print(f"plot: {save_plot(record, args.plot, window=args.window)}")
     if live is not None:  # run --view: the live scene becomes the run's replay
         try:
-            if record.status != "interrupted":  # an interrupted run stops its viewer
+            if serve and record.status != "interrupted":
                 live.finish(record)  # type: ignore[attr-defined]
                 live.serve(lambda line: print(line, flush=True))  # type: ignore[attr-defined]
         finally:
             live.close()  # type: ignore[attr-defined]
-    elif args.view:
+    elif args.view and serve:
         from viz.live import serve_replay
 
         sys.stdout.flush()
@@ -219,6 +235,10 @@ def _view_outputs(record: Record, args: argparse.Namespace, live: object | None 
 def cmd_replay(args: argparse.Namespace) -> int:
     if not (args.html or args.plot or args.view):
         raise HarpyError("replay: nothing to do; give --html F.html, --plot F.png or --view")
+    from sim.run_options import check_output_path
+
+    check_output_path(args.html, "replay")
+    check_output_path(args.plot, "plot")
     record = Record.load(args.record)
     _view_outputs(record, args)
     return EXIT_OK
@@ -358,7 +378,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="SPEC",
-        help="controller to run instead of the scenario's (name, module:Class, file.py:Class)",
+        help="controller to run instead of the scenario's (name, module:Class, file.py:Class);"
+        " one the scenario names keeps its parameters there",
+    )
+    run.add_argument(
+        "--param",
+        action="append",
+        default=None,
+        metavar="NAME.KEY=VALUE",
+        help="set one parameter of the run's controller NAME (VALUE as in TOML)",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument(

@@ -23,7 +23,8 @@ from harpy_control.urdf_validation import validate_urdf
 
 __all__ = [
     "CONSTRAINT_PREFIX",
-    "FORMATS",
+    "PLOT_FORMATS",
+    "plot_format",
     "constraint_signals",
     "plot_record",
     "plot_fig5",
@@ -152,44 +153,60 @@ def plot_fig5(record: Record, window: tuple[float, float] | None = None) -> Any:
     return draw(record, Fig5Options(window=window))
 
 
-FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
-"""Figure file suffixes and the format each is written in."""
+PLOT_FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
+"""The figure's file format by the path's suffix (case-insensitive)."""
+
+
+def plot_format(path: str | Path) -> str:
+    """The format :func:`save_plot` writes ``path`` in, by its suffix.
+
+    Raises:
+        HarpyError: The suffix is none of :data:`PLOT_FORMATS`.
+    """
+    fmt = PLOT_FORMATS.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise HarpyError(
+            f"cannot write plot '{path}': unknown suffix '{Path(path).suffix}'; "
+            f"use one of {', '.join(PLOT_FORMATS)}"
+        )
+    return fmt
 
 
 def save_plot(
     record: Record, path: str | Path, dpi: int = 100, window: tuple[float, float] | None = None
 ) -> Path:
-    """Write the figure of a run, in the format its suffix names (``.png``, ``.pdf``,
-    ``.svg``), atomically (a temporary file, then rename): the Fig. 5 layout for a run with
-    flight phases (a PDF gets one page per panel, :func:`viz.fig5.fig5_pages`),
+    """Write the figure of a run, in the format its suffix names (:func:`plot_format`),
+    atomically (a temporary file, then rename): the Fig. 5 layout for a run with flight
+    phases (a PDF gets one page per panel, :func:`viz.fig5.fig5_pages`),
     :func:`plot_record`'s panels otherwise. ``window`` is Fig. 5's panel (c) window [s].
+    PDF and SVG carry no creation date and SVG ids come from a fixed salt: the same record
+    gives the same bytes.
 
     Raises:
-        HarpyError: The suffix is not one of :data:`FORMATS`, the window is malformed, or
-            the file cannot be written.
+        HarpyError: The suffix is not a known format, the window is malformed, or the file
+            cannot be written.
     """
+    import matplotlib
+
     path = Path(path)
-    fmt = FORMATS.get(path.suffix.lower())
-    if fmt is None:
-        raise HarpyError(
-            f"plot '{path}': unknown suffix '{path.suffix}'; use one of {sorted(FORMATS)}"
-        )
+    fmt = plot_format(path)
     buffer = io.BytesIO()
-    if "flight" in record.mode_names:
-        from viz.fig5 import Fig5Options, fig5_pages
-        from viz.fig5 import plot_fig5 as draw
+    metadata = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}.get(fmt)
+    with matplotlib.rc_context({"svg.hashsalt": "harpy"}):
+        if "flight" in record.mode_names:
+            from viz.fig5 import Fig5Options, fig5_pages
+            from viz.fig5 import plot_fig5 as draw
 
-        options = Fig5Options(window=window)
-        if fmt == "pdf":
-            from matplotlib.backends.backend_pdf import PdfPages
+            options = Fig5Options(window=window)
+            if fmt == "pdf":
+                from matplotlib.backends.backend_pdf import PdfPages
 
-            with PdfPages(
-                buffer, metadata={"Title": f"Fig. 5: {record.scenario.get('name')}"}
-            ) as pdf:
-                for page in fig5_pages(record, options):
-                    pdf.savefig(page)
+                title = f"Fig. 5: {record.scenario.get('name')}"
+                with PdfPages(buffer, metadata={"Title": title, "CreationDate": None}) as pdf:
+                    for page in fig5_pages(record, options):
+                        pdf.savefig(page)
+            else:
+                draw(record, options).savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
         else:
-            draw(record, options).savefig(buffer, format=fmt, dpi=dpi)
-    else:
-        plot_record(record).savefig(buffer, format=fmt, dpi=dpi)
+            plot_record(record).savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
     return write_atomic(path, lambda fh: fh.write(buffer.getvalue()), "plot")
