@@ -304,6 +304,8 @@ class Simulator:
         for c in self.controllers:
             try:
                 c.reset(robot, obs0)
+            except ScenarioError:  # bad input (a jump no plan clears, say): refused, exit 2
+                raise
             except Exception as exc:  # as a failing step: the run ends, the record is kept
                 status, message = "error", f"controller '{c.name}' failed in reset: {exc}"
                 break

@@ -4,6 +4,7 @@ split's linear map, and the walking controller's rows against its finite-differe
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from harpy_control import HarpyModel
@@ -76,8 +77,9 @@ def test_split_matrix_is_the_split_map() -> None:
 
 
 def joint_pd_stiffness(ctrl: WalkingController, k: int, h: float = 1e-7) -> np.ndarray:
-    """The stiffness [N/m] of leg ``k``'s joint PD felt by the body through a planted foot,
-    from the leg's forward kinematics alone: moving the body by ``dx`` (torso axes) moves
+    """The stiffness [N/m], world axes, of leg ``k``'s joint PD felt by the body through a
+    planted foot, from the leg's forward kinematics alone: moving the body by ``dx`` (torso
+    axes, turned to the world's by the torso's measured rotation) moves
     the foot by ``-dx`` relative to it, so the joint references change by ``dq = -J^-1
     dx`` and the foot pushes back with ``J^-T K_p J^-1 dx``, with ``J`` the foot position's
     Jacobian in the joints by central differences of ``LegIK.foot_position`` at the
@@ -93,7 +95,9 @@ def joint_pd_stiffness(ctrl: WalkingController, k: int, h: float = 1e-7) -> np.n
         minus = ctrl.ik.foot_position(k, joints - e)
         J[:, j] = (plus - minus) / (2.0 * h)
     kp = np.diag(ctrl.kp_vec[ctrl.leg_slices[k]])
-    return np.linalg.solve(J.T, kp) @ np.linalg.inv(J)
+    torso = np.linalg.solve(J.T, kp) @ np.linalg.inv(J)  # torso axes
+    rot = ctrl.measured_rotation  # the torso's, from the tick's observation (CheckedWalking)
+    return rot @ torso @ rot.T  # world axes
 
 
 def finite_difference_rows(
@@ -132,6 +136,11 @@ class CheckedWalking(WalkingController):
     def reset(self, robot, observation) -> None:
         super().reset(robot, observation)
         self.cases: set[tuple[int, bool]] = set()
+
+    def step(self, observation):
+        q = observation.q
+        self.measured_rotation = pin.Quaternion(q[6], *q[3:6]).toRotationMatrix()
+        return super().step(observation)
 
     def _foot_force_model(self, p_b, v_b, pivot, x_w, v_r, a_r, share, support):
         args = (p_b, v_b, pivot, x_w, v_r, a_r, share, support)
