@@ -28,7 +28,7 @@ bounds and a largest torso pitch. An obstacle no plan clears is refused with wha
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -412,16 +412,30 @@ class JumpPlanner:
         ``obstacles`` cleared too: the check made before a run, when where the walk ends is
         not known yet."""
         best: JumpPlan | None = None
-        others = [o for o in obstacles if o.name != obstacle.name]
-        for gap in np.arange(0.1, 1.5001, 0.1):
-            x0 = obstacle.lower[0] - self.envelope.front - float(gap)
-            plan = self.plan((x0, height), duration, [obstacle, *others], y, target=obstacle)
+        gaps = np.arange(0.1, 1.5001, 0.1)
+        for _, plan in self._lift_offs(obstacle, height, duration, obstacles, y, gaps):
             if plan.found:
                 return plan
             if best is None or plan.peak_thrust < best.peak_thrust:
                 best = plan
         assert best is not None
         return best
+
+    def _lift_offs(
+        self,
+        obstacle: Obstacle,
+        height: float,
+        duration: float,
+        obstacles: Sequence[Obstacle],
+        y: float,
+        gaps: Sequence[float],
+    ) -> Iterator[tuple[float, JumpPlan]]:
+        """``(x0, plan)`` from each lift-off with the robot's front ``gaps`` [m] before the
+        obstacle's near face (the CoM at ``x0``, ``height``), the other obstacles cleared too."""
+        others = [o for o in obstacles if o.name != obstacle.name]
+        for gap in gaps:
+            x0 = obstacle.lower[0] - self.envelope.front - float(gap)
+            yield x0, self.plan((x0, height), duration, [obstacle, *others], y, target=obstacle)
 
     def preferred_lift_off(
         self,
@@ -440,13 +454,11 @@ class JumpPlanner:
         ends where it is told only to a few centimetres, and the plan made at the actual
         lift-off must still clear (the cheapest is often at the run's near end, where the
         flight is slowest)."""
-        others = [o for o in obstacles if o.name != obstacle.name]
         gaps = np.arange(reach[0], reach[1] + 1e-9, step)
-        found = []
-        for gap in gaps:
-            x0 = obstacle.lower[0] - self.envelope.front - float(gap)
-            plan = self.plan((x0, height), duration, [obstacle, *others], y, target=obstacle)
-            found.append((x0, plan) if plan.found else None)
+        found = [
+            (x0, plan) if plan.found else None
+            for x0, plan in self._lift_offs(obstacle, height, duration, obstacles, y, gaps)
+        ]
         best: list[tuple[float, JumpPlan]] = []
         run: list[tuple[float, JumpPlan]] = []
         for item in [*found, None]:

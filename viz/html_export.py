@@ -51,7 +51,7 @@ DEFAULT_BUDGET_BYTES = 3_000_000
 """Size budget of a replay file [bytes]; a 12 s replay at 30 fps stays well under it."""
 
 _BEGIN, _END = "/* harpy-commands-begin */", "/* harpy-commands-end */"
-_TEMPLATE = """<!DOCTYPE html>
+PAGE_TOP = """<!DOCTYPE html>
 <html>
   <head>
     <meta charset="utf-8">
@@ -75,7 +75,14 @@ _TEMPLATE = """<!DOCTYPE html>
     <script>
 {viewer_js}
     </script>
-    <script>
+"""
+"""The top of a replay page and of the live page: the title, the viewer's pane, the
+information bar and the view button, meshcat's viewer inlined (``title``, ``info``,
+``viewer_js``)."""
+
+_TEMPLATE = (
+    PAGE_TOP
+    + """    <script>
       var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
       (function () {{
         function bytes(b64) {{
@@ -97,6 +104,7 @@ _TEMPLATE = """<!DOCTYPE html>
   </body>
 </html>
 """
+)
 
 
 _CAMERA_JS = """

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import html
 
+from viz.html_export import PAGE_TOP
+
 __all__ = ["CAMERA_NODE", "CLOCK_NODE", "FOLLOW_EASE_S", "live_page_html"]
 
 CAMERA_NODE = "/harpy/camera"
@@ -22,31 +24,9 @@ CLOCK_NODE = "/harpy/clock"
 FOLLOW_EASE_S = 0.25
 """Time constant of the following target [s]."""
 
-_PAGE = """<!DOCTYPE html>
-<html>
-  <head>
-    <meta charset="utf-8">
-    <title>{title}</title>
-    <style>
-      body {{ margin: 0; }}
-      #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-      #harpy-bar {{ position: absolute; left: 8px; top: 8px; font: 13px sans-serif; }}
-      #harpy-info, #harpy-view {{ color: #fff; background: rgba(0, 0, 0, 0.45);
-        padding: 4px 8px; border-radius: 3px; border: 0; font: inherit; }}
-      #harpy-info {{ font-variant-numeric: tabular-nums; }}
-      #harpy-view {{ margin-top: 4px; cursor: pointer; display: block; }}
-    </style>
-  </head>
-  <body>
-    <div id="meshcat-pane"></div>
-    <div id="harpy-bar">
-      <div id="harpy-info">{title}: waiting for the run</div>
-      <button id="harpy-view" type="button" title="key: c">view: following the robot</button>
-    </div>
-    <script>
-{viewer_js}
-    </script>
-    <script>
+_PAGE = (
+    PAGE_TOP
+    + """    <script>
       var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
       try {{
         viewer.connect();  // the server that served the page
@@ -127,12 +107,14 @@ _PAGE = """<!DOCTYPE html>
   </body>
 </html>
 """
+)
 
 
 def live_page_html(viewer_js: str, title: str = "harpy live") -> str:
     """The page (see the module docstring), with meshcat's viewer script inlined."""
     return _PAGE.format(
         title=html.escape(title),
+        info=f"{html.escape(title)}: waiting for the run",
         viewer_js=viewer_js,
         camera=CAMERA_NODE,
         clock=CLOCK_NODE,
