@@ -635,12 +635,15 @@ class WalkingController(Controller):
         # fixed slots for the record: 5 rows per foot (4 friction, 1 load), NaN if absent
         h_r = np.full(_H_ROWS, np.nan)
         h_w = np.full(_H_ROWS, np.nan)
+        h_w_raw = np.full(_H_ROWS, np.nan)
         slots = [5 * k + j for k in range(2) if support[k] for j in range(5 if carrying[k] else 4)]
         h_r[slots] = res.h_r
         h_w[slots] = res.h_w
+        h_w_raw[slots] = res.h_w - slack  # the same rows without the phase-in's slack
         self.erg_signals = {
             "h_r": h_r,
             "h_w": h_w,
+            "h_w_raw": h_w_raw,
             "h_slack": float(slack.max(initial=0.0)),
             "erg_mu": mus,
             "erg_branch": float(res.branch.code),

@@ -80,11 +80,14 @@ def _forward_speed(x: np.ndarray, walking: np.ndarray, dt: float) -> float:
 
 def _erg_metrics(signals: dict[str, np.ndarray]) -> dict[str, Any]:
     """The ERG's constraint values over every one of its ticks, nothing left out: of the
-    applied reference (``h_w``) and of the target (``h_r``)."""
+    applied reference (``h_w``, on the rows the governor enforced, a new support set's
+    phase-in slack included) and of the target (``h_r``); ``min_h_w_raw`` is the applied
+    reference on the rows without that slack, the same ticks."""
     h_w, h_r = signals.get("h_w"), signals.get("h_r")
     changed = signals.get("erg_support_changed")
     return {
         "min_h_w": _finite_min(h_w),
+        "min_h_w_raw": _finite_min(signals.get("h_w_raw")),
         "min_h_r": _finite_min(h_r),
         "erg_support_changes": (
             int(np.count_nonzero(np.diff(np.r_[0.0, changed]) > 0)) if changed is not None else None

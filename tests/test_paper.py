@@ -27,7 +27,7 @@ def paper_run(tmp_path_factory):
 
 
 def test_the_main_job_meets_the_done_when(paper_run) -> None:
-    _, m = paper_run
+    out, m = paper_run
     assert m["status"] == "ok" and m["fell"] is False
     assert m["cycles_completed"] == 16
     assert m["duration_s"] <= 13.5
@@ -35,6 +35,10 @@ def test_the_main_job_meets_the_done_when(paper_run) -> None:
     assert m["min_box_clearance_m"] >= 0.05  # every link from each box, the whole run
     assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
     assert m["min_h_w"] >= -1e-6  # over every ERG tick, nothing left out
+    # the same ticks on the rows without the phase-in's slack: never above the enforced
+    # value (the slack only relaxes), and recomputed from the record's own signal
+    rows = Record.load(out / "run.npz")["signal/h_w_raw"]
+    assert m["min_h_w_raw"] == float(np.nanmin(rows)) <= m["min_h_w"] + 1e-9
     assert m["slip_events"] == 0  # counted from each foot's first loaded instant
     assert m["min_h_r"] < 0.0  # the ERG had work to do
     assert m["jumps"] == 2 and m["flight_rms_com_error_m"] < 0.12  # measured 0.09
