@@ -24,7 +24,7 @@ import argparse
 import logging
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -288,24 +288,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
-    return value
+def _int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse type: a whole number ``>= low`` (one line naming the value otherwise)."""
 
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= {low}")
+        return value
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 0")
-    return value
+    return parse
 
 
 def _fps(text: str) -> float:
@@ -404,8 +399,10 @@ def build_parser() -> argparse.ArgumentParser:
     replay.set_defaults(func=cmd_replay)
     sweep = sub.add_parser("sweep", help="Monte-Carlo sweep of a scenario on Dask")
     sweep.add_argument("scenario", help="built-in scenario, scenario TOML, or a sweep file")
-    sweep.add_argument("--samples", type=_positive_int, default=None, help="number of samples")
-    sweep.add_argument("--seed", type=_seed, default=None, help="the sweep's seed (default 0)")
+    sweep.add_argument("--samples", type=_int_at_least(1), default=None, help="number of samples")
+    sweep.add_argument(
+        "--seed", type=_int_at_least(0), default=None, help="the sweep's seed (default 0)"
+    )
     sweep.add_argument(
         "--vary",
         action="append",
@@ -418,7 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
     where = sweep.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",
-        type=_positive_int,
+        type=_int_at_least(1),
         default=None,
         help="local worker processes (default: cores)",
     )
