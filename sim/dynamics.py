@@ -26,7 +26,7 @@ from harpy_control.exceptions import RobotDescriptionError
 from harpy_control.robot_model import HarpyModel
 from sim.disturbances import Push
 from sim.friction_patches import patch_at
-from sim.ground import GroundModel, GroundParams
+from sim.ground import GroundModel, GroundParams, yield_fraction
 from sim.terrain import NO_CONTACT, Terrain
 
 __all__ = ["ContactState", "Dynamics"]
@@ -57,7 +57,10 @@ class ContactState:
 
 def _ground_constants(p: GroundParams) -> tuple[float, ...]:
     """The ground law's constants, in the order :meth:`Dynamics.evaluate` unpacks them."""
-    return (p.k, p.d, p.sigma0, p.sigma1, p.mu_v, p.mu_c, p.mu_s - p.mu_c, p.v_s, p.depth_cap)
+    return (
+        p.k, p.d, p.sigma0, p.sigma1, p.mu_v, p.mu_c, p.mu_s - p.mu_c, p.v_s, p.depth_cap,
+        p.elastic_fraction,
+    )  # fmt: skip
 
 
 class Dynamics:
@@ -203,7 +206,7 @@ class Dynamics:
         """
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v)
-        k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s, cap = self._ground_c
+        k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s, cap, el = self._ground_c
         zdot: list[float] = []
         pos, vel, force, surfaces = self._pos, self._vel, self._force, self._surface
         normal, loaded = self._normal, self._loaded
@@ -241,17 +244,19 @@ class Dynamics:
                 if patches:  # a friction patch under the foot: its constants
                     for x0, x1, y0, y1, consts in patches:
                         if x0 <= px <= x1 and y0 <= py <= y1:
-                            k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s, cap = consts
+                            k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s, cap, el = consts
                             break
                     else:
-                        k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s, cap = self._ground_c
+                        k_g, d_g, s0, s1, mu_v, mu_c, dmu, v_s, cap, el = self._ground_c
                 # GroundModel.force on flat ground (normal z, tangents x and y), the same
                 # arithmetic in the same order, the Stribeck curve inlined
                 fz = k_g * min(-pz, cap)  # the spring's depth capped (sim/ground.py)
                 if -vz > 0.0:  # undamped rebound: damping only while going in
                     fz += d_g * -vz
-                dz1 = vx - s0 * abs(vx) * z1 / (mu_c + dmu * math.exp(-((vx / v_s) ** 2)))
-                dz2 = vy - s0 * abs(vy) * z2 / (mu_c + dmu * math.exp(-((vy / v_s) ** 2)))
+                g1 = mu_c + dmu * math.exp(-((vx / v_s) ** 2))
+                g2 = mu_c + dmu * math.exp(-((vy / v_s) ** 2))
+                dz1 = vx - yield_fraction(z1, vx, g1, s0, el) * s0 * abs(vx) * z1 / g1
+                dz2 = vy - yield_fraction(z2, vy, g2, s0, el) * s0 * abs(vy) * z2 / g2
                 fx = -fz * (s0 * z1 + s1 * dz1) - mu_v * vx
                 fy = -fz * (s0 * z2 + s1 * dz2) - mu_v * vy
             surfaces[k] = surface

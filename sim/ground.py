@@ -5,19 +5,21 @@ Normal force: a unilateral spring-damper with undamped rebound,
 which is the paper's ``u_gz = -k_gp p_Fz - k_gd dp_Fz/dt`` with ``k_gd = 0`` while the foot
 rises, times ``H(-p_Fz)``.
 
-Friction, per tangent axis (x and y on the ground, as in the paper): a LuGre bristle model
-whose steady state *is* eq:ground_model. With a load-normalised bristle deflection ``z`` [m]
-per axis,
+Friction, per tangent axis (x and y on the ground, as in the paper): an elasto-plastic
+bristle model (LuGre with an elastic range, Dupont et al. 2002) whose steady state *is*
+eq:ground_model. With a load-normalised bristle deflection ``z`` [m] per axis,
 
     g(v)   = mu_c + (mu_s - mu_c) exp(-(v / v_s)^2)          (Stribeck curve)
-    dz/dt  = v - sigma0 |v| z / g(v)
+    dz/dt  = v - alpha(z, v) sigma0 |v| z / g(v)
     f_t    = -f_n (sigma0 z + sigma1 dz/dt) - mu_v v
 
-While sliding steadily, ``dz/dt = 0`` and ``f_t = -g(v) f_n sgn(v) - mu_v v``: exactly the
-paper's friction law, with no regularised ``sgn``. While the foot is loaded below
-``mu_s f_n`` the bristle acts as a stiff spring (``sigma0 f_n`` [N/m]), so a stance foot
-holds its place (true stiction) instead of creeping, and the ODE has no stiff ``sgn``
-transition for RK4 to resolve. Without contact the deflection relaxes to zero with time
+While sliding steadily, ``alpha = 1``, ``dz/dt = 0`` and ``f_t = -g(v) f_n sgn(v) - mu_v v``:
+exactly the paper's friction law, with no regularised ``sgn``. While the foot is loaded
+below ``elastic_fraction`` of ``mu_s f_n``, ``alpha = 0`` and the bristle is a pure stiff
+spring (``sigma0 f_n`` [N/m]): a stance foot holds its place (true stiction). Plain LuGre
+(``alpha = 1`` throughout) lets a foot loaded at 70 % of its friction drift by millimetres
+over a stance as the load oscillates; the elastic range removes that drift, and the ODE
+still has no stiff ``sgn`` transition for RK4 to resolve (:func:`yield_fraction`). Without contact the deflection relaxes to zero with time
 constant ``release_time``.
 
 On every surface the depth the normal spring sees is at most ``depth_cap`` (2 cm: a
@@ -62,6 +64,11 @@ class GroundParams:
             than ``sigma0`` keeps the bristle ODE equally fast on ice and on rubber.
         sigma1: Load-normalised bristle damping [s/m].
         release_time: Relaxation time of the bristle deflection out of contact [s].
+        elastic_fraction: Fraction of the steady (break-away) deflection up to which the
+            bristle is purely elastic (:func:`yield_fraction`): a foot loaded below this
+            fraction of its friction holds its place exactly. 0.75 covers the walking
+            governor's default friction assumption (``friction_margin``); nearer 1 the
+            yield's half sine gets steep and the bristle ODE stiff.
         depth_cap: Largest depth the normal spring sees, on every surface [m].
         box_friction_load: Largest normal force a box surface's friction sees [N].
         box_slide_cap: Largest sliding speed in a box surface's bristle relaxation [m/s].
@@ -76,6 +83,7 @@ class GroundParams:
     breakaway: float = 6e-4
     sigma1: float = 0.1
     release_time: float = 0.002
+    elastic_fraction: float = 0.75
     depth_cap: float = 0.02
     box_friction_load: float = 80.0
     box_slide_cap: float = 2.0
@@ -95,11 +103,34 @@ class GroundParams:
             )
         if self.mu_s <= 0.0:
             raise ScenarioError("ground parameter mu_s must be positive")
+        if self.elastic_fraction >= 1.0:
+            raise ScenarioError(
+                f"ground elastic_fraction = {self.elastic_fraction} must be below 1"
+            )
 
     @property
     def sigma0(self) -> float:
         """Load-normalised bristle stiffness ``mu_s / breakaway`` [1/m]."""
         return self.mu_s / self.breakaway
+
+
+def yield_fraction(z: float, v: float, g: float, sigma0: float, elastic: float) -> float:
+    """The elasto-plastic bristle's yield ``alpha(z, v)`` (Dupont et al. 2002): 0 while the
+    deflection ``|z|`` is at most ``elastic`` of its steady value ``g / sigma0`` or the
+    motion unloads it (``v z <= 0``), 1 from the steady value on, a half sine between.
+
+    ``dz/dt = v - alpha sigma0 |v| z / g``: below the elastic range the bristle is a pure
+    spring (``dz/dt = v``), so a foot loaded below it never drifts, however the load
+    oscillates; at and past the steady deflection it is LuGre's law.
+    """
+    a = abs(z)
+    z_ss = g / sigma0
+    z_ba = elastic * z_ss
+    if v * z <= 0.0 or a <= z_ba:
+        return 0.0
+    if a >= z_ss:
+        return 1.0
+    return 0.5 + 0.5 * math.sin(math.pi * (a - 0.5 * (z_ss + z_ba)) / (z_ss - z_ba))
 
 
 def stribeck_coefficient(speed: float, params: GroundParams) -> float:
@@ -154,8 +185,10 @@ class GroundModel:
             fn = spring + (min(p.d * penetration_rate, spring) if penetration_rate > 0.0 else 0.0)
             load = min(fn, p.box_friction_load)
             s1, s2 = min(s1, p.box_slide_cap), min(s2, p.box_slide_cap)
-        dz1 = v1 - p.sigma0 * s1 * z1 / stribeck_coefficient(v1, p)
-        dz2 = v2 - p.sigma0 * s2 * z2 / stribeck_coefficient(v2, p)
+        g1, g2 = stribeck_coefficient(v1, p), stribeck_coefficient(v2, p)
+        e = p.elastic_fraction
+        dz1 = v1 - yield_fraction(z1, v1, g1, p.sigma0, e) * p.sigma0 * s1 * z1 / g1
+        dz2 = v2 - yield_fraction(z2, v2, g2, p.sigma0, e) * p.sigma0 * s2 * z2 / g2
         f1 = -load * (p.sigma0 * z1 + p.sigma1 * dz1) - p.mu_v * v1
         f2 = -load * (p.sigma0 * z2 + p.sigma1 * dz2) - p.mu_v * v2
         force = (

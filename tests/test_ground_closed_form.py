@@ -1,4 +1,5 @@
-"""The LuGre bristle law against closed forms, in both of its copies.
+"""The elasto-plastic bristle law (LuGre with an elastic range) against closed forms, in
+both of its copies.
 
 A point mass ``m`` resting with a fixed normal force ``f_n`` on the ground model and pushed
 sideways by ``F(t)``:
@@ -7,8 +8,9 @@ sideways by ``F(t)``:
   ``dz/dt = v`` and the friction is a spring-damper, ``m x'' + (f_n sigma1 + mu_v) x' +
   f_n sigma0 x = F``: the under-damped oscillator's closed form;
 * **break-away under a slow force ramp**: quasi-statically ``f_n sigma0 z = F``, and
-  ``dx = dz / (1 - sigma0 z / mu_s)`` gives the LuGre pre-sliding curve
-  ``x = -(mu_s / sigma0) ln(1 - F / (mu_s f_n))``; the mass slides once ``F`` reaches
+  ``dx = dz / (1 - alpha(z) sigma0 z / mu_s)``: the mass sits exactly on its bristle
+  (``x = z``) while ``F`` is below the elastic range, then follows that integral (taken
+  here by quadrature of the yield written out below), and slides once ``F`` reaches
   ``mu_s f_n``.
 
 The fused flat-ground kernel of :class:`sim.dynamics.Dynamics` (the law's second copy) is
@@ -23,6 +25,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.integrate import quad
 
 from harpy_control import HarpyModel
 from sim.dynamics import Dynamics
@@ -62,6 +65,19 @@ def slide(force, duration: float, dt: float, model: GroundModel | None = None):
     return t, out[:, 0], out[:, 1], out[:, 2]
 
 
+def paper_yield(z: float, v: float, g: float, p: GroundParams) -> float:
+    """Dupont et al.'s elasto-plastic yield, written out: 0 below ``z_ba = e g / sigma0`` or
+    when unloading, 1 above ``z_ss = g / sigma0``, ``(1 + sin(pi (|z| - (z_ss + z_ba) / 2)
+    / (z_ss - z_ba))) / 2`` between."""
+    z_ss = g / p.sigma0
+    z_ba = p.elastic_fraction * z_ss
+    if np.sign(v) != np.sign(z) or abs(z) <= z_ba:
+        return 0.0
+    if abs(z) >= z_ss:
+        return 1.0
+    return (1.0 + math.sin(math.pi * (abs(z) - (z_ss + z_ba) / 2) / (z_ss - z_ba))) / 2
+
+
 def oscillator_step_response(t: np.ndarray, force: float) -> np.ndarray:
     """``m x'' + c x' + K x = F`` from rest, in closed form (under-damped)."""
     K = FN * P.sigma0
@@ -85,26 +101,38 @@ def test_pre_sliding_is_the_damped_spring_of_the_bristle(sign: float) -> None:
     expected = oscillator_step_response(t, force)
     amplitude = abs(force) / (FN * P.sigma0)
     np.testing.assert_allclose(z, expected, rtol=0.0, atol=1.5e-2 * amplitude)
-    # the mass follows its bristle but for LuGre's pre-sliding drift: |v| z / g integrated,
-    # always in the push's direction and small this far below break-away
-    drift = sign * (x - z) / amplitude
-    assert drift.min() >= -1e-12 and drift.max() < 0.1
+    # the mass rides its bristle exactly: no drift inside the elastic range (LuGre's law
+    # would drift by |v| z / g integrated, about 2 % of the amplitude here)
+    np.testing.assert_allclose(x, z, rtol=0.0, atol=1e-12 * amplitude)
     late = np.abs(z[t > 1.0] - force / (FN * P.sigma0)).max()
     assert late < 0.65 * amplitude
 
 
 def test_break_away_under_a_slow_force_ramp() -> None:
-    """The pre-sliding curve ``-(mu_s/sigma0) ln(1 - F/(mu_s f_n))`` up to 90 % of the
-    static limit, then sliding once the load passes ``mu_s f_n`` (and not before 97 %)."""
+    """The pre-sliding curve up to 95 % of the static limit: ``x = z`` exactly in the elastic
+    range, then ``int dz / (1 - alpha sigma0 z / mu_s)``; sliding once the load passes
+    ``mu_s f_n`` (and not before 97 %)."""
     limit = P.mu_s * FN
     ramp_time = 2.5
     rate = 1.2 * limit / ramp_time
     t, x, v, _ = slide(lambda tt: rate * tt, duration=ramp_time, dt=2.5e-4)
     load = rate * t / limit
-    pre = load <= 0.9
-    curve = -(P.mu_s / P.sigma0) * np.log(1.0 - load[pre])
+    z_of = load * P.mu_s / P.sigma0  # quasi-static deflection: f_n sigma0 z = F
+
+    def curve(z_end: float) -> float:
+        return quad(
+            lambda z: 1.0 / (1.0 - paper_yield(z, 1.0, P.mu_s, P) * P.sigma0 * z / P.mu_s),
+            0.0, z_end, points=[P.elastic_fraction * P.mu_s / P.sigma0], limit=200,
+        )[0]  # fmt: skip
+
+    elastic = load <= P.elastic_fraction
     # (atol: the ramp's start rings the bristle by r / (K w) = 3 um)
-    np.testing.assert_allclose(x[pre], curve, rtol=0.02, atol=5e-6)
+    np.testing.assert_allclose(x[elastic], z_of[elastic], rtol=0.0, atol=5e-6)
+    yielding = (load > P.elastic_fraction) & (load <= 0.95)
+    assert yielding.sum() > 100
+    expected = np.array([curve(z) for z in z_of[yielding]])
+    np.testing.assert_allclose(x[yielding], expected, rtol=0.02, atol=5e-6)
+    assert x[yielding][-1] > 1.05 * z_of[yielding][-1]  # it does yield past the elastic range
     sliding = np.nonzero(v > P.v_s)[0]
     assert len(sliding) > 0, "the mass never broke away"
     assert 0.97 <= load[sliding[0]] <= 1.03
@@ -120,7 +148,7 @@ def paper_flat_ground(p: GroundParams, pos, vel, bristle):
     for axis in (0, 1):
         v, z = vel[axis], bristle[axis]
         g = p.mu_c + (p.mu_s - p.mu_c) * math.exp(-((v / p.v_s) ** 2))
-        dz = v - p.sigma0 * abs(v) * z / g
+        dz = v - paper_yield(z, v, g, p) * p.sigma0 * abs(v) * z / g
         out_force.append(-fn * (p.sigma0 * z + p.sigma1 * dz) - p.mu_v * v)
         out_dz.append(dz)
     return np.array([*out_force, fn]), np.array(out_dz)

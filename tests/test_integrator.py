@@ -164,7 +164,10 @@ def test_rk4_is_fourth_order_with_the_feet_sliding_on_the_ground(robot: HarpyMod
     q0[2] = -float(robot.frame_positions(q0, robot.foot_ids)[:, 2].min()) - 0.004
     v0 = np.zeros(robot.nv)
     v0[0] = 1.5  # [m/s] forward: every foot slides forward
-    z0 = np.full(4, 1e-4)
+    # the bristles start past their steady deflection and relax onto it from above: the
+    # yield stays 1 (LuGre's smooth law), not crossing its elastic range's C1 seams
+    params = dyn.ground.params
+    z0 = np.full(4, 1.3 * params.mu_c / params.sigma0)
     tau = np.zeros(robot.nv)
     dyn.hold(np.zeros((2, 3)))
     slides = []

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from harpy_control import HarpyModel
-from harpy_control.bezier_gait import BezierGait
-from sim.metrics import compute_metrics
+from sim.metrics import SLIP_DISTANCE, compute_metrics
 from sim.scenario import load_scenario, parse_scenario
 from sim.simulator import Simulator
 
@@ -120,25 +119,19 @@ def test_on_ice_the_governor_keeps_every_tick_feasible_and_the_feet_nearly_stuck
 ) -> None:
     """With the ERG the applied reference satisfies every row at every ERG tick (the
     single-support fore-aft rows on the CoM's lean, lean_constraints) and the robot walks
-    the 13 steps without falling; the feet slide less than a fifth of what they slide
-    without it. (Slides of 2-6 mm remain, at touchdowns and lift-offs in double support:
-    the done-when's 0 slip events is not met; see the README.)"""
+    its steps without falling, with 0 slip events counted from each foot's first loaded
+    instant (2 mm), where the same walk without the governor slides by centimetres."""
     (scenario, record, m), (_, record_off, m_off) = ice_runs
     h_w = record.signals["h_w"]
     ticks = np.isfinite(h_w).any(axis=1)
     assert ticks.sum() > 500
     assert np.nanmin(h_w[ticks]) >= -1e-6 and m["min_h_w"] >= -1e-6
     assert int(np.nanmax(record.signals["cycle"])) == scenario.controllers[0].params["steps"]
-    on = max(slide for _, slide in _slides(record))
-    off = max(slide for _, slide in _slides(record_off))
-    assert on < 0.2 * off
-    # what slides is on the ice, or a step from it (the same gait on the plain floor has
-    # no slide over 2 mm: tests/test_walking.py)
-    (patch,) = scenario.terrain.patches
-    reach = BezierGait().step_length
-    for x, slide in _slides(record):
-        if slide > 0.002:
-            assert patch.x[0] - reach <= x <= patch.x[1] + reach
+    assert m["fell"] is False
+    assert m["slip_events"] == 0
+    slides = [slide for _, slide in _slides(record)]
+    assert max(slides) <= SLIP_DISTANCE
+    assert max(slides) < 0.2 * max(slide for _, slide in _slides(record_off))
 
 
 def test_on_ice_without_the_governor_the_feet_slide(ice_runs) -> None:
