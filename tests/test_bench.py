@@ -28,10 +28,10 @@ def test_every_bench_runs_quickly_and_writes_its_figures(tmp_path: Path, capsys)
 
 
 def test_a_bench_stops_on_a_run_that_did_not_end_ok(tmp_path: Path) -> None:
-    """A ground far too stiff for the step: the run diverges, and the bench says so
-    instead of quoting its real-time factor."""
+    """A ground far too stiff for the step: the run does not end ``ok`` (it diverges or the
+    robot is thrown over), and the bench says so instead of quoting its real-time factor."""
     stand = (ROOT / "sim" / "scenarios" / "stand.toml").read_text()
     (tmp_path / "stiff.toml").write_text(stand + "\n[ground]\nk = 1e9\nd = 1e6\n")
-    with pytest.raises(SystemExit, match="ended 'diverged'"):
+    with pytest.raises(SystemExit, match="ended '(diverged|fell)'.*its timing means nothing"):
         bench_paper._run(str(tmp_path / "stiff.toml"), duration=1.0)
     require_ok(Record(arrays={}, urdf="", scenario={}, mode_names=("none",)), "ok run")
