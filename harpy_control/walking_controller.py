@@ -20,11 +20,9 @@ Each tick:
 4. foot targets: a support foot's is its anchor relative to ``x_w`` with the torso upright
    (the joint PD holds the pitch); the swing foot's is the swing curve about ``x_w`` in the
    gravity-aligned frame, turned into the torso frame by the measured pitch, so it lands
-   where the gait puts it. Its fore-aft motion waits until the foot has unloaded (a loaded
-   foot dragged along slides), then runs over the rest of the step; its height is taken
-   about ``x_r``'s, so a body the governor holds higher or lower still sets the foot down
-   on time. A late foot keeps descending; the landing height comes from the terrain under
-   the landing point (``Observation.terrain``);
+   where the gait puts it. Its height is taken about ``x_r``'s, so a body the governor holds
+   higher or lower still sets the foot down on time. A late foot keeps descending; the
+   landing height comes from the terrain under the landing point (``Observation.terrain``);
 5. the IK (:class:`LegIK`) turns the foot targets into joint angles, and their rates through
    the foot Jacobians; joint tracking is a PD with velocity feed-forward, run by the loop's
    joint servo at every simulation step (:class:`~harpy_control.controller.JointTargets`),
@@ -365,9 +363,6 @@ class WalkingController(Controller):
         local = (self.anchor - observation.q[:3]) @ rot
         self.lateral_offset = local[:, 1] - np.asarray(self.gait.foot_y)
         self.swing_offset = np.zeros(3)  # the swing foot's start, relative to the curve's
-        # the step's phase at which the swing foot last carried load: the swing curve's
-        # fore-aft motion waits for the foot to unload, then runs over the rest of the step
-        self.liftoff_s = 0.0
         self.step_rise = 0.0  # terrain height at the landing point over the stance foot's [m]
         self.step_shift = 0.0  # landing point moved fore-aft, clear of terrain edges [m]
         # the body reference starts where the body is; the stance curve takes over during
@@ -520,7 +515,6 @@ class WalkingController(Controller):
         # start is blended out during the swing
         x_w = self.x_w if self.x_w is not None else self.x_r_gait
         here = self._support_target(sw, x_w)
-        self.liftoff_s = 0.0
         curve, _ = self._swing_curve(sw, 0.0, tg)
         self.swing_offset = here - curve
         # where the foot will land (the curve's end about the stance curve's end), and the
@@ -544,18 +538,12 @@ class WalkingController(Controller):
         lateral = self.gait.foot_y[k] + float(self.lateral_offset[k])
         return np.array([c[0] - x_w[0] - leg.l1[0], lateral, c[2] - x_w[2] - leg.l1[2]])
 
-    def _swing_curve(
-        self, k: int, s: float, tg: float, sx: float | None = None, sx_rate: float = 1.0
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def _swing_curve(self, k: int, s: float, tg: float) -> tuple[np.ndarray, np.ndarray]:
         """The swing curve of leg ``k`` at phase ``s`` (with the finish's end offset) and its
-        rate, relative to the pelvis point (gait coordinates); its fore-aft part at phase
-        ``sx`` (``s`` when not given), whose rate is ``sx_rate`` times the step's."""
+        rate, relative to the pelvis point (gait coordinates)."""
         period = self.gait.period
         xz = self.gait.swing.position(s)
         dxz = self.gait.swing.derivative(s) / period
-        if sx is not None:
-            xz[0] = self.gait.swing.position(sx)[0]
-            dxz[0] = self.gait.swing.derivative(sx)[0] / period * sx_rate
         w_end, dw_end = self._end_weight(tg) if tg > 0.0 else (0.0, 0.0)
         pos = np.array([xz[0], self.gait.foot_y[k], xz[1]]) + w_end * self.end_offset[k]
         vel = np.array([dxz[0], 0.0, dxz[1]]) + dw_end * self.end_offset[k]
@@ -568,14 +556,7 @@ class WalkingController(Controller):
         a steady descent."""
         period = self.gait.period
         tg = (ph.cycle + ph.s) * period
-        # fore-aft, the curve waits for the foot to unload (a loaded foot dragged along the
-        # ground slides), then runs over the rest of the step: it lands where it would
-        s0 = min(self.liftoff_s, 0.5)
-        if s0 > 0.0:
-            sx = max(ph.s - s0, 0.0) / (1.0 - s0)
-            pos, vel = self._swing_curve(ph.swing, ph.s, tg, sx, (ph.s > s0) / (1.0 - s0))
-        else:
-            pos, vel = self._swing_curve(ph.swing, ph.s, tg)
+        pos, vel = self._swing_curve(ph.swing, ph.s, tg)
         _, f, df, _ = smoothstep(ph.s)
         pos = pos + (1.0 - f) * self.swing_offset
         vel = vel - (df / period) * self.swing_offset
@@ -692,12 +673,6 @@ class WalkingController(Controller):
         ph = self.clock.advance(observation.t, touched)
         if ph.started:
             self._start_step(observation, ph)
-        if (
-            ph.mode == "walk"
-            and observation.foot_contact[ph.swing]
-            and (observation.foot_force[ph.swing, 2] > _LOADED)
-        ):
-            self.liftoff_s = ph.s  # the swing foot still carries load
         mode = ph.mode
 
         # body reference x_r (world frame, continuous across steps)

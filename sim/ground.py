@@ -19,8 +19,8 @@ below ``elastic_fraction`` of ``mu_s f_n``, ``alpha = 0`` and the bristle is a p
 spring (``sigma0 f_n`` [N/m]): a stance foot holds its place (true stiction). Plain LuGre
 (``alpha = 1`` throughout) lets a foot loaded at 70 % of its friction drift by millimetres
 over a stance as the load oscillates; the elastic range removes that drift, and the ODE
-still has no stiff ``sgn`` transition for RK4 to resolve (:func:`yield_fraction`). Without contact the deflection relaxes to zero with time
-constant ``release_time``.
+still has no stiff ``sgn`` transition for RK4 to resolve (:func:`yield_fraction`). Without
+contact the deflection relaxes to zero with time constant ``release_time``.
 
 On every surface the depth the normal spring sees is at most ``depth_cap`` (2 cm: a
 standing foot sinks 2.5 mm, a landing about 5 mm), so a point that ends up deep in a solid
