@@ -5,6 +5,12 @@ frame's x-z plane, follows a 4th-order Bezier curve with ``P_0 = P_1`` and ``P_3
 velocity at both ends). One gait cycle (0.75 s) is one step: one leg follows the stance
 curve while the other follows the swing curve, then they swap. The paper's gait is planar;
 the lateral foot position is a named parameter (``foot_y``), the same for the whole gait.
+
+Any leg: the paper's points are drawn for Harpy's leg (:data:`PAPER_LEG_LENGTH`). A
+controller scales every length of its gait by the robot's leg length over the one its
+lengths are given for (:func:`leg_scale`; the leg length is derived from the model,
+:func:`leg_length`), so the same gait fits a robot with shorter or longer legs (Bolt, a
+scaled Harpy) with the same shape; times are not scaled.
 """
 
 from __future__ import annotations
@@ -12,17 +18,52 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from harpy_control.exceptions import ScenarioError
 
-__all__ = ["BezierCurve", "GaitPhase", "BezierGait", "PAPER_SWING", "PAPER_STANCE"]
+if TYPE_CHECKING:
+    from harpy_control.robot_model import HarpyModel
+
+__all__ = [
+    "BezierCurve",
+    "GaitPhase",
+    "BezierGait",
+    "PAPER_SWING",
+    "PAPER_STANCE",
+    "PAPER_LEG_LENGTH",
+    "leg_length",
+    "leg_scale",
+]
 
 PAPER_SWING = ((-0.21, -0.60), (-0.20, -0.50), (0.10, -0.60))
 """Swing foot ``P_0, P_2, P_4`` [m], relative to P, body x-z (section III-A)."""
 PAPER_STANCE = ((0.10, -0.60), (0.01, -0.63), (-0.21, -0.60))
 """Stance foot ``P_0, P_2, P_4`` [m]."""
+PAPER_LEG_LENGTH = math.hypot(0.1, 0.3) + 0.36
+"""The leg the paper's gait is drawn for [m]: Harpy's thigh from the hip sagittal joint H
+to the knee joint (``l_3 + l_4a`` = (-0.1, 0, -0.3), urdf/harpy.urdf's parameter table)
+plus its shank (``l_4b``, 0.36), i.e. the largest reach from H (:func:`leg_length`)."""
+
+
+def leg_length(robot: HarpyModel) -> float:
+    """The robot's leg length [m]: the shorter leg's largest reach from its hip sagittal
+    joint to its foot (``LegGeometry.max_reach``, from the model)."""
+    return min(float(leg.max_reach) for leg in robot.params.legs)
+
+
+def leg_scale(robot: HarpyModel, design_leg_length: float) -> float:
+    """By how much lengths given for a leg of ``design_leg_length`` [m] are multiplied on
+    ``robot``: its leg length over that one (exactly 1 on the leg they were drawn for).
+
+    Raises:
+        ScenarioError: ``design_leg_length`` is not a positive number.
+    """
+    if not (math.isfinite(design_leg_length) and design_leg_length > 0.0):
+        raise ScenarioError(f"design_leg_length {design_leg_length!r} m must be positive")
+    return leg_length(robot) / design_leg_length
 
 
 @dataclass(frozen=True)
@@ -132,6 +173,21 @@ class BezierGait:
         self.period = float(period)
         self.foot_y = tuple(float(y) for y in foot_y)
         self.first_stance = first_stance
+
+    def scaled(self, factor: float) -> BezierGait:
+        """The same gait for a leg ``factor`` times as long (:func:`leg_scale`): every
+        control point and ``foot_y`` times ``factor``, the period kept."""
+
+        def points(curve: BezierCurve) -> list[tuple[float, float]]:
+            return [(factor * float(x), factor * float(z)) for x, z in curve.points[[0, 2, 4]]]
+
+        return BezierGait(
+            points(self.swing),
+            points(self.stance),
+            self.period,
+            tuple(factor * y for y in self.foot_y),
+            self.first_stance,
+        )
 
     @property
     def step_length(self) -> float:

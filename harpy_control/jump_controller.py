@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.exceptions import JumpInfeasible
 from harpy_control.flight_controller import FlightStack
@@ -72,6 +73,9 @@ class JumpController(Controller):
             the leg's geometry allows).
         foot_y: Lateral foot positions from the centreline when standing [m].
         foot_height: Standing foot height below the hip frontal joint [m].
+        design_leg_length: The leg length ``foot_y`` and ``foot_height`` are
+            given for [m]; on a robot they are scaled by its leg length over this one
+            (:func:`~harpy_control.bezier_gait.leg_scale`). Default: the paper's leg.
         start_time: When the crouch begins [s].
         t_crouch, t_recover: Durations of the ground blends [s].
         t_takeoff, t_landing, sink: The fixed reference's ease-in and ease-out [s] and
@@ -98,6 +102,7 @@ class JumpController(Controller):
         knee: float = 0.38,
         foot_y: tuple[float, float] = (0.04, -0.04),
         foot_height: float = -0.60,
+        design_leg_length: float = PAPER_LEG_LENGTH,
         start_time: float = 0.0,
         t_crouch: float = 0.6,
         t_recover: float = 0.6,
@@ -132,6 +137,7 @@ class JumpController(Controller):
         self.knee = float(knee)
         self.foot_y = (float(foot_y[0]), float(foot_y[1]))
         self.foot_height = float(foot_height)
+        self.design_leg_length = float(design_leg_length)
         self.start_time = float(start_time)
         self.t_crouch = float(t_crouch)
         self.t_recover = float(t_recover)
@@ -157,6 +163,7 @@ class JumpController(Controller):
             "knee": self.knee,
             "foot_y": self.foot_y,
             "foot_height": self.foot_height,
+            "design_leg_length": self.design_leg_length,
             "start_time": self.start_time,
             "t_crouch": self.t_crouch,
             "t_recover": self.t_recover,
@@ -170,13 +177,20 @@ class JumpController(Controller):
         }
 
     # ------------------------------------------------------------------ set-up
+    def _standing(self, robot: HarpyModel) -> np.ndarray:
+        """The standing posture, its foot height and lateral positions scaled to the
+        robot's legs."""
+        scale = leg_scale(robot, self.design_leg_length)
+        foot_y = (scale * self.foot_y[0], scale * self.foot_y[1])
+        return standing_posture(robot, scale * self.foot_height, foot_y=foot_y)
+
     def initial_posture(self, robot: HarpyModel) -> np.ndarray:
-        return standing_posture(robot, self.foot_height, foot_y=self.foot_y)
+        return self._standing(robot)
 
     def reset(self, robot: HarpyModel, observation: Observation) -> None:
         self.robot = robot
         self.data = robot.model.createData()
-        self.stand_joints = standing_posture(robot, self.foot_height, foot_y=self.foot_y)
+        self.stand_joints = self._standing(robot)
         left, right = (float(self.stand_joints[leg.v_index[0] - 6]) for leg in robot.params.legs)
         frontal = (left, right)
         self.flight = FlightStack(robot, self.knee, frontal, self.q_c, self.mpc_options)

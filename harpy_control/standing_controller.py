@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from harpy_control.controller import Command, Controller, Observation
 from harpy_control.inverse_kinematics import LegIK
 from harpy_control.leg_kinematics import sagittal_leg_ik
@@ -40,7 +41,7 @@ def standing_posture(
     Args:
         robot: The model.
         foot_height: Foot height relative to the hip frontal joint P, torso frame [m]
-            (negative, e.g. ``-0.60``).
+            (negative, e.g. ``-0.60`` on Harpy).
         iterations: Fixed-point iterations on the foot's fore-aft position.
         foot_y: Lateral foot positions from the centreline, left then right [m]; ``None``
             keeps the hip frontal joints at zero (feet straight below the hips).
@@ -80,7 +81,11 @@ class StandingController(Controller):
     """Hold a standing posture: joint PD with static feed-forward, thrust balance.
 
     Args:
-        foot_height: Foot height relative to the hip frontal joint [m].
+        foot_height: Foot height relative to the hip frontal joint [m], for a leg of
+            ``design_leg_length``.
+        design_leg_length: The leg length ``foot_height`` is given for [m]; on a robot it
+            is scaled by its leg length over this one
+            (:func:`~harpy_control.bezier_gait.leg_scale`). Default: the paper's leg.
         kp: Joint stiffness per joint kind (``hip_frontal``, ``hip_sagittal``, ``knee``)
             [N m/rad].
         kd: Joint damping per joint kind [N m s/rad].
@@ -94,6 +99,7 @@ class StandingController(Controller):
     def __init__(
         self,
         foot_height: float = -0.60,
+        design_leg_length: float = PAPER_LEG_LENGTH,
         kp: dict[str, float] | None = None,
         kd: dict[str, float] | None = None,
         balance_kp: float = 50.0,
@@ -101,6 +107,7 @@ class StandingController(Controller):
         rate_hz: float | None = None,
     ) -> None:
         self.foot_height = float(foot_height)
+        self.design_leg_length = float(design_leg_length)
         self.kp = {"hip_frontal": 60.0, "hip_sagittal": 60.0, "knee": 60.0, **(kp or {})}
         self.kd = {"hip_frontal": 2.0, "hip_sagittal": 2.0, "knee": 1.0, **(kd or {})}
         self.balance_kp = float(balance_kp)
@@ -110,6 +117,7 @@ class StandingController(Controller):
     def parameters(self) -> dict[str, Any]:
         return {
             "foot_height": self.foot_height,
+            "design_leg_length": self.design_leg_length,
             "kp": dict(self.kp),
             "kd": dict(self.kd),
             "balance_kp": self.balance_kp,
@@ -117,13 +125,17 @@ class StandingController(Controller):
             "rate_hz": self.rate_hz,
         }
 
+    def foot_height_on(self, robot: HarpyModel) -> float:
+        """``foot_height`` on ``robot``'s legs [m]."""
+        return leg_scale(robot, self.design_leg_length) * self.foot_height
+
     def initial_posture(self, robot: HarpyModel) -> np.ndarray:
-        return standing_posture(robot, self.foot_height)
+        return standing_posture(robot, self.foot_height_on(robot))
 
     def reset(self, robot: HarpyModel, observation: Observation) -> None:
         self.robot = robot
         n = robot.nv - 6
-        self.q_ref = standing_posture(robot, self.foot_height)
+        self.q_ref = standing_posture(robot, self.foot_height_on(robot))
         self.kp_vec = np.zeros(n)
         self.kd_vec = np.zeros(n)
         for leg in robot.params.legs:

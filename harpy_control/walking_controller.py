@@ -47,7 +47,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING, BezierGait
+from harpy_control.bezier_gait import (
+    PAPER_LEG_LENGTH,
+    PAPER_STANCE,
+    PAPER_SWING,
+    BezierGait,
+    leg_scale,
+)
 from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.grf_constraints import GRFConstraints, double_support_split_matrix
 from harpy_control.inverse_kinematics import LegIK
@@ -150,6 +156,11 @@ class WalkingController(Controller):
         swing: Swing control points ``P_0, P_2, P_4`` [m].
         stance: Stance control points [m].
         foot_y: Lateral foot positions from the centreline, left then right [m].
+        design_leg_length: The leg length the gait's lengths (``swing``, ``stance``,
+            ``foot_y``, ``descent_rate``, ``max_descent``, ``edge_margin``) are given for
+            [m]; on a robot they are scaled by its leg length over this one
+            (:func:`~harpy_control.bezier_gait.leg_scale`). Default: the paper's leg, for
+            which the paper's points are drawn.
         kp: Joint stiffness per joint kind [N m/rad].
         kd: Joint damping per joint kind [N m s/rad].
         vlip_kp: VLIP position gains (x, y, z) [1/s^2].
@@ -201,6 +212,7 @@ class WalkingController(Controller):
         swing: Sequence[Sequence[float]] = PAPER_SWING,
         stance: Sequence[Sequence[float]] = PAPER_STANCE,
         foot_y: Sequence[float] = (0.04, -0.04),
+        design_leg_length: float = PAPER_LEG_LENGTH,
         kp: dict[str, float] | None = None,
         kd: dict[str, float] | None = None,
         vlip_kp: Sequence[float] = (60.0, 0.0, 60.0),
@@ -229,6 +241,7 @@ class WalkingController(Controller):
         self.steps = int(steps)
         self.stand_time = float(stand_time)
         self.gait = BezierGait(swing, stance, period, foot_y)
+        self.design_leg_length = float(design_leg_length)
         self.kp = {"hip_frontal": 80.0, "hip_sagittal": 80.0, "knee": 80.0, **(kp or {})}
         self.kd = {"hip_frontal": 2.0, "hip_sagittal": 2.0, "knee": 1.0, **(kd or {})}
         self.vlip_kp = tuple(float(x) for x in vlip_kp)
@@ -253,6 +266,8 @@ class WalkingController(Controller):
         self.descent_rate = float(descent_rate)
         self.max_descent = float(max_descent)
         self.edge_margin = float(edge_margin)
+        # the gait's lengths as given, for a leg of design_leg_length (scaled by _fit)
+        self._given = (self.gait, self.descent_rate, self.max_descent, self.edge_margin)
         self.reference_steps = sorted(tuple(map(float, row)) for row in reference_steps)
         if any(len(row) != 3 for row in self.reference_steps):
             raise ValueError("reference_steps rows must be [t, dx, dz]")
@@ -270,6 +285,7 @@ class WalkingController(Controller):
             "stand_time": self.stand_time,
             "period": self.gait.period,
             "foot_y": self.gait.foot_y,
+            "design_leg_length": self.design_leg_length,
             "kp": dict(self.kp),
             "kd": dict(self.kd),
             "vlip_kp": self.vlip_kp,
@@ -297,11 +313,23 @@ class WalkingController(Controller):
         }
 
     # ------------------------------------------------------------------ set-up
+    def _fit(self, robot: HarpyModel) -> None:
+        """The gait's lengths for ``robot``'s legs: as given, times its leg length over
+        ``design_leg_length``."""
+        scale = leg_scale(robot, self.design_leg_length)
+        gait, descent_rate, max_descent, edge_margin = self._given
+        self.gait = gait.scaled(scale)
+        self.descent_rate = scale * descent_rate
+        self.max_descent = scale * max_descent
+        self.edge_margin = scale * edge_margin
+
     def initial_posture(self, robot: HarpyModel) -> np.ndarray:
+        self._fit(robot)
         return gait_posture(robot, self.gait, centred=self.stand_reference == "support")
 
     def reset(self, robot: HarpyModel, observation: Observation) -> None:
         self.robot = robot
+        self._fit(robot)
         self.data = robot.model.createData()
         self.ik = LegIK(robot)
         self.vlip = VLIP(

@@ -11,7 +11,8 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
     [initial]
     posture = "controller"    # the first controller's initial posture ("standing": the
                               # standing posture at foot_height)
-    foot_height = -0.60       # [m] foot below the hip frontal joint
+    foot_height = -0.60       # [m] foot below the hip frontal joint, for the paper's leg
+                              # (scaled by the robot's leg length over it)
     base_xy = [0.0, 0.0]      # [m]
     base_yaw = 0.0            # [rad]
     base_velocity = [0.0, 0.0, 0.0]   # [m/s], world frame
@@ -67,6 +68,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from harpy_control.controller import Controller
 from harpy_control.exceptions import ScenarioError
 from harpy_control.registry import make_controller
@@ -147,7 +149,8 @@ class InitialState:
                 if joints is not None:
                     break
         if joints is None:
-            joints = standing_posture(robot, self.foot_height)
+            scale = leg_scale(robot, PAPER_LEG_LENGTH)  # foot_height is for the paper's leg
+            joints = standing_posture(robot, scale * self.foot_height)
         q = robot.configuration((0.0, 0.0, 0.0), (0.0, 0.0, self.base_yaw), joints)
         feet = robot.frame_positions(q, robot.foot_ids)
         weight = robot.params.total_mass * robot.params.gravity
