@@ -1,0 +1,94 @@
+"""Nothing in the controllers assumes Harpy's size (issue 16).
+
+Harpy is scaled by 0.7 and 1.3 in every length and every mass (a generated URDF,
+:func:`sim.urdf_scaling.scale_urdf` on every link) and walks the ``walk`` scenario as it
+is: the gait's lengths follow the leg's (:func:`harpy_control.bezier_gait.leg_scale`).
+Checked independently of the controllers: the leg length against the scaled joint origins,
+the posture's foot height against the scale, and the walking speed against the scaled
+gait's step length over its period.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harpy_control import HarpyModel
+from harpy_control.bezier_gait import (
+    PAPER_LEG_LENGTH,
+    PAPER_STANCE,
+    BezierGait,
+    leg_length,
+    leg_scale,
+)
+from harpy_control.exceptions import ScenarioError
+from harpy_control.standing_controller import StandingController
+from harpy_control.urdf_validation import parse_urdf_tree
+from sim.metrics import compute_metrics
+from sim.scenario import load_scenario
+from sim.urdf_scaling import scale_urdf
+
+WALK_S = 4.0  # [s] of the walk scenario: a quarter cycle standing, then five steps
+
+
+def scaled_harpy(s: float) -> HarpyModel:
+    """Harpy with every link's lengths and every mass times ``s``."""
+    text = HarpyModel.load().urdf_text
+    links = parse_urdf_tree(text).findall("link")
+    scalings = [("length", str(link.get("name")), s) for link in links]
+    scalings += [("mass", str(link.get("name")), s) for link in links if link.find("inertial")
+                 is not None]  # fmt: skip
+    return HarpyModel(scale_urdf(text, scalings))
+
+
+def test_the_paper_leg_is_harpys_and_scaling_is_exact_on_it() -> None:
+    harpy = HarpyModel.load()
+    leg = harpy.params.legs[0]
+    # thigh H -> knee joint (l3 + l4a) plus shank l4b, from the joint origins
+    assert leg_length(harpy) == pytest.approx(
+        float(np.linalg.norm(leg.l3 + leg.l4a) + np.linalg.norm(leg.l4b)), abs=1e-15
+    )
+    assert leg_scale(harpy, PAPER_LEG_LENGTH) == 1.0  # exactly: Harpy's records are unchanged
+    gait = BezierGait()
+    assert gait.scaled(1.0).swing.points.tobytes() == gait.swing.points.tobytes()
+    with pytest.raises(ScenarioError, match="design_leg_length"):
+        leg_scale(harpy, 0.0)
+
+
+@pytest.mark.parametrize("s", [0.7, 1.3])
+def test_scaled_harpy_has_scaled_legs_and_posture(s: float) -> None:
+    robot, harpy = scaled_harpy(s), HarpyModel.load()
+    assert robot.params.total_mass == pytest.approx(s * harpy.params.total_mass, rel=1e-12)
+    assert leg_length(robot) == pytest.approx(s * leg_length(harpy), rel=1e-12)
+    # the standing controller's posture puts the foot s * 0.60 below the hip frontal joint
+    ctrl = StandingController()
+    q = robot.configuration(joints=ctrl.initial_posture(robot))
+    feet = robot.frame_positions(q, robot.foot_ids)
+    hip_z = robot.params.legs[0].l1[2] + float(q[2])
+    assert float(feet[0, 2]) - hip_z == pytest.approx(-0.60 * s, abs=1e-6)
+
+
+@pytest.mark.parametrize("s", [0.7, 1.3])
+def test_scaled_harpy_walks_the_walk_scenario(s: float) -> None:
+    robot = scaled_harpy(s)
+    scenario = load_scenario("walk")
+    controllers = scenario.build_controllers()
+    sim = scenario.simulator(robot, controllers)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    record = sim.run(q0, v0, WALK_S, scenario=scenario.raw)
+    m = compute_metrics(record)
+    assert record.status == "ok" and not m["fell"], m["message"]
+    assert m["cycles_completed"] >= 5
+    assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
+    # the legs carry the weight: net vertical thrust at most a tenth of it
+    assert m["mean_walking_vertical_thrust_to_weight"] <= 0.1
+    # the body moves at the scaled gait's speed: s times Harpy's step over the period
+    step = s * (PAPER_STANCE[0][0] - PAPER_STANCE[2][0])
+    period = float(scenario.controllers[0].params["period"])
+    t, q = record["t"], record["q"]
+    walking = record["mode"] == record.mode_names.index("walk")
+    i0, i1 = np.flatnonzero(walking)[[0, -1]]
+    speed = (q[i1, 0] - q[i0, 0]) / (t[i1] - t[i0])
+    assert math.isclose(speed, step / period, rel_tol=0.1), (speed, step / period)
