@@ -14,10 +14,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from harpy_control.exceptions import RobotDescriptionError
+from harpy_control.robot_params import RobotTuning, load_robot_params
 from harpy_control.roles_overlay import apply_overlay, load_overlay
 from harpy_control.urdf_validation import UrdfSource, read_urdf
 
-__all__ = ["ROBOTS", "RobotEntry", "available_robots", "robot_source", "resolve_package_uri"]
+__all__ = [
+    "ROBOTS",
+    "RobotEntry",
+    "available_robots",
+    "robot_source",
+    "robot_params",
+    "resolve_package_uri",
+]
 
 _HERE = Path(__file__).resolve().parent
 _ERD = "example-robot-data"
@@ -91,6 +99,24 @@ def robot_source(name: str) -> UrdfSource:
     overlay_path = _HERE / entry.overlay
     text = apply_overlay(urdf.text, load_overlay(overlay_path), str(overlay_path))
     return UrdfSource(text=text, origin=f"{urdf.origin} + {overlay_path.name}")
+
+
+def robot_params(name: str | None = None, roles: str | Path | None = None) -> RobotTuning:
+    """What is tuned for a robot (:mod:`harpy_control.robot_params`): the ``[params]``
+    and ``[ground]`` of the roles overlay ``roles``, or of the named robot's file; nothing
+    for a robot without one (Harpy: the controllers' defaults are its gains).
+
+    Raises:
+        RobotDescriptionError: The name is unknown, or the file's ``[params]`` is wrong.
+    """
+    if roles is not None:
+        return load_robot_params(roles)
+    if name is None:
+        return RobotTuning()
+    entry = ROBOTS.get(name)
+    if entry is None:
+        raise RobotDescriptionError(f"unknown robot '{name}' (available: {available_robots()})")
+    return RobotTuning() if entry.overlay is None else load_robot_params(_HERE / entry.overlay)
 
 
 def resolve_package_uri(uri: str) -> Path | None:

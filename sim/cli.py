@@ -30,6 +30,7 @@ from typing import NoReturn
 
 import numpy as np
 
+from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_length, leg_scale
 from harpy_control.exceptions import HarpyError
 from harpy_control.record import Record
 from harpy_control.robot_model import HarpyModel
@@ -71,6 +72,13 @@ def _load_robot(args: argparse.Namespace) -> HarpyModel:
     return HarpyModel.load(args.urdf, robot=args.robot, roles=args.roles)
 
 
+def _robot_params(args: argparse.Namespace) -> dict:
+    """The controller parameters tuned for the robot of ``--robot`` or ``--roles``."""
+    from harpy_control.robot_library import robot_params
+
+    return robot_params(args.robot, args.roles)
+
+
 def _add_robot_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--robot", default=None, help="a robot by name (harpy, bolt: example-robot-data)"
@@ -82,6 +90,7 @@ def _add_robot_flags(parser: argparse.ArgumentParser) -> None:
 
 def cmd_check(args: argparse.Namespace) -> int:
     robot = _load_robot(args)
+    tuned = _robot_params(args)
     p = robot.params
     rows = [
         ("source", robot.origin),
@@ -105,6 +114,8 @@ def cmd_check(args: argparse.Namespace) -> int:
         for key in ("l1", "l2", "l3", "l4a", "l4b"):
             rows.append((f"{leg.side} {key} [m]", _format_vec(getattr(leg, key))))
         rows.append((f"{leg.side} reach [m]", f"{leg.min_reach:.4f} .. {leg.max_reach:.4f}"))
+    scale = leg_scale(robot, PAPER_LEG_LENGTH)
+    rows.append(("leg length [m]", f"{leg_length(robot):.4f} (gait x {scale:.4f} of the paper's)"))
     for i, name in enumerate(p.joint_names):
         rows.append(
             (
@@ -113,6 +124,10 @@ def cmd_check(args: argparse.Namespace) -> int:
                 f"{p.effort_limits[i]:g} N m, {p.velocity_limits[i]:g} rad/s",
             )
         )
+    for key, value in tuned.ground.items():
+        rows.append((f"ground {key}", f"{value}"))
+    for name, table in tuned.params.items():
+        rows.append((f"params {name}", ", ".join(f"{k} = {v}" for k, v in table.items())))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
@@ -126,7 +141,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from sim.run_options import check_output_path, select_controllers
     from sim.scenario import load_scenario
 
-    scenario = select_controllers(load_scenario(args.scenario), args.controller, args.param)
+    scenario = load_scenario(args.scenario).with_robot_params(_robot_params(args))
+    scenario = select_controllers(scenario, args.controller, args.param)
     duration = scenario.duration if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0):
         raise HarpyError(f"--duration {duration} must be positive and finite")

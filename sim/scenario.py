@@ -71,7 +71,8 @@ import pinocchio as pin
 from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from harpy_control.controller import Controller
 from harpy_control.exceptions import ScenarioError
-from harpy_control.registry import make_controller
+from harpy_control.registry import make_controller, resolve_controller
+from harpy_control.robot_params import NESTED, RobotTuning
 from harpy_control.robot_model import HarpyModel
 from harpy_control.standing_controller import standing_posture
 from sim.disturbances import Disturbance, parse_disturbances
@@ -185,6 +186,37 @@ class Scenario:
 
     def build_controllers(self) -> list[Controller]:
         return [c.build() for c in self.controllers]
+
+    def with_robot_params(self, tuning: RobotTuning) -> Scenario:
+        """This scenario with a robot's tuned parameters on its controllers' own
+        (:mod:`harpy_control.robot_params`): a controller takes the robot's table for its
+        registered name over the scenario's parameters (tables merged key by key: a
+        scenario is written for any robot, and the robot's file holds what this robot needs
+        where the two differ); the supervisor's sub-controllers take theirs over its
+        ``walking`` and ``jump``; the robot's ``[ground]`` goes over the scenario's. The
+        result is parsed again, so its raw dict (the record's scenario) holds what runs.
+        ``--param`` is applied after this, over both.
+
+        Raises:
+            ControllerNotFound: A controller's spec names no controller.
+            ScenarioError: A merged value is wrong (e.g. an unknown ground key).
+        """
+        if not tuning:
+            return self
+        robot_params = tuning.params
+        raw = copy.deepcopy(self.raw)
+        raw["name"] = self.name
+        raw["ground"] = _merged(raw.get("ground", {}), dict(tuning.ground))
+        controllers = []
+        for spec in self.controllers:
+            name = resolve_controller(spec.spec).name
+            params = _merged(spec.params, dict(robot_params.get(name, {})))
+            for sub in NESTED.get(name, ()):
+                if sub in robot_params:
+                    params[sub] = _merged(params.get(sub, {}), dict(robot_params[sub]))
+            controllers.append({"spec": spec.spec, "params": params})
+        raw["controllers"] = controllers
+        return parse_scenario(raw, self.name)
 
     def simulator(self, robot: HarpyModel, controllers: Sequence[Controller]) -> Simulator:
         """The loop of this scenario on ``robot``: its terrain, ground, step, pushes,

@@ -156,6 +156,26 @@ def test_cli_wrong_overlay_and_unknown_robot_exit_2(tmp_path, bolt_urdf_text) ->
     assert "bolt" in proc.stderr
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ('parent = "base_link"', 'parent = "torso"', ("'torso' is not a link",)),
+        ("max_force = 13.0", "", ("left thruster has no max_force",)),
+        ('frame = "FL_FOOT"', 'frame = "FL_LOWER_LEG"', ("'FL_LOWER_LEG' is not a leaf link",)),
+    ],
+)
+def test_cli_run_with_a_wrong_overlay_exits_2_in_one_line(tmp_path, bolt_urdf_text, old, new,
+                                                          words) -> None:  # fmt: skip
+    urdf = tmp_path / "bolt.urdf"
+    urdf.write_text(bolt_urdf_text)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(BOLT_OVERLAY.read_text().replace(old, new, 1))
+    for argv in (("check", str(urdf)), ("run", "stand", "--urdf", str(urdf), "--no-progress")):
+        proc = run_harpy(*argv, "--roles", str(bad), cwd=tmp_path)
+        assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+        assert all(w in proc.stderr for w in words), proc.stderr
+
+
 def test_robot_source_of_harpy_is_the_repository_urdf() -> None:
     assert robot_source("harpy").text == (ROOT / "urdf" / "harpy.urdf").read_text()
 
@@ -167,8 +187,7 @@ def test_bolt_replay_inlines_its_stl_meshes(bolt, tmp_path) -> None:
     from sim.simulator import Simulator
     from viz.html_export import export_html
 
-    foot = -0.8 * bolt.params.legs[0].max_reach  # a posture its legs reach
-    ctrl = StandingController(foot_height=foot)
+    ctrl = StandingController()  # the paper's foot height, scaled to Bolt's legs
     sim = Simulator(bolt, [ctrl])
     q0 = bolt.configuration(base_position=(0, 0, 0.4), joints=ctrl.initial_posture(bolt))
     record = sim.run(q0, np.zeros(bolt.nv), 0.05)
