@@ -85,6 +85,9 @@ class JumpController(Controller):
         kp, kd: Joint gains per joint kind on the ground [N m/rad, N m s/rad].
         balance_kp, balance_kd: CoM fore-aft thrust balance on the ground, per unit mass.
         mpc: Keyword arguments of :class:`~harpy_control.flight_mpc.FlightMPC`.
+        flight_kp, flight_kd: Gains of the joints held in flight (hip frontal, knee) and of
+            the legs' difference [N m/rad, N m s/rad]
+            (:class:`~harpy_control.flight_controller.FlightStack`).
         touchdown_force: Normal force that counts as touchdown [N].
         rate_hz: Controller rate [Hz]; the MPC re-plans every 10 ms and the joint PD runs
             in the loop's servo at every simulation step.
@@ -116,6 +119,8 @@ class JumpController(Controller):
         balance_kp: float = 50.0,
         balance_kd: float = 12.0,
         mpc: dict[str, Any] | None = None,
+        flight_kp: float = 80.0,
+        flight_kd: float = 2.0,
         touchdown_force: float = 5.0,
         rate_hz: float | None = 100.0,
     ) -> None:
@@ -146,6 +151,7 @@ class JumpController(Controller):
         self.balance_kp = float(balance_kp)
         self.balance_kd = float(balance_kd)
         self.mpc_options = dict(mpc or {})
+        self.flight_kp, self.flight_kd = float(flight_kp), float(flight_kd)
         self.touchdown_force = float(touchdown_force)
         self.rate_hz = rate_hz
         if min(self.t_crouch, self.t_recover) <= 0.0:
@@ -172,6 +178,8 @@ class JumpController(Controller):
             "balance_kp": self.balance_kp,
             "balance_kd": self.balance_kd,
             "mpc": self.mpc_options,
+            "flight_kp": self.flight_kp,
+            "flight_kd": self.flight_kd,
             "touchdown_force": self.touchdown_force,
             "rate_hz": self.rate_hz,
         }
@@ -193,7 +201,9 @@ class JumpController(Controller):
         self.stand_joints = self._standing(robot)
         left, right = (float(self.stand_joints[leg.v_index[0] - 6]) for leg in robot.params.legs)
         frontal = (left, right)
-        self.flight = FlightStack(robot, self.knee, frontal, self.q_c, self.mpc_options)
+        self.flight = FlightStack(
+            robot, self.knee, frontal, self.q_c, self.mpc_options, self.flight_kp, self.flight_kd
+        )
         self.flight_joints = self.flight.posture(self.flight.hover_hip())
         n = robot.nv - 6
         self.kp_vec, self.kd_vec = np.zeros(n), np.zeros(n)

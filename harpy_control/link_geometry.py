@@ -1,7 +1,8 @@
 """The links' shapes from the URDF: surface points for planning, exact distances to boxes.
 
-The robot's ``<visual>`` primitives (boxes, cylinders, spheres) are read once through
-Pinocchio's geometry model. :meth:`LinkGeometry.points` gives world points on each shape's
+The robot's ``<visual>`` shapes (boxes, cylinders, spheres, and meshes such as Bolt's STL
+files, found through :func:`~harpy_control.robot_library.resolve_package_uri`'s folders)
+are read once through Pinocchio's geometry model. :meth:`LinkGeometry.points` gives world points on each shape's
 outline (box corners, cylinder rims, sphere poles), which the jump planner uses for the
 robot's extent; :meth:`LinkGeometry.box_clearance` gives the exact distance from every shape
 to an axis-aligned box (hpp-fcl's GJK/EPA), which the metrics use to check the plan.
@@ -17,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from harpy_control.exceptions import RobotDescriptionError
+from harpy_control.robot_library import mesh_package_dirs
 from harpy_control.robot_model import HarpyModel
 
 __all__ = ["LinkGeometry"]
@@ -40,17 +42,25 @@ def _outline(geometry: hppfcl.CollisionGeometry) -> np.ndarray:
     if isinstance(geometry, hppfcl.Sphere):
         r = float(geometry.radius)
         return np.vstack((np.eye(3) * r, -np.eye(3) * r))
+    if isinstance(geometry, hppfcl.BVHModelBase):  # a mesh: its vertices (hull inside them)
+        return np.array(geometry.vertices(), dtype=float)
     raise RobotDescriptionError(
-        f"link geometry {type(geometry).__name__} is not a box, cylinder, capsule or sphere"
+        f"link geometry {type(geometry).__name__} is not a box, cylinder, capsule, sphere "
+        "or mesh"
     )
 
 
 def _covering_spheres(geometry: hppfcl.CollisionGeometry) -> list[tuple[np.ndarray, float]]:
     """Spheres whose union covers a primitive, in its own frame: ``(centre, radius)``; a
     long shape gets several along its length (a tight cover for lower bounds)."""
+    offset = np.zeros(3)
     if isinstance(geometry, hppfcl.Sphere):
         return [(np.zeros(3), float(geometry.radius))]
-    if isinstance(geometry, hppfcl.Box):
+    if isinstance(geometry, hppfcl.BVHModelBase):  # a mesh: the spheres of its bounding box
+        vertices = np.array(geometry.vertices(), dtype=float)
+        low, high = vertices.min(axis=0), vertices.max(axis=0)
+        offset, half = 0.5 * (low + high), 0.5 * (high - low)
+    elif isinstance(geometry, hppfcl.Box):
         half = np.array([float(h) for h in geometry.halfSide])
     else:  # cylinder or capsule about z
         r = float(geometry.radius)
@@ -62,8 +72,8 @@ def _covering_spheres(geometry: hppfcl.CollisionGeometry) -> list[tuple[np.ndarr
     step = half[axis] / k  # k slabs along the long axis, each covered by one sphere
     out = []
     for i in range(k):
-        c = np.zeros(3)
-        c[axis] = -half[axis] + (2 * i + 1) * step
+        c = offset.copy()
+        c[axis] += -half[axis] + (2 * i + 1) * step
         out.append((c, math.hypot(cross, step)))
     return out
 
@@ -84,8 +94,9 @@ class LinkGeometry:
         self.data = robot.model.createData()
         try:
             self.geometry = pin.buildGeomFromUrdfString(
-                robot.model, robot.urdf_text, pin.GeometryType.VISUAL
-            )
+                robot.model, robot.urdf_text, pin.GeometryType.VISUAL,
+                package_dirs=mesh_package_dirs(robot.urdf_text),
+            )  # fmt: skip
         except (RuntimeError, ValueError) as exc:
             raise RobotDescriptionError(f"cannot build the links' visual geometry: {exc}") from exc
         self.objects = list(self.geometry.geometryObjects)

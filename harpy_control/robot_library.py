@@ -25,6 +25,7 @@ __all__ = [
     "robot_source",
     "robot_params",
     "resolve_package_uri",
+    "mesh_package_dirs",
 ]
 
 _HERE = Path(__file__).resolve().parent
@@ -117,6 +118,18 @@ def robot_params(name: str | None = None, roles: str | Path | None = None) -> Ro
     if entry is None:
         raise RobotDescriptionError(f"unknown robot '{name}' (available: {available_robots()})")
     return RobotTuning() if entry.overlay is None else load_robot_params(_HERE / entry.overlay)
+
+
+def mesh_package_dirs(urdf_text: str) -> list[str]:
+    """Folders in which Pinocchio finds the ``package://`` meshes of a URDF: the folder
+    holding example-robot-data's share folder when the URDF names that package (none
+    otherwise, or when it is not installed)."""
+    if f"package://{_ERD}/" not in urdf_text:
+        return []
+    try:
+        return [str(erd_share().parent)]
+    except RobotDescriptionError:
+        return []
 
 
 def resolve_package_uri(uri: str) -> Path | None:
