@@ -1,11 +1,12 @@
 """The links' shapes from the URDF: surface points for planning, exact distances to boxes.
 
 The robot's ``<visual>`` shapes (boxes, cylinders, spheres, and meshes such as Bolt's STL
-files, found through :func:`~harpy_control.robot_library.resolve_package_uri`'s folders)
-are read once through Pinocchio's geometry model. :meth:`LinkGeometry.points` gives world points on each shape's
-outline (box corners, cylinder rims, sphere poles), which the jump planner uses for the
-robot's extent; :meth:`LinkGeometry.box_clearance` gives the exact distance from every shape
-to an axis-aligned box (hpp-fcl's GJK/EPA), which the metrics use to check the plan.
+files, found in :func:`~harpy_control.robot_library.mesh_package_dirs`) are read once
+through Pinocchio's geometry model. :meth:`LinkGeometry.points` gives world points on each
+shape's outline (box corners, cylinder rims, sphere poles, mesh vertices), which the jump
+planner uses for the robot's extent; :meth:`LinkGeometry.box_clearance` gives the exact
+distance from every shape to an axis-aligned box (hpp-fcl's GJK/EPA), which the metrics use
+to check the plan.
 """
 
 from __future__ import annotations
@@ -45,8 +46,7 @@ def _outline(geometry: hppfcl.CollisionGeometry) -> np.ndarray:
     if isinstance(geometry, hppfcl.BVHModelBase):  # a mesh: its vertices (hull inside them)
         return np.array(geometry.vertices(), dtype=float)
     raise RobotDescriptionError(
-        f"link geometry {type(geometry).__name__} is not a box, cylinder, capsule, sphere "
-        "or mesh"
+        f"link geometry {type(geometry).__name__} is not a box, cylinder, capsule, sphere or mesh"
     )
 
 

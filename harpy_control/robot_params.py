@@ -20,8 +20,8 @@ tables.
 
 A top-level ``[ground]`` table holds the contact of the robot's feet (any field of
 ``sim.ground.GroundParams``, over the scenario's ``[ground]``): a light foot needs less
-contact damping than Harpy's for the same step (see ``robots/bolt.toml``). Lengths of the gait are not
-here: they follow the leg's length (:func:`~harpy_control.bezier_gait.leg_scale`).
+contact damping than Harpy's for the same step (see ``robots/bolt.toml``). Lengths of the
+gait are not here: they follow the leg's length (:func:`~harpy_control.bezier_gait.leg_scale`).
 """
 
 from __future__ import annotations

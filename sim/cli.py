@@ -34,6 +34,7 @@ from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_length, leg_scale
 from harpy_control.exceptions import HarpyError
 from harpy_control.record import Record
 from harpy_control.robot_model import HarpyModel
+from harpy_control.robot_params import RobotTuning
 
 __all__ = ["main"]
 
@@ -72,7 +73,7 @@ def _load_robot(args: argparse.Namespace) -> HarpyModel:
     return HarpyModel.load(args.urdf, robot=args.robot, roles=args.roles)
 
 
-def _robot_params(args: argparse.Namespace) -> dict:
+def _robot_params(args: argparse.Namespace) -> RobotTuning:
     """The controller parameters tuned for the robot of ``--robot`` or ``--roles``."""
     from harpy_control.robot_library import robot_params
 
@@ -272,8 +273,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         fields["scenario"] = args.scenario
     given = {k: getattr(args, k) for k in ("samples", "seed", "out", "workers", "scheduler")}
     fields.update({k: v for k, v in given.items() if v is not None})
+    if args.urdf is not None or args.robot is not None:  # the command line's robot replaces
+        fields.pop("urdf", None)  # the file's
+        fields.pop("robot", None)
     if args.urdf is not None:
         fields["urdf"] = args.urdf
+    if args.robot is not None:
+        fields["robot"] = args.robot
     if args.vary:
         fields["vary"] = args.vary
     if args.scheduler is not None:  # the command line's choice replaces the file's
@@ -283,7 +289,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     spec = make_spec(
         fields.get("scenario"), fields.get("samples"), fields.get("seed"),
         fields.get("vary", []), fields.get("out"), fields.get("workers"),
-        fields.get("scheduler"), fields.get("urdf"),
+        fields.get("scheduler"), fields.get("urdf"), fields.get("robot"),
     )  # fmt: skip
     show = not args.no_progress and sys.stderr.isatty()
     bar = _ProgressBar("sweep") if show else None
@@ -438,6 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", default=None, help="address of a Dask scheduler to use")
     sweep.add_argument(
         "--urdf", type=Path, default=None, help="robot file (default urdf/harpy.urdf)"
+    )
+    sweep.add_argument(
+        "--robot", default=None, help="a robot by name (harpy, bolt: example-robot-data)"
     )
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     sweep.set_defaults(func=cmd_sweep)

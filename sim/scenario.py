@@ -72,8 +72,8 @@ from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from harpy_control.controller import Controller
 from harpy_control.exceptions import ScenarioError
 from harpy_control.registry import make_controller, resolve_controller
-from harpy_control.robot_params import NESTED, RobotTuning
 from harpy_control.robot_model import HarpyModel
+from harpy_control.robot_params import NESTED, RobotTuning
 from harpy_control.standing_controller import standing_posture
 from sim.disturbances import Disturbance, parse_disturbances
 from sim.faults import ThrusterFault, parse_faults

@@ -38,6 +38,7 @@ import numpy as np
 
 from harpy_control.atomic_file import write_atomic
 from harpy_control.exceptions import HarpyError, SweepError
+from harpy_control.robot_library import robot_params, robot_source
 from harpy_control.robot_model import DEFAULT_URDF
 from harpy_control.urdf_validation import read_urdf
 from sim.distributions import Distribution, Scaled, parse_distribution
@@ -48,7 +49,7 @@ __all__ = ["SweepResult", "SweepSpec", "load_sweep_file", "plan_samples", "run_s
 
 log = logging.getLogger(__name__)
 
-_FILE_KEYS = {"scenario", "samples", "seed", "vary", "out", "workers", "scheduler", "urdf"}
+_FILE_KEYS = {"scenario", "samples", "seed", "vary", "out", "workers", "scheduler", "urdf", "robot"}
 JOURNAL, SPEC_FILE = "rows.jsonl", "sweep.json"
 LOST = "worker_lost"
 """The cause of a sample whose worker died under it (or whose task never ran)."""
@@ -67,6 +68,9 @@ class SweepSpec:
         workers: Local worker processes (default: the machine's cores).
         scheduler: Address of an existing Dask scheduler (instead of a local cluster).
         urdf: The robot file (default ``urdf/harpy.urdf``).
+        robot: A robot by name instead (:mod:`harpy_control.robot_library`): its URDF with
+            its roles, and its tuned parameters over the scenario's
+            (:mod:`harpy_control.robot_params`).
     """
 
     scenario: str
@@ -77,6 +81,7 @@ class SweepSpec:
     workers: int | None = None
     scheduler: str | None = None
     urdf: str | None = None
+    robot: str | None = None
 
     @property
     def keys(self) -> list[str]:
@@ -127,7 +132,7 @@ def load_sweep_file(path: Path) -> dict[str, Any]:
         seed = 1
         out = "walk_sweep"
         workers = 2                  # or: scheduler = "tcp://127.0.0.1:8786"
-        # urdf = "my_robot.urdf"
+        # urdf = "my_robot.urdf"      # or: robot = "bolt"
         [vary]
         "ground.mu_s" = "uniform(0.4,0.8)"
 
@@ -150,7 +155,7 @@ def load_sweep_file(path: Path) -> dict[str, Any]:
         )
     base = path.parent
     fields: dict[str, Any] = {}
-    for key in ("scenario", "out", "scheduler", "urdf"):
+    for key in ("scenario", "out", "scheduler", "urdf", "robot"):
         if key in raw:
             if not isinstance(raw[key], str) or not raw[key]:
                 raise SweepError(f"sweep file '{path}': {key} must be a non-empty string")
@@ -194,6 +199,7 @@ def make_spec(
     workers: int | None = None,
     scheduler: str | None = None,
     urdf: str | Path | None = None,
+    robot: str | None = None,
 ) -> SweepSpec:
     """Check the fields of a sweep and make its spec.
 
@@ -213,6 +219,8 @@ def make_spec(
         raise SweepError("sweep: no output folder given (--out DIR)")
     if workers is not None and scheduler is not None:
         raise SweepError("sweep: give --workers or --scheduler, not both")
+    if urdf is not None and robot is not None:
+        raise SweepError("sweep: give --urdf or --robot, not both")
     if workers is not None and workers < 1:
         raise SweepError(f"sweep: --workers {workers} must be >= 1")
     pairs = parse_vary(vary)
@@ -227,6 +235,7 @@ def make_spec(
         workers=workers,
         scheduler=scheduler,
         urdf=None if urdf is None else str(urdf),
+        robot=robot,
     )
 
 
@@ -412,9 +421,13 @@ def run_sweep(
     from sim.scenario import SCENARIO_DIR, load_scenario
 
     scenario = load_scenario(spec.scenario)
+    if spec.robot is not None:  # its URDF with its roles; its gains over the scenario's
+        scenario = scenario.with_robot_params(robot_params(spec.robot))
+        source = robot_source(spec.robot)
+    else:
+        source = read_urdf(spec.urdf if spec.urdf is not None else DEFAULT_URDF)
     raw = dict(scenario.raw)
     raw.setdefault("name", scenario.name)
-    source = read_urdf(spec.urdf if spec.urdf is not None else DEFAULT_URDF)
     urdf = source.text
     origin = (
         str(SCENARIO_DIR / f"{spec.scenario}.toml")

@@ -3,6 +3,7 @@ contact; the scenario underneath, ``--param`` on top; Bolt walks with its own.""
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 from pathlib import Path
@@ -146,3 +147,33 @@ def test_bolt_walks_on_its_legs(tmp_path) -> None:
     )
     period = record.scenario["controllers"][0]["params"]["period"]
     assert m["mean_forward_speed_mps"] == pytest.approx(step / period, rel=0.05)
+
+
+def test_sweep_robot_bolt_runs_bolt_with_its_file(tmp_path) -> None:
+    """``harpy sweep stand --robot bolt``: the samples are Bolt (its weight, scaled by the
+    varied body mass), run with Bolt's parameters (the sweep's spec holds them)."""
+    proc = run_harpy(
+        "sweep", "stand", "--robot", "bolt", "--samples", "1", "--workers", "1",
+        "--vary", "urdf.mass.base_link=uniform(0.9,1.1)", "--out", "o", "--no-progress",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    bolt = HarpyModel.load(robot="bolt")
+    body = bolt.params.torso_mass
+    with (tmp_path / "o" / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 1
+    for r in rows:
+        s = float(r["urdf.mass.base_link"])
+        mass = bolt.params.total_mass + (s - 1.0) * body
+        assert float(r["weight_n"]) == pytest.approx(mass * bolt.params.gravity, rel=1e-9)
+        assert r["status"] == "ok"
+    spec = json.loads((tmp_path / "o" / "sweep.json").read_text())
+    ran = spec["scenario"]["controllers"][0]["params"]
+    assert ran["kp"] == load_robot_params(BOLT).params["standing_pd"]["kp"]
+    assert spec["scenario"]["ground"]["d"] == 68.0
+    proc = run_harpy(
+        "sweep", "stand", "--robot", "bolt", "--urdf", "x.urdf", "--samples", "1",
+        "--vary", "ground.mu_s=uniform(0.5,0.8)", "--out", "p", cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "--urdf or --robot" in proc.stderr
