@@ -15,6 +15,7 @@ Pinocchio).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -63,6 +64,11 @@ def standing_posture(
                 continue
             lo = params.lower_limits[leg.v_index[2] - 6]
             hi = params.upper_limits[leg.v_index[2] - 6]
+            # the knee bent positive within a half turn, as the gait's IK starts (its guess)
+            # and Harpy's limits have it; in a wider range (Bolt's +-10 rad) both solutions
+            # are about as near its middle, and the iterations would hop between them
+            if max(lo, 0.0) < min(hi, math.pi):
+                lo, hi = max(lo, 0.0), min(hi, math.pi)
             # target relative to H: remove l_2's x-z part (P -> H)
             sol = sagittal_leg_ik(leg, foot_x - leg.l2[0], foot_height - leg.l2[2], (lo, hi))
             joints[i : i + 3] = (0.0, sol.hip, sol.knee)

@@ -92,3 +92,21 @@ def test_scaled_harpy_walks_the_walk_scenario(s: float) -> None:
     i0, i1 = np.flatnonzero(walking)[[0, -1]]
     speed = (q[i1, 0] - q[i0, 0]) / (t[i1] - t[i0])
     assert math.isclose(speed, step / period, rel_tol=0.1), (speed, step / period)
+
+
+@pytest.mark.parametrize("name", ["harpy", "bolt"])
+def test_the_standing_posture_holds_the_com_over_the_feet(name: str) -> None:
+    """On Harpy and on Bolt (whose knees turn +-10 rad: both knee solutions are in range),
+    the standing posture has the whole-body CoM over the feet, the knee bent the way the
+    gait's IK bends it (positive), at the scaled foot height."""
+    robot = HarpyModel.load(robot=name)
+    ctrl = StandingController()
+    joints = ctrl.initial_posture(robot)
+    q = robot.configuration(joints=joints)
+    com, _ = robot.com(q)
+    feet = robot.frame_positions(q, robot.foot_ids)
+    assert float(com[0]) == pytest.approx(float(feet[:, 0].mean()), abs=1e-9)
+    knees = [joints[leg.v_index[2] - 6] for leg in robot.params.legs]
+    assert all(0.0 < k < math.pi for k in knees)
+    hip_z = robot.params.legs[0].l1[2] + float(q[2])
+    assert float(feet[0, 2]) - hip_z == pytest.approx(-0.60 * leg_scale(robot, PAPER_LEG_LENGTH))
