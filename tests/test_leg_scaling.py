@@ -26,6 +26,7 @@ from harpy_control.bezier_gait import (
 from harpy_control.exceptions import ScenarioError
 from harpy_control.standing_controller import StandingController
 from harpy_control.urdf_validation import parse_urdf_tree
+from harpy_control.walking_controller import WalkingController
 from sim.metrics import compute_metrics
 from sim.scenario import load_scenario
 from sim.urdf_scaling import scale_urdf
@@ -110,3 +111,15 @@ def test_the_standing_posture_holds_the_com_over_the_feet(name: str) -> None:
     assert all(0.0 < k < math.pi for k in knees)
     hip_z = robot.params.legs[0].l1[2] + float(q[2])
     assert float(feet[0, 2]) - hip_z == pytest.approx(-0.60 * leg_scale(robot, PAPER_LEG_LENGTH))
+
+
+def test_the_walk_reports_its_lengths_as_given_and_runs_them_scaled() -> None:
+    bolt = HarpyModel.load(robot="bolt")
+    scale = leg_scale(bolt, PAPER_LEG_LENGTH)
+    ctrl = WalkingController()
+    ctrl.initial_posture(bolt)
+    params = ctrl.parameters()
+    assert params["foot_y"] == (0.04, -0.04) and params["descent_rate"] == 0.15
+    assert ctrl.gait.foot_y == pytest.approx((0.04 * scale, -0.04 * scale))
+    assert ctrl.descent_rate == pytest.approx(0.15 * scale)
+    np.testing.assert_allclose(ctrl.gait.stance.points, scale * BezierGait().stance.points)
