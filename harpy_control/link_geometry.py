@@ -1,7 +1,7 @@
 """The links' shapes from the URDF: surface points for planning, exact distances to boxes.
 
 The robot's ``<visual>`` shapes (boxes, cylinders, spheres, and meshes such as Bolt's STL
-files, found in :func:`~harpy_control.robot_library.mesh_package_dirs`) are read once
+files, found in :func:`~harpy_control.robot_library.package_dirs`) are read once
 through Pinocchio's geometry model. :meth:`LinkGeometry.points` gives world points on each
 shape's outline (box corners, cylinder rims, sphere poles, mesh vertices), which the jump
 planner uses for the robot's extent; :meth:`LinkGeometry.box_clearance` gives the exact
@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from harpy_control.exceptions import RobotDescriptionError
-from harpy_control.robot_library import mesh_package_dirs
+from harpy_control.robot_library import package_dirs
 from harpy_control.robot_model import HarpyModel
 
 __all__ = ["LinkGeometry"]
@@ -95,7 +95,7 @@ class LinkGeometry:
         try:
             self.geometry = pin.buildGeomFromUrdfString(
                 robot.model, robot.urdf_text, pin.GeometryType.VISUAL,
-                package_dirs=mesh_package_dirs(robot.urdf_text),
+                package_dirs=package_dirs(),
             )  # fmt: skip
         except (RuntimeError, ValueError) as exc:
             raise RobotDescriptionError(f"cannot build the links' visual geometry: {exc}") from exc

@@ -25,7 +25,7 @@ __all__ = [
     "robot_source",
     "robot_params",
     "resolve_package_uri",
-    "mesh_package_dirs",
+    "package_dirs",
 ]
 
 _HERE = Path(__file__).resolve().parent
@@ -120,12 +120,9 @@ def robot_params(name: str | None = None, roles: str | Path | None = None) -> Ro
     return RobotTuning() if entry.overlay is None else load_robot_params(_HERE / entry.overlay)
 
 
-def mesh_package_dirs(urdf_text: str) -> list[str]:
-    """Folders in which Pinocchio finds the ``package://`` meshes of a URDF: the folder
-    holding example-robot-data's share folder when the URDF names that package (none
-    otherwise, or when it is not installed)."""
-    if f"package://{_ERD}/" not in urdf_text:
-        return []
+def package_dirs() -> list[str]:
+    """Folders in which Pinocchio finds ``package://`` meshes: the one holding
+    example-robot-data's share folder (none when it is not installed)."""
     try:
         return [str(erd_share().parent)]
     except RobotDescriptionError:

@@ -5,18 +5,10 @@ from __future__ import annotations
 import pinocchio as pin
 
 from harpy_control.exceptions import RobotDescriptionError
-from harpy_control.robot_library import erd_share
+from harpy_control.robot_library import package_dirs
 from harpy_control.robot_model import HarpyModel
 
-__all__ = ["visual_geometry_model", "package_dirs"]
-
-
-def package_dirs() -> list[str]:
-    """Folders that ``package://`` mesh URIs resolve in (example-robot-data's, if installed)."""
-    try:
-        return [str(erd_share().parent)]
-    except RobotDescriptionError:
-        return []
+__all__ = ["visual_geometry_model", "package_dirs"]  # package_dirs: robot_library's, one law
 
 
 def visual_geometry_model(robot: HarpyModel, urdf: str) -> pin.GeometryModel:
