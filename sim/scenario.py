@@ -11,7 +11,8 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
     [initial]
     posture = "controller"    # the first controller's initial posture ("standing": the
                               # standing posture at foot_height)
-    foot_height = -0.60       # [m] foot below the hip frontal joint
+    foot_height = -0.60       # [m] foot below the hip frontal joint, for the paper's leg
+                              # (scaled by the robot's leg length over it)
     base_xy = [0.0, 0.0]      # [m]
     base_yaw = 0.0            # [rad]
     base_velocity = [0.0, 0.0, 0.0]   # [m/s], world frame
@@ -67,10 +68,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from harpy_control.controller import Controller
 from harpy_control.exceptions import ScenarioError
-from harpy_control.registry import make_controller
+from harpy_control.registry import make_controller, resolve_controller
 from harpy_control.robot_model import HarpyModel
+from harpy_control.robot_params import NESTED, RobotTuning
 from harpy_control.standing_controller import standing_posture
 from sim.disturbances import Disturbance, parse_disturbances
 from sim.faults import ThrusterFault, parse_faults
@@ -147,7 +150,8 @@ class InitialState:
                 if joints is not None:
                     break
         if joints is None:
-            joints = standing_posture(robot, self.foot_height)
+            scale = leg_scale(robot, PAPER_LEG_LENGTH)  # foot_height is for the paper's leg
+            joints = standing_posture(robot, scale * self.foot_height)
         q = robot.configuration((0.0, 0.0, 0.0), (0.0, 0.0, self.base_yaw), joints)
         feet = robot.frame_positions(q, robot.foot_ids)
         weight = robot.params.total_mass * robot.params.gravity
@@ -182,6 +186,37 @@ class Scenario:
 
     def build_controllers(self) -> list[Controller]:
         return [c.build() for c in self.controllers]
+
+    def with_robot_params(self, tuning: RobotTuning) -> Scenario:
+        """This scenario with a robot's tuned parameters on its controllers' own
+        (:mod:`harpy_control.robot_params`): a controller takes the robot's table for its
+        registered name over the scenario's parameters (tables merged key by key: a
+        scenario is written for any robot, and the robot's file holds what this robot needs
+        where the two differ); the supervisor's sub-controllers take theirs over its
+        ``walking`` and ``jump``; the robot's ``[ground]`` goes over the scenario's. The
+        result is parsed again, so its raw dict (the record's scenario) holds what runs.
+        ``--param`` is applied after this, over both.
+
+        Raises:
+            ControllerNotFound: A controller's spec names no controller.
+            ScenarioError: A merged value is wrong (e.g. an unknown ground key).
+        """
+        if not tuning:
+            return self
+        robot_params = tuning.params
+        raw = copy.deepcopy(self.raw)
+        raw["name"] = self.name
+        raw["ground"] = _merged(raw.get("ground", {}), dict(tuning.ground))
+        controllers = []
+        for spec in self.controllers:
+            name = resolve_controller(spec.spec).name
+            params = _merged(spec.params, dict(robot_params.get(name, {})))
+            for sub in NESTED.get(name, ()):
+                if sub in robot_params:
+                    params[sub] = _merged(params.get(sub, {}), dict(robot_params[sub]))
+            controllers.append({"spec": spec.spec, "params": params})
+        raw["controllers"] = controllers
+        return parse_scenario(raw, self.name)
 
     def simulator(self, robot: HarpyModel, controllers: Sequence[Controller]) -> Simulator:
         """The loop of this scenario on ``robot``: its terrain, ground, step, pushes,
