@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from harpy_control.bezier_gait import PAPER_STANCE, PAPER_SWING
+from harpy_control.bezier_gait import PAPER_LEG_LENGTH, PAPER_STANCE, PAPER_SWING, leg_scale
 from harpy_control.controller import Command, Controller, Observation
 from harpy_control.jump_controller import JumpController
 from harpy_control.registry import register_controller
@@ -167,9 +167,11 @@ class ModeSupervisor(Controller):
         )
 
     def _stride(self) -> float:
-        """The gait's stride: how far the stance foot sweeps back in one step [m]."""
+        """The gait's stride on this robot: how far the stance foot sweeps back in one step
+        [m] (the stance points are given for a leg of ``design_leg_length``)."""
         stance = self.walking_options.get("stance", PAPER_STANCE)
-        return float(stance[0][0] - stance[-1][0])
+        design = self.walking_options.get("design_leg_length", PAPER_LEG_LENGTH)
+        return float(stance[0][0] - stance[-1][0]) * leg_scale(self.robot, float(design))
 
     def _stride_scale(self, obs: Observation, steps: int) -> float:
         """The stride scale of the walk that starts now (see ``stride_range``): 1 unless a

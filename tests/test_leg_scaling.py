@@ -123,3 +123,21 @@ def test_the_walk_reports_its_lengths_as_given_and_runs_them_scaled() -> None:
     assert ctrl.gait.foot_y == pytest.approx((0.04 * scale, -0.04 * scale))
     assert ctrl.descent_rate == pytest.approx(0.15 * scale)
     np.testing.assert_allclose(ctrl.gait.stance.points, scale * BezierGait().stance.points)
+
+
+@pytest.mark.parametrize("s", [0.7, 1.3])
+def test_the_supervisors_stride_is_the_scaled_gaits(s: float) -> None:
+    """The supervisor sizes the walk before a jump by the gait's stride on the robot it
+    drives: the stance foot's sweep of the walking controller fitted to that robot, not the
+    paper leg's."""
+    from harpy_control.supervisor import ModeSupervisor
+
+    robot = scaled_harpy(s)
+    sup = ModeSupervisor(schedule=[{"mode": "walk", "steps": 2}])
+    sup.robot = robot
+    walker = WalkingController()
+    walker.initial_posture(robot)  # fits the gait's lengths to the robot's leg
+    back, _, _ = walker.gait.stance_curve(1.0)
+    front, _, _ = walker.gait.stance_curve(0.0)
+    assert sup._stride() == pytest.approx(float(front[0] - back[0]), rel=1e-12)
+    assert sup._stride() == pytest.approx(s * BezierGait().step_length, rel=1e-9)
