@@ -64,14 +64,14 @@ class GroundParams:
             than ``sigma0`` keeps the bristle ODE equally fast on ice and on rubber.
         sigma1: Load-normalised bristle damping [s/m].
         release_time: Relaxation time of the bristle deflection out of contact [s].
+        depth_cap: Largest depth the normal spring sees, on every surface [m].
+        box_friction_load: Largest normal force a box surface's friction sees [N].
+        box_slide_cap: Largest sliding speed in a box surface's bristle relaxation [m/s].
         elastic_fraction: Fraction of the steady (break-away) deflection up to which the
             bristle is purely elastic (:func:`yield_fraction`): a foot loaded below this
             fraction of its friction holds its place exactly. 0.75 covers the walking
             governor's default friction assumption (``friction_margin``); nearer 1 the
             yield's half sine gets steep and the bristle ODE stiff.
-        depth_cap: Largest depth the normal spring sees, on every surface [m].
-        box_friction_load: Largest normal force a box surface's friction sees [N].
-        box_slide_cap: Largest sliding speed in a box surface's bristle relaxation [m/s].
     """
 
     k: float = 8000.0
@@ -83,10 +83,10 @@ class GroundParams:
     breakaway: float = 6e-4
     sigma1: float = 0.1
     release_time: float = 0.002
-    elastic_fraction: float = 0.75
     depth_cap: float = 0.02
     box_friction_load: float = 80.0
     box_slide_cap: float = 2.0
+    elastic_fraction: float = 0.75
 
     def __post_init__(self) -> None:
         for f in fields(self):
