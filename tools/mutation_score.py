@@ -60,6 +60,8 @@ TESTS = (
     "tests/test_integrator.py",
     "tests/test_dynamics.py",
     "tests/test_gait_ik.py",
+    "tests/test_inverse_kinematics.py",
+    "tests/test_leg_kinematics.py",
     "tests/test_vlip_frontal.py",
     "tests/test_reference_governor.py",
     "tests/test_erg_closed_form.py",
