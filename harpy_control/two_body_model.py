@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,15 +59,13 @@ def _features(q: float, th: float) -> tuple[float, ...]:
             math.sin(q))  # fmt: skip
 
 
-def _feature_step(q: float, th: float, dq: float, dth: float) -> tuple[float, ...]:
-    """``_features(q + dq, th + dth) - _features(q, th)``, without cancellation: ``cos(a + d) -
-    cos a = -2 sin(a + d/2) sin(d/2)`` and ``sin(a + d) - sin a = 2 cos(a + d/2) sin(d/2)``
-    for the angles ``a = theta, theta + q, q``."""
-    d1, d2, d3 = 0.5 * dth, 0.5 * (dth + dq), 0.5 * dq
-    a1, a2, a3 = th + d1, th + q + d2, q + d3
-    s1, s2, s3 = 2.0 * math.sin(d1), 2.0 * math.sin(d2), 2.0 * math.sin(d3)
-    return (0.0, -s1 * math.sin(a1), s1 * math.cos(a1), -s2 * math.sin(a2), s2 * math.cos(a2),
-            -s3 * math.sin(a3), s3 * math.cos(a3))  # fmt: skip
+def _feature_derivatives(q: float, th: float) -> tuple[tuple[float, ...], ...]:
+    """``_features(q, theta)`` and its derivatives in ``q`` and in ``theta`` (3 rows of 7)."""
+    c1, s1 = math.cos(th), math.sin(th)
+    c2, s2 = math.cos(th + q), math.sin(th + q)
+    c3, s3 = math.cos(q), math.sin(q)
+    return ((1.0, c1, s1, c2, s2, c3, s3), (0.0, 0.0, 0.0, -s2, c2, -s3, c3),
+            (0.0, -s1, c1, -s2, c2, 0.0, 0.0))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -231,21 +228,18 @@ class TwoBodyModel:
         return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
     # ------------------------------------------------------------------ the MPC's form
-    def mass_bias_table(
-        self, q: float, th: float, steps: Sequence[tuple[float, float]] = ()
-    ) -> np.ndarray:
-        """``T = [M_dp | h_0 | h_1 | h_2]`` at ``(q, theta)``, with ``h_dp = h_0 + h_1 theta'^2
-        + h_2 (theta' + q')^2``, then its differences ``T(q + dq, theta + dtheta) - T(q,
-        theta)`` along each step ``(dq, dtheta)``: (1 + len(steps), 4, 7).
+    def mass_bias_table(self, q: float, th: float) -> np.ndarray:
+        """``T = [M_dp | h_0 | h_1 | h_2]`` at ``(q, theta)``, (4, 7), with ``h_dp = h_0 + h_1
+        theta'^2 + h_2 (theta' + q')^2``: one product of the configuration's trigonometric
+        features with a fixed basis (see :attr:`_mass_bias_basis`)."""
+        return (np.array(_features(q, th)) @ self._mass_bias_basis).reshape(4, 7)
 
-        For the MPC's linearisation (a table and two forward differences a tick): ``T`` is
-        linear in a few trigonometric features of the configuration (see
-        :attr:`_mass_bias_basis`), so all rows are one product with a fixed basis, and the
-        differences are taken in the features by the product-to-sum identities (``cos(a +
-        d) - cos a = -2 sin(a + d/2) sin(d/2)``), to full precision however small the step,
-        where differencing two tables would cancel all but the last digits."""
-        rows = [_features(q, th)] + [_feature_step(q, th, dq, dth) for dq, dth in steps]
-        return (np.array(rows) @ self._mass_bias_basis).reshape(-1, 4, 7)
+    def mass_bias_jacobian(self, q: float, th: float) -> np.ndarray:
+        """``T`` (:meth:`mass_bias_table`) and its exact derivatives ``dT/dq`` and
+        ``dT/dtheta`` at ``(q, theta)``, (3, 4, 7), in one product: ``T`` is linear in the
+        features, so its derivatives are the features' derivatives on the same basis (the
+        MPC's linearisation, with no finite difference)."""
+        return (np.array(_feature_derivatives(q, th)) @ self._mass_bias_basis).reshape(3, 4, 7)
 
     @functools.cached_property
     def _mass_bias_basis(self) -> np.ndarray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -136,26 +138,21 @@ def test_mass_bias_table_equals_the_matrix_forms() -> None:
     tb = TwoBodyModel.from_robot(HarpyModel.load(), 0.45)
     rng = np.random.default_rng(3)
     for qdp in rng.normal(size=(10, 4)) * 2.0:
-        T = tb.mass_bias_table(float(qdp[2]), float(qdp[3]))[0]
+        T = tb.mass_bias_table(float(qdp[2]), float(qdp[3]))
         vdp = rng.normal(size=4) * 3.0
         np.testing.assert_allclose(T[:, :4], tb.mass_matrix(qdp), rtol=1e-12, atol=1e-14)
         dq, dth = vdp[2], vdp[3]
         h = T[:, 4] + T[:, 5] * dth**2 + T[:, 6] * (dth + dq) ** 2
         np.testing.assert_allclose(h, tb.bias(qdp, vdp), rtol=1e-12, atol=1e-12)
+        T_too = tb.mass_bias_jacobian(float(qdp[2]), float(qdp[3]))[0]
+        np.testing.assert_allclose(T_too, T, rtol=1e-14, atol=1e-14)
 
 
-def test_mass_bias_table_differences_lose_nothing_to_cancellation() -> None:
-    """The table's differences along steps equal the difference of two tables for large
-    steps (to the tables' rounding), and for a 1e-9 step still agree with the derivative (a
-    central difference of mass_matrix and bias) to 1e-8 relative, the step's own truncation:
-    differencing two tables there keeps ~7 digits."""
+def test_mass_bias_jacobian_is_the_derivative_of_the_matrix_forms() -> None:
+    """The table's exact derivatives in q and theta against a central difference of
+    mass_matrix and bias themselves (not of the table), over configurations well beyond the
+    flight's: agreement to the difference's own truncation and rounding (~1e-9 relative)."""
     tb = TwoBodyModel.from_robot(HarpyModel.load(), 0.38)
-    q, th = 0.4, -0.7
-    steps = ((0.3, 0.0), (0.0, -0.2), (0.1, 0.25))
-    T = tb.mass_bias_table(q, th, steps)
-    for (dq, dth), dT in zip(steps, T[1:], strict=True):
-        naive = tb.mass_bias_table(q + dq, th + dth)[0] - T[0]
-        np.testing.assert_allclose(dT, naive, atol=1e-15 * np.abs(T[0]).max())
 
     def terms(q: float, th: float) -> np.ndarray:
         qdp = np.array([0.0, 0.0, q, th])
@@ -164,12 +161,15 @@ def test_mass_bias_table_differences_lose_nothing_to_cancellation() -> None:
         h2 = tb.bias(qdp, np.array([0.0, 0.0, 1.0, 0.0])) - h0
         return np.column_stack((tb.mass_matrix(qdp), h0, h1, h2))
 
-    eps, h = 1e-9, 1e-5
-    dT = tb.mass_bias_table(q, th, ((eps, 0.0), (0.0, eps)))[1:] / eps
-    d_q = (terms(q + h, th) - terms(q - h, th)) / (2 * h)
-    d_th = (terms(q, th + h) - terms(q, th - h)) / (2 * h)
-    for d, exact in zip(dT, (d_q, d_th), strict=True):
-        np.testing.assert_allclose(d, exact, atol=1e-8 * np.abs(exact).max())
+    h = 1e-5
+    rng = np.random.default_rng(6)
+    for q, th in rng.uniform(-math.pi, math.pi, size=(8, 2)):
+        _, d_q, d_th = tb.mass_bias_jacobian(q, th)
+        fd_q = (terms(q + h, th) - terms(q - h, th)) / (2 * h)
+        fd_th = (terms(q, th + h) - terms(q, th - h)) / (2 * h)
+        for exact, fd in ((d_q, fd_q), (d_th, fd_th)):
+            np.testing.assert_allclose(exact, fd, atol=1e-8 * np.abs(fd).max())
+            assert np.abs(exact).max() > 1e-3  # the configuration does move the table
 
 
 def test_two_body_state_reads_the_full_state() -> None:
