@@ -1,38 +1,47 @@
-"""Time the flight MPC's tick, its QP through other solvers, and the interior-point NLP.
+"""Time the flight MPC's tick, its QP through every selectable solver, and the interior-point NLP.
 
-    python -m bench.bench_mpc [--repeats N] [--json out.json]
+    python -m bench.bench_mpc [--repeats N] [--json out.json] [--solvers proxqp,daqp,...]
 
 All in one run, on the paper's first jump (a = 0.9, b = 0.8, 1.5 s) flown in closed loop
 on the nonlinear two-body model (RK4, 0.5 ms; MPC at 100 Hz, horizon 10):
 
 * the MPC tick (linearisation, condensing, ProxQP update and solve) with p50 and p99, and
-  its parts;
-* the same QPs, captured along the flight, through ``qpsolvers`` with every installed
-  backend among ProxQP, quadprog, DAQP and Clarabel (median per solve, and the largest
-  difference from ProxQP's answer);
+  its parts; the same ticks replayed back to back on the flight's recorded states (warm
+  caches: the loop's RK4 in between is what makes the first figure larger);
+* the solver table: the QP sequence of one such flight recorded (every tick's ``H``, ``g``
+  and warm start) and solved again by each selectable solver (``FlightMPC(solver=...)``:
+  ProxQP's dense update, the others through ``qpsolvers``), per solve p50 / p99 and the
+  largest difference of the solution from ProxQP's; and each solver flying the jump itself,
+  its tick p50 / p99;
 * the nonlinear MPC the paper solved (same cost, the two-body dynamics by RK4 multiple
   shooting, input bounds) by IPOPT through CasADi, warm-started from the previous
   solution, if ``casadi`` is installed (``pip install -e '.[bench]'``);
 * the tick against the horizon length (10, 20, 40, 80).
+
+``--solvers`` names the solvers of the table (default: those of ``SOLVERS`` installed here);
+an unknown or uninstalled name stops the bench with one line and exit code 2.
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
+import sys
 import time
 from typing import Any
 
 import numpy as np
-import qpsolvers
 
-from bench.report import emit, parse_args
+from bench.report import add_quick, emit
 from harpy_control import HarpyModel
+from harpy_control.exceptions import ScenarioError
 from harpy_control.flight_mpc import BallisticReference, FlightMPC
+from harpy_control.mpc_solvers import available_qp_solvers, make_qp_solver
 from harpy_control.two_body_model import TwoBodyModel
 
 KNEE = 0.38  # the jump controller's flight posture
 A, B = 0.9, 0.8
-BACKENDS = ("proxqp", "quadprog", "daqp", "clarabel")
+SOLVERS = ("proxqp", "daqp", "quadprog", "osqp", "clarabel")
 
 
 def take_off(mpc: FlightMPC) -> np.ndarray:
@@ -43,12 +52,14 @@ def take_off(mpc: FlightMPC) -> np.ndarray:
 
 
 def fly(mpc: FlightMPC, ticks: int, on_tick=None) -> dict[str, Any]:
-    """Closed loop over ``ticks`` MPC ticks; ``on_tick(k, x, u_prev, ref_fn)`` sees each."""
+    """Closed loop over ``ticks`` MPC ticks; ``on_tick(k, x, u_prev, ref_fn)`` sees each.
+    Returns the tick and solve times, the RMS CoM error, the failures, and each tick's
+    state, last input and reference horizon (to replay)."""
     tb = mpc.model
     x = take_off(mpc)
     ref = BallisticReference(tuple(tb.com(x[:4])), A, B)
     u = np.array([0.0, tb.gravity * (tb.m1 + tb.m2), 0.0])
-    ticks_us, solves_us, errors, statuses = [], [], [], []
+    ticks_us, solves_us, errors, statuses, inputs = [], [], [], [], []
     for i in range(ticks):
         t = i * mpc.dt
 
@@ -59,6 +70,7 @@ def fly(mpc: FlightMPC, ticks: int, on_tick=None) -> dict[str, Any]:
 
         if on_tick is not None:
             on_tick(i, x, u, ref_fn)
+        inputs.append((x, u, horizon))
         res = mpc.step(x, u, horizon)
         u = res.u
         ticks_us.append(res.tick_us)
@@ -72,11 +84,74 @@ def fly(mpc: FlightMPC, ticks: int, on_tick=None) -> dict[str, Any]:
         "solve_us": solves_us,
         "rms_m": float(np.sqrt(np.mean(np.square(errors)))),
         "failures": sum(s != "solved" for s in statuses),
+        "inputs": inputs,
     }
 
 
 def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q))
+
+
+def record_qps(tb: TwoBodyModel, ticks: int) -> list[tuple[np.ndarray, ...]]:
+    """Every tick's QP of one closed-loop flight with the default solver: ``(H, g, guess,
+    ProxQP's solution)``."""
+    mpc = FlightMPC(tb)
+    solver = mpc.solver
+    recorded = []
+
+    class Recording:
+        def __getattr__(self, name: str) -> Any:
+            return getattr(solver, name)
+
+        def solve(self, H: np.ndarray, g: np.ndarray, guess: np.ndarray) -> Any:
+            out = solver.solve(H, g, guess)
+            x = None if out.x is None else out.x.copy()
+            recorded.append((H.copy(), g.copy(), guess.copy(), x))
+            return out
+
+    mpc.solver = Recording()  # type: ignore[assignment]
+    fly(mpc, ticks)
+    return recorded
+
+
+def solver_table(
+    tb: TwoBodyModel, names: list[str], repeats: int, ticks: int
+) -> dict[str, dict[str, Any]]:
+    """Each solver on the same recorded QPs (its time per solve, p50 / p99 over every solve
+    of every repeat, and its largest difference from ProxQP's solution), and flying the
+    jump itself (its tick p50 / p99 and RMS CoM error)."""
+    qps = record_qps(tb, ticks)
+    probe = FlightMPC(tb)
+    lower, upper = probe.bounds()
+    table: dict[str, dict[str, Any]] = {}
+    for name in names:
+        times, diff, failed = [], 0.0, 0
+        for _ in range(repeats):
+            solver = make_qp_solver(name, lower, upper, 200)
+            for H, g, guess, reference in qps:
+                t0 = time.perf_counter()
+                out = solver.solve(H, g, guess)
+                times.append((time.perf_counter() - t0) * 1e6)
+                if out.x is None or reference is None:
+                    failed += 1
+                else:
+                    diff = max(diff, float(np.abs(out.x - reference).max()))
+        ticks_us: list[float] = []
+        rms = []
+        for _ in range(repeats):
+            flown = fly(FlightMPC(tb, solver=name), ticks)
+            ticks_us += flown["tick_us"]
+            rms.append(flown["rms_m"])
+        table[name] = {
+            "solve_us_p50": _pct(times, 50),
+            "solve_us_p99": _pct(times, 99),
+            "max_diff_from_proxqp": diff,
+            "failures": failed,
+            "tick_us_p50": _pct(ticks_us, 50),
+            "tick_us_p99": _pct(ticks_us, 99),
+            "flight_rms_m": statistics.median(rms),
+        }
+    return table
 
 
 def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
@@ -162,14 +237,13 @@ def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
     return solver, (N, ca)
 
 
-def run(repeats: int = 3, quick: bool = False) -> dict[str, Any]:
+def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None) -> dict[str, Any]:
     flight = 20 if quick else 150  # MPC ticks of each flight
     tb = TwoBodyModel.from_robot(HarpyModel.load(), KNEE)
     res: dict[str, Any] = {"horizon": 10, "knee_rad": KNEE}
 
     # -- the MPC tick over the flight, p50/p99 over every tick of every repeat
     ticks, solves, rms, fails = [], [], [], 0
-    captured: list[tuple[np.ndarray, ...]] = []
     for _ in range(repeats):
         mpc = FlightMPC(tb)
         out = fly(mpc, flight)
@@ -177,49 +251,34 @@ def run(repeats: int = 3, quick: bool = False) -> dict[str, Any]:
         solves += out["solve_us"]
         rms.append(out["rms_m"])
         fails += out["failures"]
+    # the same ticks back to back, on the last flight's states (the same QPs: the MPC's
+    # only memory is its plan, which follows the same states the same way)
+    replayed: list[float] = []
+    for _ in range(repeats):
+        mpc = FlightMPC(tb)
+        for x, u, horizon in out["inputs"]:
+            replayed.append(mpc.step(x, u, horizon).tick_us)
     x = take_off(mpc)
     u = np.array([0.0, 40.0, 0.0])
     t0 = time.perf_counter()
     for _ in range(200):
-        mpc._linearise(x, u)
+        mpc._affine_model(x, u)
     lin_us = (time.perf_counter() - t0) / 200 * 1e6
     res.update(
         mpc_tick_us_p50=_pct(ticks, 50),
         mpc_tick_us_p99=_pct(ticks, 99),
         mpc_solve_us_p50=_pct(solves, 50),
         mpc_solve_us_p99=_pct(solves, 99),
+        mpc_tick_replayed_us_p50=_pct(replayed, 50),
+        mpc_tick_replayed_us_p99=_pct(replayed, 99),
         linearise_us=lin_us,
         flight_rms_m=statistics.median(rms),
         solver_failures=fails,
     )
 
-    # -- the same QPs through qpsolvers
-    mpc = FlightMPC(tb)
-
-    def capture(k: int, x: np.ndarray, u: np.ndarray, ref_fn) -> None:
-        if k % 15 == 5 and k > 0:
-            probe = FlightMPC(tb)  # the same terminal cost as mpc's: same model and weights
-            probe.step(x, u, ref_fn)
-            H, g = probe.qp_matrices()
-            captured.append((H.copy(), g.copy(), *probe.bounds(), probe.plan.ravel().copy()))
-
-    fly(mpc, flight, on_tick=capture)
-    backends: dict[str, Any] = {}
-    for name in BACKENDS:
-        if name not in qpsolvers.available_solvers:
-            continue
-        times, diff = [], 0.0
-        for H, g, lb, ub, ref_sol in captured:
-            samples = []
-            for _ in range(repeats * 5):
-                t0 = time.perf_counter()
-                opts = {"eps_abs": 1e-12} if name == "proxqp" else {}
-                sol = qpsolvers.solve_qp(H, g, lb=lb, ub=ub, solver=name, **opts)
-                samples.append((time.perf_counter() - t0) * 1e6)
-            times.append(statistics.median(samples))
-            diff = max(diff, float(np.abs(sol - ref_sol).max()))
-        backends[name] = {"solve_us": statistics.median(times), "max_diff_from_proxqp": diff}
-    res["qpsolvers"] = backends
+    # -- the solver table: the same recorded QPs, and each solver flying the jump
+    names = default_solvers() if solvers is None else solvers
+    res["solvers"] = solver_table(tb, names, repeats, flight)
 
     # -- the nonlinear MPC by IPOPT
     built = None if quick else _nlp(mpc)
@@ -276,21 +335,72 @@ def run(repeats: int = 3, quick: bool = False) -> dict[str, Any]:
     return res
 
 
+def default_solvers() -> list[str]:
+    """The solvers of :data:`SOLVERS` installed here (ProxQP always is)."""
+    installed = set(available_qp_solvers())
+    return [name for name in SOLVERS if name in installed]
+
+
+def parse(argv: list[str] | None) -> argparse.Namespace:
+    """``--repeats``, ``--json``, ``--quick`` (as every bench) and ``--solvers``.
+
+    Raises:
+        SystemExit: With code 2 and one line when a solver name is unknown or not installed.
+    """
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", default=None, help="also write the figures as JSON")
+    parser.add_argument(
+        "--solvers",
+        default=None,
+        help="comma-separated qpsolvers names for the solver table (default: "
+        + ", ".join(SOLVERS)
+        + ", those installed)",
+    )
+    add_quick(parser)
+    args = parser.parse_args(argv)
+    if args.solvers is not None:
+        args.solvers = [name.strip() for name in args.solvers.split(",") if name.strip()]
+        for name in args.solvers:
+            try:
+                make_qp_solver(name, -np.ones(3), np.ones(3), 1)
+            except ScenarioError as exc:
+                print(f"bench_mpc: error: {exc}", file=sys.stderr)
+                raise SystemExit(2) from exc
+    return args
+
+
 def main(argv: list[str] | None = None) -> None:
-    args = parse_args(__doc__, argv, repeats=3)
-    res = run(args.repeats, args.quick)
+    args = parse(argv)
+    res = run(args.repeats, args.quick, args.solvers)
     rows = [
-        ("MPC tick p50 (horizon 10)", f"{res['mpc_tick_us_p50']:.0f} us"),
+        ("MPC tick p50 (horizon 10, closed loop)", f"{res['mpc_tick_us_p50']:.0f} us"),
         ("MPC tick p99", f"{res['mpc_tick_us_p99']:.0f} us"),
         ("  ProxQP update+solve p50", f"{res['mpc_solve_us_p50']:.0f} us"),
         ("  ProxQP update+solve p99", f"{res['mpc_solve_us_p99']:.0f} us"),
-        ("  linearisation (finite differences)", f"{res['linearise_us']:.0f} us"),
+        ("  the same ticks back to back: p50", f"{res['mpc_tick_replayed_us_p50']:.0f} us"),
+        ("  the same ticks back to back: p99", f"{res['mpc_tick_replayed_us_p99']:.0f} us"),
+        ("  linearisation (closed form)", f"{res['linearise_us']:.0f} us"),
         ("flight RMS CoM error (two-body model)", f"{res['flight_rms_m'] * 1e3:.1f} mm"),
         ("solver failures (iteration budget spent or not solved)", f"{res['solver_failures']}"),
+        ("solver table: same recorded QPs (solve p50 / p99, max diff from ProxQP, fails);", ""),
+        ("  each solver flying the jump (tick p50 / p99, RMS)", ""),
     ]
-    for name, b in res["qpsolvers"].items():
-        rows.append((f"same QP via qpsolvers: {name}", f"{b['solve_us']:.0f} us"))
-        rows.append(("  largest difference from ProxQP", f"{b['max_diff_from_proxqp']:.1e}"))
+    for name, b in res["solvers"].items():
+        rows.append(
+            (
+                f"  {name}: solve",
+                f"{b['solve_us_p50']:.0f} / {b['solve_us_p99']:.0f} us, "
+                f"{b['max_diff_from_proxqp']:.1e}, {b['failures']}",
+            )
+        )
+        rows.append(
+            (
+                f"  {name}: tick",
+                f"{b['tick_us_p50']:.0f} / {b['tick_us_p99']:.0f} us, "
+                f"{b['flight_rms_m'] * 1e3:.1f} mm",
+            )
+        )
     if res["ipopt_tick_us_p50"] is not None:
         rows += [
             ("nonlinear MPC, IPOPT (CasADi) p50", f"{res['ipopt_tick_us_p50']:.0f} us"),

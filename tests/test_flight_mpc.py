@@ -377,3 +377,72 @@ def test_ballistic_horizon_is_the_closed_form_at_each_step() -> None:
         t = 0.05 + 0.01 * (k + 1)
         np.testing.assert_allclose(pos[k], ref.position(t), rtol=1e-14)
         np.testing.assert_allclose(vel[k], ref.velocity(t), rtol=1e-14)
+
+
+def _one_tick(mpc: FlightMPC, model: TwoBodyModel):
+    x = hover_state(mpc, speed=0.5)
+    x[5] = 0.3
+    ref = BallisticReference(tuple(model.com(x[:4]) + [0.05, 0.0]), 0.9, 0.8)
+    u_prev = np.array([0.0, 40.0, 0.0])
+    return mpc.step(x, u_prev, lambda k: (ref.position(k * mpc.dt), ref.velocity(k * mpc.dt)))
+
+
+@pytest.mark.parametrize("solver", ["daqp", "quadprog", "osqp", "clarabel"])
+def test_the_mpc_solver_is_chosen_by_name_and_plans_the_same(model, solver: str) -> None:
+    """``FlightMPC(solver=...)`` by qpsolvers name: the same plan as ProxQP's (a second
+    solver of the same QP), and over a whole closed-loop flight the same track."""
+    if solver not in qpsolvers.available_solvers:
+        pytest.skip(f"qpsolvers backend '{solver}' is not installed")
+    ours = _one_tick(FlightMPC(model), model)
+    other_mpc = FlightMPC(model, solver=solver)
+    assert other_mpc.solver.name == solver
+    other = _one_tick(other_mpc, model)
+    assert ours.status == other.status == "solved"
+    np.testing.assert_allclose(other.plan, ours.plan, atol=1e-5)
+    assert np.abs(ours.plan).max() > 1.0  # a plan that does something
+    errors, _, statuses = fly(FlightMPC(model, solver=solver, deadline_us=math.inf),
+                              hover_state(other_mpc), 0.9, 0.8, duration=0.3)  # fmt: skip
+    base, _, _ = fly(FlightMPC(model, deadline_us=math.inf), hover_state(other_mpc), 0.9, 0.8,
+                     duration=0.3)  # fmt: skip
+    assert set(statuses) == {"solved"}
+    np.testing.assert_allclose(errors, base, atol=1e-6)
+
+
+def test_an_unknown_or_uninstalled_solver_is_refused_with_the_installed_ones(model) -> None:
+    from harpy_control.exceptions import ScenarioError
+    from harpy_control.mpc_solvers import _known_backends
+
+    with pytest.raises(ScenarioError, match="'nope' is not a qpsolvers solver name.*proxqp"):
+        FlightMPC(model, solver="nope")
+    missing = sorted(_known_backends() - set(qpsolvers.available_solvers))
+    if missing:
+        with pytest.raises(ScenarioError, match=f"'{missing[0]}' is a qpsolvers backend not"):
+            FlightMPC(model, solver=missing[0])
+
+
+def test_a_qpsolvers_solver_that_spends_its_budget_applies_the_shifted_plan(model) -> None:
+    """Clarabel (an interior-point method) cannot finish in one iteration: the tick says so
+    and applies what was planned for it, as for ProxQP's spent budget."""
+    if "clarabel" not in qpsolvers.available_solvers:
+        pytest.skip("qpsolvers backend 'clarabel' is not installed")
+    mpc = FlightMPC(model, solver="clarabel", max_iter=1)
+    mpc.plan = np.tile([1.0, 40.0, 0.0], (mpc.N, 1)) + np.arange(mpc.N)[:, None]
+    res = _one_tick(mpc, model)
+    assert res.status.startswith("failed")
+    np.testing.assert_allclose(res.u, [2.0, 41.0, 1.0])
+    np.testing.assert_allclose(res.plan[-1], res.plan[-2])
+
+
+def test_an_unknown_solver_on_the_command_lines_is_one_line_and_exit_2(capsys) -> None:
+    from bench import bench_mpc
+    from sim import cli
+
+    with pytest.raises(SystemExit) as stop:
+        bench_mpc.parse(["--solvers", "proxqp,nope"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "'nope'" in err and "installed: " in err
+    jump = 'supervisor.jump={mpc = {solver = "nope"}}'
+    assert cli.main(["run", "paper", "--duration", "0.01", "--no-progress", "--param", jump]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "'nope' is not a qpsolvers solver name" in err
