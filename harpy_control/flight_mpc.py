@@ -306,7 +306,7 @@ class FlightMPC:
         u0, u1, u2 = u.tolist()
         b = (u0 - h[0], u1 - h[1], u2 - h[2], -h[3])  # B_dp u - h
         a0 = [r[0] * b[0] + r[1] * b[1] + r[2] * b[2] + r[3] * b[3] for r in Minv]
-        d_q, d_th = (table[1:] @ np.array((*a0, 1.0, w1, w2))).tolist()  # d (M a_0 + h)
+        d_q, d_th = np.dot(table[1:], np.array((*a0, 1.0, w1, w2))).tolist()  # d (M a_0 + h)
         # acceleration rows before M^-1: [0, 0, R_q, R_theta, 0, 0, R_q', R_theta' | c~], the
         # derivatives of B_dp u - h - M a_0, and c~ = -h - R x (B_dp u cancels)
         rows = []
@@ -318,10 +318,10 @@ class FlightMPC:
         R = self._R
         R[:, :9] = rows
         Z = self._Z  # [A~ | B~]
-        np.matmul(Minv, R, out=Z[4:8])
+        np.dot(np.array(Minv), R, out=Z[4:8])  # (np.dot: less overhead than matmul)
         K = np.multiply(Z[:, :9], 0.5 * self.dt * self.dt, out=self._K)
         K += self._dtI9
-        F = np.matmul(K, Z, out=self._F)  # [dt A~ + dt^2/2 A~^2 | dt B~ + dt^2/2 A~ B~]
+        F = np.dot(K, Z, out=self._F)  # [dt A~ + dt^2/2 A~^2 | dt B~ + dt^2/2 A~ B~]
         F += self._I9
         return F[:, :9], F[:8, 9:]
 
@@ -390,10 +390,10 @@ class FlightMPC:
             rows = [reference(k) for k in range(1, self.N + 1)]
             reference = tuple(np.array([r[i] for r in rows]) for i in range(len(rows[0])))
         goal = self.targets(*reference)
-        last = self._LT @ goal[-1]  # the terminal weighting on the last step
+        last = np.dot(self._LT, goal[-1])  # the terminal weighting on the last step
         goal *= self._sqrt_w
         goal[-1] = last
-        weighted_error_map = (self._error_terms(x) @ self._weighted_error_basis).reshape(9, 16)
+        weighted_error_map = np.dot(self._error_terms(x), self._weighted_error_basis).reshape(9, 16)
         G = self.condensing.weighted_rows(F, Bd, x, weighted_error_map, goal)
         H, g = self.condensing.qp(G, u_prev)
         self._H, self._g = H, g

@@ -123,10 +123,10 @@ class Condensing:
         stack[nu, :nx] = x
         power = F.T
         for (src, dst, square), buffer in zip(self._doubling, self._squares, strict=True):
-            np.matmul(src, power, out=dst)
+            np.dot(src, power, out=dst)  # (np.dot: less overhead than matmul)
             if square:
-                power = np.matmul(power, power, out=buffer)
-        np.matmul(stack, weighted_error_map, out=self._projected_rows)
+                power = np.dot(power, power, out=buffer)
+        np.dot(stack, weighted_error_map, out=self._projected_rows)
         G = self._projected.take(self._gather, out=self._G)
         G[:, -1] -= weighted_targets.ravel()
         return G
@@ -140,6 +140,6 @@ class Condensing:
         # unit scale: H is positive semi-definite, so its largest entry is on its diagonal
         norm = 1.0 / max(1.0, 0.5 * H.diagonal().max())
         H *= 0.5 * norm
-        g = np.subtract(Hg[:, n], self._DW0 @ u_prev, out=self._g)
+        g = np.subtract(Hg[:, n], np.dot(self._DW0, u_prev), out=self._g)
         g *= norm
         return H, g

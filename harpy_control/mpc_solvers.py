@@ -47,7 +47,7 @@ def available_qp_solvers() -> list[str]:
     return sorted(qpsolvers.available_solvers)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class QPSolution:
     """One solve.
 

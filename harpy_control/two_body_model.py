@@ -239,7 +239,8 @@ class TwoBodyModel:
         ``dT/dtheta`` at ``(q, theta)``, (3, 4, 7), in one product: ``T`` is linear in the
         features, so its derivatives are the features' derivatives on the same basis (the
         MPC's linearisation, with no finite difference)."""
-        return (np.array(_feature_derivatives(q, th)) @ self._mass_bias_basis).reshape(3, 4, 7)
+        features = np.array(_feature_derivatives(q, th))
+        return np.dot(features, self._mass_bias_basis).reshape(3, 4, 7)
 
     @functools.cached_property
     def _mass_bias_basis(self) -> np.ndarray:
