@@ -62,7 +62,8 @@ class FlightStack:
         knee: Knee angle held in flight [rad].
         hip_frontal: Hip frontal angles held in flight, left then right [rad].
         q_c: Landing lean of the legs [rad].
-        mpc_options: Keyword arguments of :class:`FlightMPC`.
+        mpc_options: Keyword arguments of :class:`FlightMPC` (e.g. ``solver``, the QP
+            solver's ``qpsolvers`` name, ``"proxqp"`` by default).
         kp, kd: Gains of the held joints and of the legs' difference [N m/rad, N m s/rad].
     """
 
