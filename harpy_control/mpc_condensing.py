@@ -88,7 +88,7 @@ class Condensing:
         D = np.eye(n)
         D[nu:, :-nu] -= np.eye(n - nu)
         Wu = np.diag(np.tile(np.asarray(w_u, dtype=float), N))
-        self._DWD = D.T @ Wu @ D
+        self._DWD2 = 2.0 * (D.T @ Wu @ D)  # H is summed twice
         self._DW0 = (D.T @ Wu)[:, :nu]
         self._gather = _toeplitz_gather(N, ne)
         self._stack = np.zeros((per * (N + 1), nx + 1))  # S_i^T in rows per i .. per i + 3
@@ -98,6 +98,7 @@ class Condensing:
         self._projected = np.zeros(per * (N + 1) * 2 * ne + 1)  # the last entry stays zero
         self._projected_rows = self._projected[:-1].reshape(per * (N + 1), 2 * ne)
         self._G = np.empty((ne * N, n + 1))
+        self._Hg = np.empty((n, n + 1))
         self._H = np.empty((n, n))
         self._g = np.empty(n)
 
@@ -133,12 +134,12 @@ class Condensing:
     def qp(self, G: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``H`` and ``g`` of the weighted rows ``G`` and the last input, unit-scaled."""
         n = self.NU * self.N
-        Gam = G[:, :n]
-        # Gam^T Gam by one symmetric rank-k update (numpy's A.T @ A: exactly symmetric)
-        H = np.add(Gam.T @ Gam, self._DWD, out=self._H)
+        Hg = np.matmul(G[:, :n].T, G, out=self._Hg)  # [Gam^T Gam | Gam^T rhs]
+        H = np.add(Hg[:, :n], Hg[:, :n].T, out=self._H)  # twice, exactly symmetric
+        H += self._DWD2
         # unit scale: H is positive semi-definite, so its largest entry is on its diagonal
-        norm = 1.0 / max(1.0, H.diagonal().max())
-        H *= norm
-        g = np.subtract(np.dot(Gam.T, G[:, n]), np.dot(self._DW0, u_prev), out=self._g)
+        norm = 1.0 / max(1.0, 0.5 * H.diagonal().max())
+        H *= 0.5 * norm
+        g = np.subtract(Hg[:, n], np.dot(self._DW0, u_prev), out=self._g)
         g *= norm
         return H, g
