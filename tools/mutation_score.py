@@ -38,7 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 #: The physics and control core: ground, integrator, dynamics, gait, IK, VLIP, governor,
-#: GRF constraints, the flight model and the MPC.
+#: GRF constraints, the flight model, the MPC's references and condensing, the MPC.
 CORE = (
     "sim/ground.py",
     "sim/integrator.py",
@@ -50,6 +50,9 @@ CORE = (
     "harpy_control/reference_governor.py",
     "harpy_control/grf_constraints.py",
     "harpy_control/two_body_model.py",
+    "harpy_control/flight_references.py",
+    "harpy_control/mpc_condensing.py",
+    "harpy_control/mpc_solvers.py",
     "harpy_control/flight_mpc.py",
 )
 
