@@ -104,7 +104,8 @@ class GroundParams:
 
 def stribeck_coefficient(speed: float, params: GroundParams) -> float:
     """The Stribeck curve ``g(v) = mu_c + (mu_s - mu_c) exp(-(v/v_s)^2)``."""
-    return params.mu_c + (params.mu_s - params.mu_c) * math.exp(-((speed / params.v_s) ** 2))
+    u = speed / params.v_s
+    return params.mu_c + (params.mu_s - params.mu_c) * math.exp(-(u * u))
 
 
 class GroundModel:
@@ -138,8 +139,8 @@ class GroundModel:
             rate = -1.0 / p.release_time
             return (0.0, 0.0, 0.0), (rate * z1, rate * z2), 0.0
         vx, vy, vz = velocity
-        n = contact.normal
-        t1, t2 = contact.tangents
+        n = contact.normal.tolist()
+        t1, t2 = (t.tolist() for t in contact.tangents)
         penetration_rate = -(n[0] * vx + n[1] * vy + n[2] * vz)
         v1 = t1[0] * vx + t1[1] * vy + t1[2] * vz
         v2 = t2[0] * vx + t2[1] * vy + t2[2] * vz

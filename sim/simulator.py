@@ -3,8 +3,9 @@
 Each step: controllers that are due see an :class:`Observation` and return a
 :class:`Command`, held until their next tick; the held commands are summed and the robot's
 limits are applied once, here (joint efforts, thrust magnitude per thruster); then one RK4
-step of the dynamics. A non-finite or runaway state, or a fall, ends the run early; the
-record up to that point is kept and says why.
+step of the dynamics, taken by the step kernel (:mod:`sim.step_kernel`) over each stretch
+of held inputs. A non-finite or runaway state, or a fall, ends the run early; the record up
+to that point is kept and says why.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -24,18 +25,18 @@ from harpy_control.exceptions import ScenarioError
 from harpy_control.record import SIGNAL_PREFIX, Record
 from harpy_control.robot_model import HarpyModel
 from sim.disturbances import Disturbance, Push, resolve_pushes
-from sim.dynamics import Dynamics
+from sim.dynamics import ContactState
 from sim.faults import FaultedThrust, ThrusterFault
 from sim.ground import GroundModel, GroundParams
 from sim.noise import NoisySensors, SensorNoise
 from sim.observer import StepObserver, StepSample
 from sim.perception import TerrainPerception
-from sim.stiff_step import bounded_step
+from sim.step_kernel import StepChecks, StepLog, kernel_class
 from sim.terrain import Terrain
 
 __all__ = ["SimulationLimits", "Simulator"]
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -159,8 +160,8 @@ class Simulator:
         self.robot = robot
         self.controllers = list(controllers)
         self.terrain = terrain if terrain is not None else Terrain()
-        self.dynamics = Dynamics(robot, self.terrain, GroundModel(ground))
-        self.perception = TerrainPerception(self.terrain, self.dynamics.ground.params)
+        self.ground = GroundModel(ground)
+        self.perception = TerrainPerception(self.terrain, self.ground.params)
         self.dt = float(dt)
         self.limits = limits if limits is not None else SimulationLimits()
         self.decimation = [self._decimation(c) for c in self.controllers]
@@ -172,6 +173,8 @@ class Simulator:
         self.faults, self.noise, self.seed = tuple(faults), noise, int(seed)
         FaultedThrust(self.faults, robot, self.dt)  # a fault naming no thruster fails here
         self.pushes = resolve_pushes(robot, disturbances)
+        self._checks = StepChecks(self.limits.max_speed, self.limits.fall_height, self._tilt_quick)
+        self._kernel_type = kernel_class()  # sim/step_kernel.py: compiled, or Python
 
     def _decimation(self, controller: Controller) -> int:
         if controller.rate_hz is None:
@@ -231,14 +234,22 @@ class Simulator:
     ) -> Record:
         """Simulate from ``(q0, v0)`` for ``duration`` seconds.
 
+        The loop: at each step where a controller is due, :meth:`_tick` (the observation,
+        the controllers, their summed command held with the thrusters' faults and limits
+        and the joint servo's law); between ticks the step kernel
+        (:mod:`sim.step_kernel`) takes the steps of a stretch of held inputs, logging
+        each; a step it hands back is judged by :meth:`_verdict`.
+
         Args:
             observer: Gets a read-only :class:`~sim.observer.StepSample` of every
                 ``observe_every``-th step (e.g. a live viewer); it changes neither the
                 physics nor the record.
             observe_every: Steps between observations.
-            should_stop: Polled every step; once it returns true the run ends there, with
-                status ``"interrupted"`` (e.g. :meth:`harpy_control.interrupt.StopRequest.
-                requested` inside :func:`~harpy_control.interrupt.stop_on_signals`).
+            should_stop: Polled after each stretch of held inputs (at every controller
+                tick, at least every :data:`STRETCH` steps); once it returns true the run
+                ends there, with status ``"interrupted"`` (e.g.
+                :meth:`harpy_control.interrupt.StopRequest.requested` inside
+                :func:`~harpy_control.interrupt.stop_on_signals`).
 
         Returns:
             The record; ``status`` is ``"ok"``, ``"fell"``, ``"diverged"``, ``"error"`` (a
@@ -247,280 +258,155 @@ class Simulator:
             its end, but some controller's non-finite commands were replaced by its previous
             ones; ``message`` counts them). It holds at least the initial state's row.
         """
-        robot, dyn, dt = self.robot, self.dynamics, self.dt
-        model = robot.model
         if observer is not None and not (isinstance(observe_every, int) and observe_every >= 1):
             raise ScenarioError(f"observe_every = {observe_every!r} must be a positive integer")
+        dt = self.dt
         n = max(1, int(round(duration / dt)))
-        nf, nt, nj = dyn.n_feet, self.n_thrusters, self.n_joints
-        rec = {
-            "q": np.zeros((n, robot.nq)),
-            "v": np.zeros((n, robot.nv)),
-            "tau": np.zeros((n, nj)),  # before the limits while running: clipped at the end
-            "grf": np.zeros((n, nf, 3)),
-            "foot_pos": np.zeros((n, nf, 3)),
-            "foot_surface": np.zeros((n, nf), dtype=np.int64),
-            "bristle": np.zeros((n, nf, 2)),
-        }
-        pushes = self.pushes
-        if pushes:
-            rec["disturbance_force"] = np.zeros((n, len(pushes), 3))
-            rec["disturbance_point"] = np.zeros((n, len(pushes), 3))
-        pushing: list[Push] = []
-        # what changes only at controller ticks is stored then and forward-filled
-        held_rec = _Signals(n)
-        signals = _Signals(n)
-        effort = robot.params.effort_limits
-        neg_effort = -effort
-        thrust_max = robot.params.thrust_limits
-        q = np.array(q0, dtype=float)
-        v = np.array(v0, dtype=float)
-        z = np.zeros(2 * nf)  # bristle deflections, foot by foot
-        held = [Command() for _ in self.controllers]
-        held_t = [0.0] * len(self.controllers)
-        mode_names: list[str] = []
-        mode = 0
-        status, message = "ok", ""
-        thrust = np.zeros((nt, 3))
-        dyn.hold(thrust)
-        evaluate = dyn.evaluate
-        faults = FaultedThrust(self.faults, robot, dt) if self.faults else None
-        sensors = NoisySensors(self.noise, self.seed) if self.noise is not None else None
-
-        tau_full = np.zeros(robot.nv)  # work buffer of Dynamics.evaluate; [6:] the torques
-        servo_on = False  # the servo's affine law (_servo_terms) since the last tick
-        c0 = c1 = gain_p = gain_d = np.zeros(nj)
-        t_tick = 0.0
-
-        def rhs(qs: np.ndarray, vs: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return evaluate(qs, vs, zs, tau_full)
-
-        _, zd0 = evaluate(q, v, z, tau_full)  # the feet, for the first observation
-        cs0 = dyn.last_contacts(zd0)
-        qo, vo = (q, v) if sensors is None else sensors.observe(q, v)  # sim/noise.py
-        obs0 = Observation(
-            0.0, qo, vo, cs0.position, cs0.velocity, cs0.force, cs0.surface >= 0, self.perception
-        )
-        for c in self.controllers:
-            try:
-                c.reset(robot, obs0)
-            except ScenarioError:  # bad input (a jump no plan clears, say): refused, exit 2
-                raise
-            except Exception as exc:  # as a failing step: the run ends, the record is kept
-                status, message = "error", f"controller '{c.name}' failed in reset: {exc}"
-                break
-        replaced: dict[str, list] = {}  # controller -> [count, first time, fields]
+        kernel = self._kernel_type(
+            self.robot, self.terrain, self.ground, dt, self.robot.params.effort_limits,
+            self._checks, self.pushes,
+        )  # fmt: skip
+        kernel.reset(q0, v0)
+        log = _RunLog(n, self.robot, len(self.pushes))
+        run = _Run(
+            kernel, log, _Commands(len(self.controllers)),
+            FaultedThrust(self.faults, self.robot, dt) if self.faults else None,
+            NoisySensors(self.noise, self.seed) if self.noise is not None else None,
+        )  # fmt: skip
+        cs0 = kernel.observe()
+        status, message = self._reset_controllers(self._observation(run, 0.0, cs0))
         wall0 = time.perf_counter()
-        rows = 0
-        surface = list(cs0.surface)
-        limits = self.limits
-        max_speed2 = limits.max_speed**2
-        r_q, r_v, r_tau, r_grf, r_foot, r_surface = (
-            rec["q"],
-            rec["v"],
-            rec["tau"],
-            rec["grf"],
-            rec["foot_pos"],
-            rec["foot_surface"],
-        )
-        r_bristle = rec["bristle"].reshape(n, 2 * nf)
-        raw = np.zeros(nj)  # the joint torques asked for, before the limits
-        tau6 = tau_full[6:]  # the applied ones, clipped in place
-
-        def servo(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-            """The held torques and the servo's law (_servo_terms) on the state at a step's
-            start, before the limits; the clipped ones go into the work buffer."""
-            asked = c0 + (t - t_tick) * c1 - gain_p * q[7:] - gain_d * v[6:]
-            np.minimum(np.maximum(asked, neg_effort, out=tau6), effort, out=tau6)
-            return asked
-
-        decimation = self.decimation
-        next_due = 0  # the next step at which some controller ticks
-        for i in range(n if status == "ok" else 0):
-            t = i * dt
-            due = i == next_due
-            if pushes:  # the pushes acting over this step (held through its RK4 stages)
-                now_pushing = [p for p in pushes if p.disturbance.active(t)]
-                if now_pushing != pushing:
-                    pushing = now_pushing
-                    dyn.push(pushing)
-            if servo_on and not due:  # the joint servo on the state at the step's start
-                raw = servo(t, q, v)
-            if faults is not None and not due and faults.changes(i):  # sim/faults.py
-                thrust, thrust_sat = _limit_thrust(faults.deliver(i), thrust_max)
-                dyn.hold(thrust)
-                held_rec.update(i, {"thrust": thrust, "thrust_saturated": thrust_sat})
-            a1, zd = evaluate(q, v, z, tau_full)
-            now = dyn._surface
-            if now != surface:
-                moved = [k for k in range(nf) if now[k] >= 0 and now[k] != surface[k]]
-                if moved:  # a new surface: its bristles start undeflected
-                    z = z.copy()
-                    for k in moved:
-                        z[2 * k : 2 * k + 2] = 0.0
-                    a1, zd = evaluate(q, v, z, tau_full)
-                surface = list(dyn._surface)
-            if due:
-                cs = dyn.last_contacts(zd)
-                qo, vo = (q, v) if sensors is None else sensors.observe(q, v)
-                if sensors is not None:
-                    signals.update(i, sensors.signals)
-                obs = Observation(
-                    t, qo, vo, cs.position, cs.velocity, cs.force, cs.surface >= 0, self.perception
-                )
-                for k, dec in enumerate(decimation):
-                    if i % dec:
-                        continue
-                    ctrl = self.controllers[k]
-                    try:
-                        cmd = self._check_command(ctrl, ctrl.step(obs))
-                    except Exception as exc:  # a failing plug-in ends the run, not the record
-                        status = "error"
-                        message = f"controller '{ctrl.name}' failed at t = {t:.4f} s: {exc}"
-                        break
-                    bad = [
-                        name
-                        for name, val in (
-                            ("joint_torques", cmd.joint_torques),
-                            ("thrust", cmd.thrust),
-                        )
-                        if val is not None and not np.all(np.isfinite(val))
-                    ]
-                    if bad:
-                        count = replaced.setdefault(ctrl.name, [0, t, bad])
-                        count[0] += 1
-                        if count[0] == 1:  # once; the rest are counted, and the status says so
-                            log.warning(
-                                "t=%.4f s: controller '%s' returned non-finite %s; holding its "
-                                "previous command (further ones are counted)",
-                                t,
-                                ctrl.name,
-                                bad,
-                            )
-                        prev = held[k]
-                        cmd = Command(
-                            prev.joint_torques, prev.thrust, cmd.signals, cmd.mode,
-                            prev.joint_targets,
-                        )  # fmt: skip
-                    held[k] = cmd
-                    held_t[k] = t
-                    signals.update(i, cmd.signals)
-                    if cmd.mode is not None:
-                        if cmd.mode not in mode_names:
-                            mode_names.append(cmd.mode)
-                        mode = mode_names.index(cmd.mode)
+        i, next_tick = 0, 0
+        while status == "ok" and i < n:
+            if self.pushes:
+                self._update_pushes(run, i)
+            if i == next_tick:
+                status, message = self._tick(run, i)
                 if status != "ok":
                     break
-                next_due = min(((i // dec + 1) * dec for dec in decimation), default=n)
-                tau_cmd = np.zeros(nj)
-                thrust = np.zeros((nt, 3))
-                held_targets = []  # (targets, time of the tick that set them)
-                for k, cmd in enumerate(held):
-                    if cmd.joint_torques is not None:
-                        tau_cmd = tau_cmd + cmd.joint_torques
-                    if cmd.thrust is not None:
-                        thrust = thrust + cmd.thrust
-                    if cmd.joint_targets is not None:
-                        held_targets.append((cmd.joint_targets, held_t[k]))
-                if faults is not None:  # what the faulted thrusters deliver (sim/faults.py)
-                    thrust = faults.deliver(i, thrust)
-                thrust, thrust_sat = _limit_thrust(thrust, thrust_max)
-                dyn.hold(thrust)
-                t_tick, servo_on = t, bool(held_targets)
-                c0, c1, gain_p, gain_d = _servo_terms(tau_cmd, held_targets, t)
-                raw = servo(t, q, v)
-                held_rec.update(i, {"thrust": thrust, "thrust_saturated": thrust_sat, "mode": mode})
-                # the step's first stage with the new torques and thrust (the kinematics
-                # and ground forces of the evaluation above are still in the dynamics)
-                a1 = dyn.accelerate(q, v, tau_full)
-            r_q[i] = q
-            r_v[i] = v
-            r_tau[i] = raw
-            r_grf[i] = dyn._force
-            r_foot[i] = dyn._pos
-            r_surface[i] = surface
-            r_bristle[i] = z
-            if pushes:
-                for k, p in enumerate(pushes):
-                    rec["disturbance_point"][i, k] = p.world_point(dyn.data)
-                    if p in pushing:
-                        rec["disturbance_force"][i, k] = p.disturbance.force
-            rows = i + 1
-            if observer is not None and i % observe_every == 0:
-                observer(StepSample.of(t, q, v, dyn._pos, dyn._force, thrust))
-            q, v, z, _ = bounded_step(model, rhs, q, v, z, dt, (a1, zd))
-            # |v| <= max_speed implies every rate within it, and finite (NaN fails both)
-            if not (v.dot(v) <= max_speed2 and math.isfinite(z.dot(z))):
-                speed = float(np.abs(v).max())  # NaN if any rate is: then q (from v) may be too
-                if not (math.isfinite(speed) and np.isfinite(z).all()):
-                    status, message = "diverged", f"state became non-finite at t = {t + dt:.4f} s"
-                    break
-                if speed > limits.max_speed:
-                    status = "diverged"
-                    message = (
-                        f"velocity {speed:.3g} exceeds {limits.max_speed:g} at t = {t + dt:.4f} s"
-                    )
-                    break
-            if q[2] < limits.fall_height or abs(q[3]) + abs(q[4]) > self._tilt_quick:
-                fall = self._fall(q)
-                if fall:
-                    status, message = "fell", f"{fall} at t = {t + dt:.4f} s"
-                    break
-            if progress is not None and (i + 1) % 200 == 0:
-                progress((i + 1) / n)
-            if should_stop is not None and should_stop():
-                status, message = "interrupted", f"stopped on request at t = {t + dt:.4f} s"
-                break
+                next_tick = min(((i // d + 1) * d for d in self.decimation), default=n)
+            elif run.faults is not None and run.faults.changes(i):  # sim/faults.py
+                self._hold_thrust(run, i, run.faults.deliver(i))
+            start = i
+            end = self._stretch_end(run, i, min(next_tick, n), observe_every if observer else 0)
+            i, handed_back = kernel.advance(start, end, log.steps)
+            log.rows = i
+            if self.pushes:
+                log.hold_push_forces(run.pushing, self.pushes, start, i)
+            if observer is not None and start % observe_every == 0:
+                observer(log.sample(start, dt, run.thrust))
+            if handed_back:
+                status, message = self._verdict(kernel.q, kernel.v, kernel.z, i * dt)
+            if progress is not None and i % STRETCH == 0:
+                progress(i / n)
+            if status == "ok" and should_stop is not None and should_stop():
+                status, message = "interrupted", f"stopped on request at t = {i * dt:.4f} s"
         wall = time.perf_counter() - wall0
-        if rows == 0:  # failed before its first step was stored: keep the initial state
-            r_q[0], r_v[0], r_grf[0], r_foot[0] = q, v, cs0.force, cs0.position
-            r_surface[0] = cs0.surface
-            rows = 1
+        if log.rows == 0:  # failed before its first step was stored: keep the initial state
+            log.initial_row(np.asarray(q0, dtype=float), np.asarray(v0, dtype=float), cs0)
         if progress is not None:
             progress(1.0)
         if status != "ok":
-            log.warning("run stopped: %s", message)
-        if replaced and status == "ok":
-            status = "commands_replaced"
-            message = "; ".join(
-                f"controller '{name}' returned non-finite {fields} at {count} ticks (first at "
-                f"t = {first:.4f} s); its previous command was held"
-                for name, (count, first, fields) in replaced.items()
-            )
-        arrays = {k: val[:rows] for k, val in rec.items()}
-        # the limits as applied at each step: the same clip, on all rows at once
-        asked = arrays["tau"]
-        arrays["tau"] = np.minimum(np.maximum(asked, neg_effort), effort)
-        arrays["tau_saturated"] = arrays["tau"] != asked
-        arrays["t"] = np.arange(rows) * dt
-        filled = held_rec.arrays(rows)
-        arrays["thrust"] = filled.get("thrust", np.zeros((rows, nt, 3)))
-        arrays["thrust_saturated"] = filled.get("thrust_saturated", np.zeros((rows, nt))) > 0.5
-        arrays["mode"] = filled.get("mode", np.zeros(rows)).astype(np.int64)
-        arrays.update({SIGNAL_PREFIX + k: val for k, val in signals.arrays(rows).items()})
-        sim_time = rows * dt
-        meta = {
-            "dt": dt,
-            "steps": rows,
-            "requested_duration": float(duration),
-            "wall_s": wall,
-            "rtf": sim_time / wall if wall > 0 else float("inf"),
-            "total_mass": robot.params.total_mass,
-            "gravity": robot.params.gravity,
-            "controllers": [
-                {"name": c.name, "class": f"{type(c).__module__}:{type(c).__qualname__}"}
-                for c in self.controllers
-            ],
-        }
-        return Record(
-            arrays=arrays,
-            urdf=robot.urdf_text,
-            scenario=scenario or {},
-            mode_names=tuple(mode_names) or ("none",),
-            status=status,
-            message=message,
-            meta=meta,
+            logger.warning("run stopped: %s", message)
+        if run.commands.replaced and status == "ok":
+            status, message = "commands_replaced", run.commands.replaced_message()
+        return log.record(
+            self, duration, wall, scenario or {}, run.commands.mode_names, status, message
         )
+
+    # ------------------------------------------------------------------ the loop's parts
+    def _reset_controllers(self, obs0: Observation) -> tuple[str, str]:
+        for c in self.controllers:
+            try:
+                c.reset(self.robot, obs0)
+            except ScenarioError:  # bad input (a jump no plan clears, say): refused, exit 2
+                raise
+            except Exception as exc:  # as a failing step: the run ends, the record is kept
+                return "error", f"controller '{c.name}' failed in reset: {exc}"
+        return "ok", ""
+
+    def _observation(self, run: _Run, t: float, cs: ContactState) -> Observation:
+        """What the controllers see: the state (through the sensors' noise, sim/noise.py)
+        and the feet."""
+        q, v = run.kernel.q, run.kernel.v
+        qo, vo = (q, v) if run.sensors is None else run.sensors.observe(q, v)
+        return Observation(
+            t, qo, vo, cs.position, cs.velocity, cs.force, cs.surface >= 0, self.perception
+        )
+
+    def _tick(self, run: _Run, i: int) -> tuple[str, str]:
+        """The controllers due at step ``i`` see the observation; their commands, summed
+        over every controller's held one, become the held thrust and servo law."""
+        t = i * self.dt
+        obs = self._observation(run, t, run.kernel.observe())
+        if run.sensors is not None:
+            run.log.signals.update(i, run.sensors.signals)
+        for k, dec in enumerate(self.decimation):
+            if i % dec:
+                continue
+            ctrl = self.controllers[k]
+            try:
+                cmd = self._check_command(ctrl, ctrl.step(obs))
+            except Exception as exc:  # a failing plug-in ends the run, not the record
+                return "error", f"controller '{ctrl.name}' failed at t = {t:.4f} s: {exc}"
+            cmd = run.commands.take(k, ctrl.name, cmd, t)
+            run.log.signals.update(i, cmd.signals)
+        tau_cmd, thrust, targets = run.commands.summed(self.n_joints, self.n_thrusters)
+        if run.faults is not None:  # what the faulted thrusters deliver (sim/faults.py)
+            thrust = run.faults.deliver(i, thrust)
+        self._hold_thrust(run, i, thrust)
+        run.log.held.update(i, {"mode": run.commands.mode})
+        run.kernel.servo(*_servo_terms(tau_cmd, targets, t), t)
+        return "ok", ""
+
+    def _hold_thrust(self, run: _Run, i: int, thrust: np.ndarray) -> None:
+        """Hold the thrust, limited per thruster, from step ``i`` on."""
+        thrust, saturated = _limit_thrust(thrust, self.robot.params.thrust_limits)
+        run.kernel.hold(thrust)
+        run.thrust = thrust
+        run.log.held.update(i, {"thrust": thrust, "thrust_saturated": saturated})
+
+    def _update_pushes(self, run: _Run, i: int) -> None:
+        now = self._pushes_at(i)
+        if now != run.pushing:
+            run.pushing = now
+            run.kernel.push(now)
+
+    def _pushes_at(self, i: int) -> list[Push]:
+        t = i * self.dt
+        return [p for p in self.pushes if p.disturbance.active(t)]
+
+    def _stretch_end(self, run: _Run, i: int, end: int, observe_every: int) -> int:
+        """The end of the stretch of held inputs that starts at step ``i`` (before ``end``,
+        the next tick): a fault's change, a push's start or end, the next observed step,
+        or :data:`STRETCH` steps."""
+        end = min(end, (i // STRETCH + 1) * STRETCH)
+        if observe_every:
+            end = min(end, (i // observe_every + 1) * observe_every)
+        for j in range(i + 1, end):
+            if (run.faults is not None and run.faults.changes(j)) or (
+                self.pushes and self._pushes_at(j) != run.pushing
+            ):
+                return j
+        return end
+
+    def _verdict(self, q: np.ndarray, v: np.ndarray, z: np.ndarray, t: float) -> tuple[str, str]:
+        """Whether the state the kernel handed back ends the run (at time ``t``)."""
+        limits = self.limits
+        # |v| <= max_speed implies every rate within it, and finite (NaN fails both)
+        if not (v.dot(v) <= limits.max_speed**2 and math.isfinite(z.dot(z))):
+            speed = float(np.abs(v).max())  # NaN if any rate is: then q (from v) may be too
+            if not (math.isfinite(speed) and np.isfinite(z).all()):
+                return "diverged", f"state became non-finite at t = {t:.4f} s"
+            if speed > limits.max_speed:
+                return "diverged", (
+                    f"velocity {speed:.3g} exceeds {limits.max_speed:g} at t = {t:.4f} s"
+                )
+        if q[2] < limits.fall_height or abs(q[3]) + abs(q[4]) > self._tilt_quick:
+            fall = self._fall(q)
+            if fall:
+                return "fell", f"{fall} at t = {t:.4f} s"
+        return "ok", ""
 
     def _fall(self, q: np.ndarray) -> str:
         if q[2] < self.limits.fall_height:
@@ -531,3 +417,174 @@ class Simulator:
         if tilt > self.limits.max_tilt_deg:
             return f"torso tilt {tilt:.1f} deg beyond {self.limits.max_tilt_deg:g} deg"
         return ""
+
+
+STRETCH = 200
+"""Most steps the kernel takes between two returns to the loop (0.1 s at 0.5 ms)."""
+
+
+@dataclass
+class _Run:
+    """One run's moving parts: the kernel, the log, the held commands, faults and noise,
+    and the held thrust and pushes."""
+
+    kernel: Any
+    log: _RunLog
+    commands: _Commands
+    faults: FaultedThrust | None
+    sensors: NoisySensors | None
+    thrust: np.ndarray | None = None
+    pushing: list[Push] = field(default_factory=list)
+
+
+class _Commands:
+    """Each controller's held command (and the time it was given), the modes named so far,
+    and the non-finite commands that were replaced by the previous ones."""
+
+    def __init__(self, n: int) -> None:
+        self.held = [Command() for _ in range(n)]
+        self.held_t = [0.0] * n
+        self.mode_names: list[str] = []
+        self.mode = 0
+        self.replaced: dict[str, list] = {}  # controller -> [count, first time, fields]
+
+    def take(self, k: int, name: str, cmd: Command, t: float) -> Command:
+        """Hold controller ``k``'s command from ``t`` on (its non-finite torques or thrust
+        replaced by its previous command's, counted); the command as held."""
+        bad = [
+            field_name
+            for field_name, val in (("joint_torques", cmd.joint_torques), ("thrust", cmd.thrust))
+            if val is not None and not np.all(np.isfinite(val))
+        ]
+        if bad:
+            count = self.replaced.setdefault(name, [0, t, bad])
+            count[0] += 1
+            if count[0] == 1:  # once; the rest are counted, and the status says so
+                logger.warning(
+                    "t=%.4f s: controller '%s' returned non-finite %s; holding its previous "
+                    "command (further ones are counted)", t, name, bad,
+                )  # fmt: skip
+            prev = self.held[k]
+            cmd = Command(
+                prev.joint_torques, prev.thrust, cmd.signals, cmd.mode, prev.joint_targets
+            )
+        self.held[k], self.held_t[k] = cmd, t
+        if cmd.mode is not None:
+            if cmd.mode not in self.mode_names:
+                self.mode_names.append(cmd.mode)
+            self.mode = self.mode_names.index(cmd.mode)
+        return cmd
+
+    def summed(
+        self, n_joints: int, n_thrusters: int
+    ) -> tuple[np.ndarray, np.ndarray, list[tuple[JointTargets, float]]]:
+        """The held torques and thrust summed over the controllers, and every held joint
+        set-point with the time of the tick that set it."""
+        tau = np.zeros(n_joints)
+        thrust = np.zeros((n_thrusters, 3))
+        targets = []
+        for cmd, t in zip(self.held, self.held_t, strict=True):
+            if cmd.joint_torques is not None:
+                tau = tau + cmd.joint_torques
+            if cmd.thrust is not None:
+                thrust = thrust + cmd.thrust
+            if cmd.joint_targets is not None:
+                targets.append((cmd.joint_targets, t))
+        return tau, thrust, targets
+
+    def replaced_message(self) -> str:
+        return "; ".join(
+            f"controller '{name}' returned non-finite {fields} at {count} ticks (first at "
+            f"t = {first:.4f} s); its previous command was held"
+            for name, (count, first, fields) in self.replaced.items()
+        )
+
+
+class _RunLog:
+    """What a run records: the kernel's rows (:class:`~sim.step_kernel.StepLog`), what
+    changes only at ticks (held and forward-filled), the controllers' signals."""
+
+    def __init__(self, n: int, robot: HarpyModel, n_pushes: int) -> None:
+        self.n_feet = len(robot.foot_ids)
+        self.n_thrusters = len(robot.thruster_ids)
+        self.steps = StepLog(n, robot.nq, robot.nv, self.n_feet, n_pushes)
+        self.push_force = np.zeros((n, n_pushes, 3))
+        self.held = _Signals(n)
+        self.signals = _Signals(n)
+        self.rows = 0
+
+    def hold_push_forces(
+        self, pushing: list[Push], pushes: Sequence[Push], i0: int, i1: int
+    ) -> None:
+        for k, p in enumerate(pushes):
+            if p in pushing:
+                self.push_force[i0:i1, k] = p.disturbance.force
+
+    def sample(self, i: int, dt: float, thrust: np.ndarray | None) -> StepSample:
+        s = self.steps
+        held = np.zeros((self.n_thrusters, 3)) if thrust is None else thrust
+        return StepSample.of(i * dt, s.q[i], s.v[i], s.foot_pos[i], s.grf[i], held)
+
+    def initial_row(self, q: np.ndarray, v: np.ndarray, cs: ContactState) -> None:
+        s = self.steps
+        s.q[0], s.v[0], s.grf[0], s.foot_pos[0], s.foot_surface[0] = (
+            q, v, cs.force, cs.position, cs.surface,
+        )  # fmt: skip
+        self.rows = 1
+
+    def record(
+        self,
+        sim: Simulator,
+        duration: float,
+        wall: float,
+        scenario: dict[str, Any],
+        mode_names: list[str],
+        status: str,
+        message: str,
+    ) -> Record:
+        robot, dt, rows, s = sim.robot, sim.dt, self.rows, self.steps
+        effort = robot.params.effort_limits
+        arrays = {
+            "q": s.q[:rows],
+            "v": s.v[:rows],
+            "grf": s.grf[:rows],
+            "foot_pos": s.foot_pos[:rows],
+            "foot_surface": s.foot_surface[:rows],
+            "bristle": s.bristle[:rows].reshape(rows, self.n_feet, 2),
+        }
+        if sim.pushes:
+            arrays["disturbance_force"] = self.push_force[:rows]
+            arrays["disturbance_point"] = s.push_point[:rows]
+        # the limits as applied at each step: the same clip, on all rows at once
+        asked = s.tau[:rows]
+        arrays["tau"] = np.minimum(np.maximum(asked, -effort), effort)
+        arrays["tau_saturated"] = arrays["tau"] != asked
+        arrays["t"] = np.arange(rows) * dt
+        filled = self.held.arrays(rows)
+        nt = self.n_thrusters
+        arrays["thrust"] = filled.get("thrust", np.zeros((rows, nt, 3)))
+        arrays["thrust_saturated"] = filled.get("thrust_saturated", np.zeros((rows, nt))) > 0.5
+        arrays["mode"] = filled.get("mode", np.zeros(rows)).astype(np.int64)
+        arrays.update({SIGNAL_PREFIX + k: val for k, val in self.signals.arrays(rows).items()})
+        meta = {
+            "dt": dt,
+            "steps": rows,
+            "requested_duration": float(duration),
+            "wall_s": wall,
+            "rtf": rows * dt / wall if wall > 0 else float("inf"),
+            "total_mass": robot.params.total_mass,
+            "gravity": robot.params.gravity,
+            "controllers": [
+                {"name": c.name, "class": f"{type(c).__module__}:{type(c).__qualname__}"}
+                for c in sim.controllers
+            ],
+        }
+        return Record(
+            arrays=arrays,
+            urdf=robot.urdf_text,
+            scenario=scenario,
+            mode_names=tuple(mode_names) or ("none",),
+            status=status,
+            message=message,
+            meta=meta,
+        )

@@ -19,11 +19,14 @@ import pinocchio as pin
 
 from sim.integrator import rk4_step
 
-__all__ = ["MAX_STEP_DV", "bounded_step"]
+__all__ = ["MAX_STEP_DV", "SUBSTEPS", "bounded_step"]
 
 MAX_STEP_DV = 5.0
 """Largest velocity change of one step taken as is [m/s, rad/s]; the robot's largest
 accelerations (impacts included) change its rates by far less in 0.5 ms."""
+
+SUBSTEPS = 10
+"""Substeps of a step taken again (and their square, the second time)."""
 
 
 def bounded_step(
@@ -34,7 +37,7 @@ def bounded_step(
     z: np.ndarray,
     dt: float,
     first: tuple[np.ndarray, np.ndarray],
-    substeps: int = 10,
+    substeps: int = SUBSTEPS,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """One RK4 step of ``dt``, taken again in substeps when its velocity change exceeds
     :data:`MAX_STEP_DV` (see the module docstring).

@@ -75,7 +75,8 @@ def test_a_rotated_foot_frame_uses_its_joints_rotation(urdf_text) -> None:
     assert turned != urdf_text
     robot = HarpyModel(turned)
     dyn = Dynamics(robot, Terrain(), GroundModel())
-    assert not any(dyn._foot_aligned)
+    foot = robot.model.frames[robot.foot_ids[0]]
+    assert not np.allclose(foot.placement.rotation, np.eye(3))  # the frame is turned
     q, v = state(robot, 0.002)
     tau = np.zeros(robot.nv)
     dyn.hold(np.zeros((2, 3)))

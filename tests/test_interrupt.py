@@ -57,9 +57,9 @@ def test_the_loop_stops_where_asked_and_keeps_what_it_did() -> None:
     q0 = robot.configuration((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), np.zeros(6))
     polls = []
 
-    def should_stop() -> bool:
+    def should_stop() -> bool:  # polled after each stretch of held inputs: here, each tick's
         polls.append(1)
-        return len(polls) >= 300
+        return len(polls) >= 15
 
     record = sim.run(q0, np.zeros(robot.nv), duration=1.0, should_stop=should_stop)
     assert record.status == "interrupted" and "t = 0.1500 s" in record.message

@@ -146,7 +146,7 @@ def test_a_failing_controller_ends_the_run_but_keeps_the_record(robot, stand_sce
 
 
 def test_divergence_stops_the_run_with_a_message_and_keeps_the_record(robot, stand_scenario):
-    stiff = GroundParams(k=1e9, d=1e6)
+    stiff = GroundParams(k=1e12, d=1e9)  # unstable even in the bounded step's substeps
     sim = Simulator(robot, stand_scenario.build_controllers(), ground=stiff, dt=5e-4)
     q0, v0 = stand_scenario.initial.state(robot, GroundParams())
     record = sim.run(q0, v0, 1.0)
