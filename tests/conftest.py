@@ -108,3 +108,16 @@ def paper_outputs(tmp_path_factory) -> Path:
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
     return out
+
+
+@pytest.fixture(scope="module", params=["compiled", "python"])
+def kernel_path(request):
+    """Run the module's tests on both step kernels (sim/step_kernel.py): the compiled one
+    (skipped, with the reason, where it is not built) and the Python reference."""
+    from sim import step_kernel
+
+    if request.param == "compiled" and step_kernel.compiled_kernel_error() is not None:
+        pytest.skip(f"compiled kernel not built: {step_kernel.compiled_kernel_error()}")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(step_kernel.KERNEL_ENV, request.param)
+        yield request.param

@@ -14,6 +14,8 @@ from sim.faults import FaultedThrust, ThrusterFault, parse_faults
 from sim.scenario import parse_scenario
 from sim.simulator import Simulator
 
+pytestmark = pytest.mark.usefixtures("kernel_path")  # both step kernels
+
 DT = 5e-4
 
 

@@ -10,6 +10,8 @@ from harpy_control.exceptions import ScenarioError
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
 
+pytestmark = pytest.mark.usefixtures("kernel_path")  # both step kernels
+
 EVERY = 7
 
 

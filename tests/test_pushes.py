@@ -16,6 +16,8 @@ from sim.metrics import quaternion_to_rpy
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
 
+pytestmark = pytest.mark.usefixtures("kernel_path")  # both step kernels
+
 STEPS = 3
 STAND = 0.25  # [s] before the first step
 PUSHED_STEP = 1  # the step whose phases are pushed (the robot is walking by then)
@@ -63,7 +65,7 @@ def walk_pushed(direction: str, t_push: float) -> dict:
 
 
 @pytest.fixture(scope="module")
-def pushed():
+def pushed(kernel_path):
     cases = [(d, t) for d in DIRECTIONS for t in push_times()]
     with ProcessPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(walk_pushed, *zip(*cases, strict=True)))

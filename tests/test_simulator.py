@@ -13,6 +13,8 @@ from sim.ground import GroundParams
 from sim.metrics import compute_metrics
 from sim.simulator import Simulator
 
+pytestmark = pytest.mark.usefixtures("kernel_path")  # both step kernels
+
 
 def run_stand(robot: HarpyModel, scenario, duration: float, extra=()):
     controllers = scenario.build_controllers() + list(extra)
@@ -22,7 +24,7 @@ def run_stand(robot: HarpyModel, scenario, duration: float, extra=()):
 
 
 @pytest.fixture(scope="module")
-def stand_record(stand_scenario) -> Record:
+def stand_record(stand_scenario, kernel_path) -> Record:
     return run_stand(HarpyModel.load(), stand_scenario, 2.0)
 
 

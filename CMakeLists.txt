@@ -1,0 +1,49 @@
+# scikit-build-core's entry (pyproject.toml): the package is pure Python plus an optional
+# compiled step kernel (kernel/, a nanobind module on the pin wheel's libpinocchio).
+#
+# The kernel is configured and built here as a project of its own, at configure time, so
+# that any failure (no compiler, no Pinocchio CMake config, a compile error) leaves an
+# install that succeeds and runs on the Python path (sim/step_kernel.py says so in one
+# line). HARPY_KERNEL_BUILD=0 skips it.
+cmake_minimum_required(VERSION 3.18)
+project(harpy_control LANGUAGES NONE)
+
+set(kernel_built FALSE)
+if(DEFINED ENV{HARPY_KERNEL_BUILD} AND "$ENV{HARPY_KERNEL_BUILD}" STREQUAL "0")
+  message(STATUS "harpy: HARPY_KERNEL_BUILD=0, the compiled step kernel is not built")
+else()
+  find_package(Python 3.11 COMPONENTS Interpreter REQUIRED)
+  # the build environment's pin (the same release as the runtime's: both resolve the
+  # same requirement; the kernel refuses to load against another) and nanobind
+  execute_process(
+    COMMAND "${Python_EXECUTABLE}" -c
+      "import pathlib, pinocchio; print(pathlib.Path(pinocchio.__file__).resolve().parents[4])"
+    OUTPUT_VARIABLE cmeel_prefix OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE rc_pin)
+  execute_process(
+    COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+    OUTPUT_VARIABLE nanobind_dir OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE rc_nb)
+  if(rc_pin EQUAL 0 AND rc_nb EQUAL 0)
+    set(kernel_build "${CMAKE_CURRENT_BINARY_DIR}/kernel")
+    message(STATUS "harpy: building the compiled step kernel (about 2-3 min on 2 cores)")
+    execute_process(
+      COMMAND "${CMAKE_COMMAND}" -S "${CMAKE_CURRENT_SOURCE_DIR}/kernel" -B "${kernel_build}"
+        -G "${CMAKE_GENERATOR}" -DCMAKE_BUILD_TYPE=Release
+        "-DPython_EXECUTABLE=${Python_EXECUTABLE}"
+        "-DCMAKE_PREFIX_PATH=${cmeel_prefix};${nanobind_dir}"
+      RESULT_VARIABLE rc_configure)
+    if(rc_configure EQUAL 0)
+      execute_process(
+        COMMAND "${CMAKE_COMMAND}" --build "${kernel_build}" --parallel
+        RESULT_VARIABLE rc_build)
+      file(GLOB kernel_module "${kernel_build}/_harpy_kernel*.so")
+      if(rc_build EQUAL 0 AND kernel_module)
+        install(FILES ${kernel_module} DESTINATION sim)
+        set(kernel_built TRUE)
+      endif()
+    endif()
+  endif()
+endif()
+if(NOT kernel_built)
+  message(WARNING "harpy: the compiled step kernel was not built; the package runs on the "
+                  "Python path")
+endif()

@@ -1,0 +1,134 @@
+"""The compiled step kernel's Python side: loads ``sim/_harpy_kernel`` (``kernel/``) and
+hands it the run's model, terrain, ground law and pushes as numbers.
+
+Importing this module fails (``ImportError``) where the kernel is not built or was built
+against another Pinocchio than the one imported here (its ABI); :mod:`sim.step_kernel`
+then takes the Python path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin  # first: the kernel links the libpinocchio it loads
+
+from harpy_control.robot_model import HarpyModel
+from sim.disturbances import Push
+from sim.dynamics import ContactState
+from sim.ground import GroundModel
+from sim.stiff_step import MAX_STEP_DV, SUBSTEPS
+from sim.terrain import EDGE_RADIUS, Terrain
+
+try:
+    from sim import _harpy_kernel  # type: ignore[attr-defined]
+except ImportError as exc:
+    raise ImportError(f"the compiled kernel is not built ({exc})") from exc
+
+if _harpy_kernel.pinocchio_version != pin.__version__:
+    raise ImportError(
+        f"the compiled kernel was built against Pinocchio {_harpy_kernel.pinocchio_version}, "
+        f"this is {pin.__version__}"
+    )
+
+__all__ = ["CompiledStepKernel"]
+
+_GROUND_FIELDS = (
+    "k", "d", "mu_s", "mu_c", "mu_v", "v_s", "breakaway", "sigma1", "release_time",
+    "depth_cap", "box_friction_load", "box_slide_cap",
+)  # fmt: skip
+
+
+class CompiledStepKernel:
+    """:class:`sim.step_kernel.PythonStepKernel`'s interface on the compiled kernel."""
+
+    name = "compiled"
+
+    def __init__(
+        self,
+        robot: HarpyModel,
+        terrain: Terrain,
+        ground: GroundModel,
+        dt: float,
+        effort: np.ndarray,
+        checks,
+        pushes: Sequence[Push] = (),
+    ) -> None:
+        p = ground.params
+        boxes = np.array([[*b.lower, *b.upper] for b in terrain.boxes], dtype=float)
+        patches = np.array(
+            [[*q.x, *q.y, q.mu_s, q.mu_c] for q in terrain.patches], dtype=float
+        )
+        self.pushes = tuple(pushes)
+        self._index = {id(q): k for k, q in enumerate(self.pushes)}
+        self._k = _harpy_kernel.StepKernel(
+            robot.urdf_text,  # the kernel builds the model as HarpyModel does
+            [robot.model.frames[i].name for i in robot.foot_ids],
+            [robot.model.frames[i].name for i in robot.thruster_ids],
+            np.array([getattr(p, f) for f in _GROUND_FIELDS], dtype=float),
+            boxes.reshape(-1, 6),
+            patches.reshape(-1, 6),
+            EDGE_RADIUS,
+            float(dt),
+            np.ascontiguousarray(effort, dtype=float),
+            checks.max_speed,
+            checks.fall_height,
+            checks.tilt_quick,
+            MAX_STEP_DV,
+            SUBSTEPS,
+            [q.joint for q in self.pushes],
+            np.array([q.point for q in self.pushes], dtype=float).reshape(-1, 3),
+        )
+        self.n_feet = len(robot.foot_ids)
+        if (self._k.nq, self._k.nv) != (robot.nq, robot.nv):
+            raise ImportError("the compiled kernel built another model from the URDF")
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._k.state_q()
+
+    @property
+    def v(self) -> np.ndarray:
+        return self._k.state_v()
+
+    @property
+    def z(self) -> np.ndarray:
+        return self._k.state_z()
+
+    def reset(self, q: np.ndarray, v: np.ndarray) -> None:
+        self._k.reset(_c(q), _c(v))
+
+    def hold(self, thrust: np.ndarray) -> None:
+        self._k.hold(_c(thrust))
+
+    def push(self, pushes: Sequence[Push]) -> None:
+        active = [self._index[id(q)] for q in pushes]
+        forces = np.array([q.disturbance.force for q in pushes], dtype=float).reshape(-1, 3)
+        self._k.push(active, forces)
+
+    def servo(self, c0, c1, kp, kd, t_tick: float) -> None:
+        self._k.servo(_c(c0), _c(c1), _c(kp), _c(kd), float(t_tick))
+
+    def observe(self) -> ContactState:
+        pos, vel, force, fn, surface = self._k.observe()
+        return ContactState(pos, vel, force, fn, surface, np.zeros((self.n_feet, 2)))
+
+    def advance(self, i0: int, i1: int, log) -> tuple[int, bool]:
+        return self._k.advance(
+            i0, i1, log.q, log.v, log.tau, log.grf, log.foot_pos, log.foot_surface,
+            log.bristle, log.push_point,
+        )  # fmt: skip
+
+    def evaluate(self, q, v, z, joint_tau) -> tuple[np.ndarray, np.ndarray, ContactState]:
+        """The dynamics at ``(q, v, z)`` with the held inputs and these joint torques:
+        ``(dv/dt, d bristle/dt, the feet)`` (as :meth:`sim.dynamics.Dynamics.evaluate`)."""
+        a, zdot, (pos, vel, force, fn, surface) = self._k.evaluate(_c(q), _c(v), _c(z), _c(joint_tau))
+        return a, zdot, ContactState(pos, vel, force, fn, surface, zdot.reshape(-1, 2))
+
+    def step(self, q, v, z, joint_tau, dt: float):
+        """One bounded RK4 step with the held inputs: ``(q, v, z, substeps)``."""
+        return self._k.step(_c(q), _c(v), _c(z), _c(joint_tau), float(dt))
+
+
+def _c(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)

@@ -1,0 +1,171 @@
+"""The compiled step kernel against the Python reference (sim/step_kernel.py): equal to
+1e-12 over random states on the ground and on a box's faces and edges, sliding and sticking,
+with the bristles deflected, thrust, torques and pushes; the same steps and logs; and the
+choice of path (``HARPY_KERNEL``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harpy_control import HarpyModel
+from sim import step_kernel
+from sim.disturbances import Disturbance, resolve_pushes
+from sim.dynamics import Dynamics
+from sim.friction_patches import FrictionPatch
+from sim.ground import GroundModel
+from sim.scenario import load_scenario
+from sim.simulator import Simulator
+from sim.step_kernel import PythonStepKernel, StepChecks, StepLog, kernel_class
+from sim.terrain import Box, Terrain
+
+needs_kernel = pytest.mark.skipif(
+    step_kernel.compiled_kernel_error() is not None,
+    reason=f"compiled kernel not built: {step_kernel.compiled_kernel_error()}",
+)
+
+BOX = Box(center=(0.0, 0.0, 0.02), size=(0.3, 0.6, 0.04), name="step")
+ICE = FrictionPatch("ice", (-1.0, 0.02), (-1.0, 1.0), 0.3, 0.27)
+CHECKS = StepChecks(200.0, 0.25, 0.6)
+
+
+def _compiled(robot, terrain, pushes=()):
+    from sim._kernel_py import CompiledStepKernel
+
+    return CompiledStepKernel(
+        robot, terrain, GroundModel(), 5e-4, robot.params.effort_limits, CHECKS, pushes
+    )
+
+
+def _states(robot: HarpyModel, rng: np.random.Generator, n: int, box: bool):
+    """Random states with the feet near the surface: pressed in or just above, still
+    (sticking) or fast (sliding), the bristles up to past breakaway; over the box, the feet
+    near its top, its faces and its edges."""
+    for _ in range(n):
+        joints = rng.uniform([-0.3, 0.0, -1.4, -0.3, 0.0, -1.4], [0.3, 0.9, -0.2, 0.3, 0.9, -0.2])
+        q = robot.configuration((0.0, 0.0, 0.0), rng.uniform(-0.2, 0.2, size=3), joints)
+        feet = robot.frame_positions(q, robot.foot_ids)
+        q[2] = -float(feet[:, 2].min()) + rng.uniform(-0.01, 0.004)
+        if box:  # a foot near one of the box's faces or edges
+            q[0] = rng.choice([-0.15, 0.15, 0.0]) - feet[0, 0] + rng.uniform(-0.012, 0.012)
+            q[2] += 0.04 * rng.uniform(0.3, 1.0)
+        scale = rng.choice([1e-4, 0.05, 1.0])  # sticking, creeping, sliding
+        v = rng.normal(scale=scale, size=robot.nv)
+        z = rng.normal(scale=rng.choice([1e-5, 6e-4, 2e-3]), size=4)
+        yield q, v, z
+
+
+@needs_kernel
+@pytest.mark.parametrize("terrain", [Terrain(), Terrain([BOX]), Terrain(patches=[ICE])],
+                         ids=["ground", "box", "patch"])  # fmt: skip
+def test_the_kernel_evaluates_as_the_reference(robot, terrain) -> None:
+    rng = np.random.default_rng(17)
+    pushes = resolve_pushes(robot, [Disturbance(0.0, 1.0, (3.0, -2.0, 1.0), "left_shank")])
+    ref = Dynamics(robot, terrain, GroundModel())
+    kernel = _compiled(robot, terrain, pushes)
+    surfaces = set()
+    for k, (q, v, z) in enumerate(_states(robot, rng, 300, bool(terrain.boxes))):
+        thrust = rng.normal(scale=10.0, size=(2, 3))
+        joint_tau = rng.normal(scale=2.0, size=6)
+        active = list(pushes) if k % 2 else []
+        ref.hold(thrust), ref.push(active), kernel.hold(thrust), kernel.push(active)
+        tau = np.zeros(robot.nv)
+        tau[6:] = joint_tau
+        a, zdot = ref.evaluate(q, v, z, tau)
+        cs = ref.last_contacts()
+        a2, zdot2, cs2 = kernel.evaluate(q, v, z, joint_tau)
+        scale = 1.0 + np.abs(a).max()
+        np.testing.assert_allclose(a2, a, rtol=0.0, atol=1e-12 * scale)
+        np.testing.assert_allclose(zdot2, zdot, rtol=0.0, atol=1e-12 * (1.0 + np.abs(zdot).max()))
+        np.testing.assert_allclose(cs2.force, cs.force, rtol=0.0, atol=1e-12 * (1 + np.abs(cs.force).max()))
+        np.testing.assert_array_equal(cs2.position, cs.position)
+        np.testing.assert_array_equal(cs2.surface, cs.surface)
+        surfaces.update(cs.surface.tolist())
+    expected = {-1, 0} if not terrain.boxes else {-1, 1}
+    assert expected <= surfaces  # both free and touching feet were met
+
+
+@needs_kernel
+def test_the_kernel_steps_and_logs_as_the_reference(robot) -> None:
+    """A stretch of steps with held inputs (the servo's law, thrust, a push) from a landing:
+    the same states, rows and hand-backs, including the stiff step's substeps."""
+    terrain = Terrain([BOX])
+    pushes = resolve_pushes(robot, [Disturbance(0.0, 1.0, (0.0, 5.0, 0.0), None)])
+    kernels = [
+        PythonStepKernel(robot, terrain, GroundModel(), 5e-4, robot.params.effort_limits,
+                         CHECKS, pushes),  # fmt: skip
+        _compiled(robot, terrain, pushes),
+    ]
+    scenario = load_scenario("stand")
+    q0, v0 = scenario.initial.state(robot, scenario.ground)
+    v0 = v0.copy()
+    v0[2] = -1.5  # falling onto the ground at 1.5 m/s
+    logs = []
+    for k in kernels:
+        k.reset(q0, v0)
+        k.hold(np.array([[0.0, 0.0, 8.0], [1.0, 0.0, 8.0]]))
+        k.push(pushes)
+        kp = np.full(6, 40.0)
+        k.servo(kp * q0[7:], np.full(6, 0.1), kp, np.full(6, 1.0), 0.0)
+        log = StepLog(400, robot.nq, robot.nv, 2, 1)
+        i, handed = k.advance(0, 400, log)
+        logs.append((i, handed, log, k.q, k.v, k.z))
+    (i, h, ref, q, v, z), (i2, h2, log, q2, v2, z2) = logs
+    assert (i, h) == (i2, h2)
+    for name in ("q", "v", "tau", "grf", "foot_pos", "bristle", "push_point"):
+        a, b = getattr(ref, name)[:i], getattr(log, name)[:i]
+        np.testing.assert_allclose(b, a, rtol=0.0, atol=1e-12 * (1 + np.abs(a).max()), err_msg=name)
+    np.testing.assert_array_equal(log.foot_surface[:i], ref.foot_surface[:i])
+    np.testing.assert_allclose(q2, q, rtol=0.0, atol=1e-12)
+    assert (ref.foot_surface[:i] >= 0).any()  # it landed (on the box)
+
+
+@needs_kernel
+def test_paper_metrics_agree_on_both_paths(monkeypatch) -> None:
+    """The first 3 s of ``paper`` (walking, standing, the crouch) on both kernels: the same
+    record to 1e-9."""
+    from sim.metrics import compute_metrics
+
+    records = []
+    for path in ("compiled", "python"):
+        monkeypatch.setenv(step_kernel.KERNEL_ENV, path)
+        scenario = load_scenario("paper")
+        robot = HarpyModel.load()
+        controllers = scenario.build_controllers()
+        sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+        q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+        records.append(sim.run(q0, v0, 3.0, scenario=scenario.raw))
+    a, b = records
+    assert a.status == b.status == "ok"
+    np.testing.assert_allclose(a["q"], b["q"], rtol=0.0, atol=1e-9)
+    ma, mb = compute_metrics(a), compute_metrics(b)
+    timing = ("_us", "wall", "rtf")  # the controllers' and the run's own clocks
+    for key, value in ma.items():
+        if isinstance(value, float) and not any(t in key for t in timing):
+            assert mb[key] == pytest.approx(value, rel=1e-9, abs=1e-9), key
+
+
+def test_harpy_kernel_python_forces_the_python_path(monkeypatch) -> None:
+    monkeypatch.setenv(step_kernel.KERNEL_ENV, "python")
+    assert kernel_class() is PythonStepKernel
+
+
+def test_a_bad_kernel_choice_is_refused_in_one_line(monkeypatch) -> None:
+    monkeypatch.setenv(step_kernel.KERNEL_ENV, "fortran")
+    with pytest.raises(Exception, match="HARPY_KERNEL = 'fortran'"):
+        kernel_class()
+
+
+def test_without_the_compiled_kernel_the_python_path_runs_with_one_line(
+    monkeypatch, capsys
+) -> None:
+    monkeypatch.delenv(step_kernel.KERNEL_ENV, raising=False)
+    monkeypatch.setattr(step_kernel, "_load_compiled", lambda: None)
+    monkeypatch.setattr(step_kernel, "_compiled_error", "not built")
+    monkeypatch.setattr(step_kernel, "_notice_given", False)
+    assert kernel_class() is PythonStepKernel
+    assert kernel_class() is PythonStepKernel  # said once
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Python path" in err
+    with pytest.raises(Exception, match="does not load"):
+        kernel_class("compiled")
