@@ -2,11 +2,13 @@
 
     python -m bench.bench_dynamics [--repeats N] [--json out.json]
 
-One evaluation is what RK4 calls four times per step, :meth:`Dynamics.evaluate`: forward
-kinematics, foot positions and velocities, terrain query and ground forces, the thruster
-and ground forces as joint wrenches, ABA. Its parts are timed through the two-call path
-that computes the same (:meth:`Dynamics.contacts`, then :meth:`Dynamics.acceleration`).
-Figures are medians over repeats.
+One evaluation is what RK4 calls four times per step, :meth:`Dynamics.evaluate` (the
+Python reference): forward kinematics, foot positions and velocities, terrain query and
+ground forces, the thruster and ground forces as joint wrenches, ABA; its parts are
+:meth:`Dynamics.contacts` and :meth:`Dynamics.acceleration`. One RK4 step is timed on the
+Python reference (:func:`sim.integrator.rk4_step`) and on the compiled step kernel (one
+bounded step, called from Python: the call's cost included), where it is built. Figures
+are medians over repeats.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from sim.ground import GroundModel
 from sim.integrator import rk4_step
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
+from sim.step_kernel import StepChecks, compiled_kernel_error
 
 
 def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
@@ -59,6 +62,18 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
             lambda: rk4_step(robot.model, rhs, q, v, z, scenario.dt), calls // 4, repeats
         ),
     }
+    if compiled_kernel_error() is None:
+        from sim._kernel_py import CompiledStepKernel
+
+        kernel = CompiledStepKernel(
+            robot, scenario.terrain, GroundModel(scenario.ground), scenario.dt,
+            robot.params.effort_limits, StepChecks(200.0, 0.25, 0.6),
+        )  # fmt: skip
+        kernel.hold(thrust)
+        out["kernel_rk4_step_us"] = per_call_us(
+            lambda: kernel.step(q, v, z, tau, scenario.dt), calls, repeats
+        )
+        out["kernel_eval_us"] = per_call_us(lambda: kernel.evaluate(q, v, z, tau), calls, repeats)
     rtfs, walls = [], []
     duration = 0.05 if quick else 2.0
     for _ in range(max(1, repeats // 2)):
@@ -81,14 +96,19 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_args(__doc__, argv, repeats=5)
     res = run(args.repeats, args.quick)
     rows = [
-        ("one dynamics evaluation (fused)", f"{res['dynamics_eval_us']:.2f} us"),
+        ("one dynamics evaluation (Python reference)", f"{res['dynamics_eval_us']:.2f} us"),
         ("  the same in two calls", f"{res['two_call_eval_us']:.2f} us"),
         ("    kinematics + ground forces", f"{res['contacts_us']:.2f} us"),
         ("    joint wrenches + ABA", f"{res['acceleration_us']:.2f} us"),
-        ("one RK4 step (4 evaluations)", f"{res['rk4_step_us']:.2f} us"),
+        ("one RK4 step (4 evaluations), Python reference", f"{res['rk4_step_us']:.2f} us"),
         ("one loop step of `stand` (all in)", f"{res['loop_step_us']:.2f} us"),
         ("`stand` real-time factor", f"{res['stand_rtf']:.2f} x"),
     ]
+    if "kernel_rk4_step_us" in res:
+        rows += [
+            ("one evaluation, compiled kernel (from Python)", f"{res['kernel_eval_us']:.2f} us"),
+            ("one RK4 step, compiled kernel (from Python)", f"{res['kernel_rk4_step_us']:.2f} us"),
+        ]
     emit(rows, res, args.json)
 
 

@@ -4,16 +4,26 @@
 
 ``paper`` with every controller on (RK4 at 0.5 ms; supervisor, walking stack with the ERG,
 flight MPC and frontal stabiliser at 100 Hz; the joint servo every step), from its start to
-its end, N times (default 5): the median real-time factor and its spread. Then wall time
-against simulated time (the first 2, 4 and 8 s of ``paper``) and against the step (its
-first 3 s at dt = 0.25, 0.5 and 1 ms), one run each. For scale, the same run with one
-trivial 100 Hz controller instead (standing, its PD in the servo): what the loop costs
-alone.
+its end, N times (default 5) on the step kernel the package loads (the compiled one where
+it is built): the median real-time factor and its spread. For scale, in the same run:
+
+- the loop alone: the same run with one trivial 100 Hz controller instead (standing, its
+  PD in the servo), on that kernel and on the plain Python loop (``HARPY_KERNEL=python``,
+  :class:`sim.step_kernel.PythonStepKernel`); the *plain-Python-loop ratio* is ``paper``'s
+  median real-time factor over that plain Python loop's;
+- the Python path's figure: ``paper`` with every controller on ``HARPY_KERNEL=python``
+  (one run).
+
+Then wall time against simulated time (the first 2, 4 and 8 s of ``paper``) and against the
+step (its first 3 s at dt = 0.25, 0.5 and 1 ms), one run each.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -24,6 +34,7 @@ from harpy_control.controller import Command, Controller, JointTargets, Observat
 from harpy_control.standing_controller import StandingController
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
+from sim.step_kernel import KERNEL_ENV, kernel_class
 
 
 class _Hold(Controller):
@@ -44,6 +55,21 @@ class _Hold(Controller):
     def step(self, observation: Observation) -> Command:
         balance = self.stand.step(observation).thrust  # its joint PD is the servo's here
         return Command(self.stand.tau_ff, balance, joint_targets=self.targets)
+
+
+@contextmanager
+def _kernel(path: str | None) -> Iterator[None]:
+    """Runs inside use this step kernel (``None``: the one the package loads)."""
+    before = os.environ.get(KERNEL_ENV)
+    if path is not None:
+        os.environ[KERNEL_ENV] = path
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(KERNEL_ENV, None)
+        else:
+            os.environ[KERNEL_ENV] = before
 
 
 def _run(
@@ -78,9 +104,15 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
         "paper_status": paper[0]["status"],
         "paper_sim_s": paper[0]["sim_s"],
     }
+    res["kernel"] = kernel_class().name
     alone = [_run("paper", duration=full, trivial=True) for _ in range(max(1, repeats // 2))]
     res["loop_alone_rtf"] = statistics.median(r["rtf"] for r in alone)
     res["loop_alone_status"] = alone[0]["status"]
+    with _kernel("python"):
+        plain = [_run("paper", duration=full, trivial=True) for _ in range(max(1, repeats // 2))]
+        res["python_loop_alone_rtf"] = statistics.median(r["rtf"] for r in plain)
+        res["python_paper_rtf"] = _run("paper", duration=full)["rtf"]
+    res["plain_python_loop_ratio"] = res["paper_rtf"] / res["python_loop_alone_rtf"]
     spans = (0.05, 0.1, 0.2) if quick else (2.0, 4.0, 8.0)
     res["wall_vs_sim_time"] = {s: _run("paper", duration=s)["wall_s"] for s in spans}
     res["wall_vs_dt"] = {
@@ -99,7 +131,14 @@ def main(argv: list[str] | None = None) -> None:
             f"  lowest / highest of {res['paper_runs']} runs",
             f"{res['paper_rtf_min']:.2f} / {res['paper_rtf_max']:.2f} x",
         ),
+        ("step kernel", res["kernel"]),
         ("the loop alone (one trivial 100 Hz controller)", f"{res['loop_alone_rtf']:.2f} x"),
+        (
+            "  the same, plain Python loop (HARPY_KERNEL=python)",
+            f"{res['python_loop_alone_rtf']:.2f} x",
+        ),
+        ("`paper` over the plain Python loop", f"{res['plain_python_loop_ratio']:.2f}"),
+        ("`paper` on the Python path (one run)", f"{res['python_paper_rtf']:.2f} x"),
         (f"`paper` wall time ({res['paper_sim_s']:g} s simulated)", f"{res['paper_wall_s']:.2f} s"),
     ]
     rows += [

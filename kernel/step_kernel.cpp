@@ -337,6 +337,8 @@ class StepKernel {
     fn_.assign(nf, 0.0);
     surface_.assign(nf, NO_CONTACT);
     fext_.assign(model_.njoints, pin::Force::Zero());
+    sums_.resize(model_.njoints);
+    used_.assign(model_.njoints, 0);
   }
 
   void reset(In q, In v) {
@@ -475,18 +477,17 @@ class StepKernel {
   }
 
   // dynamics.joint_wrench, summed into the joint's force in place
-  void add_wrench(int j, const Vec3& r, const Vec3& f, std::vector<std::array<double, 6>>& sums,
-                  std::vector<char>& used) const {
+  void add_wrench(int j, const Vec3& r, const Vec3& f) {
     const auto& R = data_.oMi[j].rotation();
     const double fx = f[0], fy = f[1], fz = f[2], rx = r[0], ry = r[1], rz = r[2];
     const double lx = R(0, 0) * fx + R(1, 0) * fy + R(2, 0) * fz;
     const double ly = R(0, 1) * fx + R(1, 1) * fy + R(2, 1) * fz;
     const double lz = R(0, 2) * fx + R(1, 2) * fy + R(2, 2) * fz;
     const double w[6] = {lx, ly, lz, ry * lz - rz * ly, rz * lx - rx * lz, rx * ly - ry * lx};
-    auto& s = sums[j];
-    if (!used[j]) {
+    auto& s = sums_[j];
+    if (!used_[j]) {
       s.fill(0.0);
-      used[j] = 1;
+      used_[j] = 1;
     }
     for (int i = 0; i < 6; ++i) s[i] += w[i];
   }
@@ -494,22 +495,24 @@ class StepKernel {
   // Dynamics.acceleration with the held thrust and pushes; tau_ holds the joint torques
   VectorXd acceleration(const VectorXd& q, const VectorXd& v) {
     const int nj = model_.njoints;
-    std::vector<std::array<double, 6>> sums(nj);
-    std::vector<char> used(nj, 0);
+    std::fill(used_.begin(), used_.end(), 0);
     for (size_t k = 0; k < foot_frame_.size(); ++k)
-      add_wrench(foot_joint_[k], foot_offset_[k], force_[k], sums, used);
+      add_wrench(foot_joint_[k], foot_offset_[k], force_[k]);
     for (size_t k = 0; k < thr_joint_.size(); ++k)
-      add_wrench(thr_joint_[k], thr_offset_[k], thrust_[k], sums, used);
-    for (const auto& [idx, f] : active_) add_wrench(push_joint_[idx], push_point_[idx], f, sums, used);
+      add_wrench(thr_joint_[k], thr_offset_[k], thrust_[k]);
+    for (const auto& [idx, f] : active_) add_wrench(push_joint_[idx], push_point_[idx], f);
     for (int j = 0; j < nj; ++j) {
-      if (used[j]) {
-        for (int i = 0; i < 6; ++i) fext_[j].toVector()[i] = sums[j][i];
+      if (used_[j]) {
+        for (int i = 0; i < 6; ++i) fext_[j].toVector()[i] = sums_[j][i];
       } else {
         fext_[j].setZero();
       }
     }
     tau_.head(6).setZero();
-    return pin::aba(model_, data_, q, v, tau_, fext_, pin::Convention::LOCAL);
+    // as Eigen::Ref and std::vector: the instance libpinocchio exports (the one pin's
+    // bindings call), declared extern by its headers, not compiled again here
+    using RefC = Eigen::Ref<const VectorXd>;
+    return pin::aba(model_, data_, RefC(q), RefC(v), RefC(tau_), fext_, pin::Convention::LOCAL);
   }
 
   Derivative rhs(const VectorXd& q, const VectorXd& v, const VectorXd& z) {
@@ -654,7 +657,9 @@ class StepKernel {
   std::vector<int> surface_mem_, surface_;
   std::vector<Vec3> pos_, vel_, force_;
   std::vector<double> fn_;
-  pin::container::aligned_vector<pin::Force> fext_;
+  std::vector<pin::Force> fext_;
+  std::vector<std::array<double, 6>> sums_;  // acceleration()'s per-joint sums
+  std::vector<char> used_;
 };
 
 }  // namespace

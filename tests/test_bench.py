@@ -31,7 +31,7 @@ def test_a_bench_stops_on_a_run_that_did_not_end_ok(tmp_path: Path) -> None:
     """A ground far too stiff for the step: the run diverges, and the bench says so
     instead of quoting its real-time factor."""
     stand = (ROOT / "sim" / "scenarios" / "stand.toml").read_text()
-    (tmp_path / "stiff.toml").write_text(stand + "\n[ground]\nk = 1e9\nd = 1e6\n")
+    (tmp_path / "stiff.toml").write_text(stand + "\n[ground]\nk = 1e12\nd = 1e9\n")
     with pytest.raises(SystemExit, match="ended 'diverged'"):
         bench_paper._run(str(tmp_path / "stiff.toml"), duration=1.0)
     require_ok(Record(arrays={}, urdf="", scenario={}, mode_names=("none",)), "ok run")

@@ -11,8 +11,8 @@ sideways by ``F(t)``:
   ``x = -(mu_s / sigma0) ln(1 - F / (mu_s f_n))``; the mass slides once ``F`` reaches
   ``mu_s f_n``.
 
-The fused flat-ground kernel of :class:`sim.dynamics.Dynamics` (the law's second copy) is
-checked against the paper's formulas written out here, not against ``GroundModel``.
+The dynamics on flat ground (:class:`sim.dynamics.Dynamics`, and the compiled step kernel)
+are checked against the paper's formulas written out here, not against ``GroundModel``.
 The mass is integrated by a classical RK4 written in this file.
 """
 
@@ -126,12 +126,25 @@ def paper_flat_ground(p: GroundParams, pos, vel, bristle):
     return np.array([*out_force, fn]), np.array(out_dz)
 
 
-def test_fused_flat_ground_kernel_is_the_paper_law(robot: HarpyModel) -> None:
-    """The Dynamics kernel's forces and bristle rates, and the acceleration they give, equal
-    the paper's law evaluated at the feet's own Pinocchio kinematics (ABA of ``J^T f``)."""
+@pytest.mark.parametrize("path", ["python", "compiled"])
+def test_fused_flat_ground_kernel_is_the_paper_law(robot: HarpyModel, path: str) -> None:
+    """The dynamics' forces and bristle rates, and the acceleration they give, equal the
+    paper's law evaluated at the feet's own Pinocchio kinematics (ABA of ``J^T f``): on
+    the Python reference and on the compiled kernel."""
     rng = np.random.default_rng(4)
     params = GroundParams(sigma1=0.3, mu_v=0.5)  # bristle damping well above the viscous term
     dyn = Dynamics(robot, Terrain(), GroundModel(params))
+    if path == "compiled":
+        from sim import step_kernel
+
+        if step_kernel.compiled_kernel_error() is not None:
+            pytest.skip(f"compiled kernel not built: {step_kernel.compiled_kernel_error()}")
+        from sim._kernel_py import CompiledStepKernel
+
+        kernel = CompiledStepKernel(
+            robot, Terrain(), GroundModel(params), 5e-4, robot.params.effort_limits,
+            step_kernel.StepChecks(200.0, 0.25, 0.6),
+        )  # fmt: skip
     model, data = robot.model, robot.model.createData()
     for _ in range(6):
         q = robot.configuration(
@@ -144,6 +157,8 @@ def test_fused_flat_ground_kernel_is_the_paper_law(robot: HarpyModel) -> None:
         dyn.hold(np.zeros((2, 3)))
         a, zdot = dyn.evaluate(q, v, bristle.ravel(), tau)
         cs = dyn.last_contacts(zdot)
+        if path == "compiled":
+            a, zdot, cs = kernel.evaluate(q, v, bristle.ravel(), tau[6:])
         pin.forwardKinematics(model, data, q, v)
         forces = np.zeros((2, 3))
         for k, fid in enumerate(robot.foot_ids):

@@ -169,3 +169,46 @@ def test_without_the_compiled_kernel_the_python_path_runs_with_one_line(
     assert err.count("\n") == 1 and "Python path" in err
     with pytest.raises(Exception, match="does not load"):
         kernel_class("compiled")
+
+
+@needs_kernel
+def test_the_kernels_rk4_is_fourth_order_with_the_feet_sliding(robot) -> None:
+    """The compiled kernel's own RK4 (as tests/test_integrator.py does the reference's):
+    both feet pressed in and sliding forward, the bristles deflecting, no normal damping;
+    errors against a fine-step run divide by 16 as dt halves."""
+    from sim._kernel_py import CompiledStepKernel
+    from sim.ground import GroundParams
+
+    kernel = CompiledStepKernel(
+        robot, Terrain(), GroundModel(GroundParams(d=0.0)), 5e-4, robot.params.effort_limits,
+        CHECKS,
+    )  # fmt: skip
+    q0 = robot.configuration((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), [0.0, 0.35, -0.7, 0.0, 0.35, -0.7])
+    q0[2] = -float(robot.frame_positions(q0, robot.foot_ids)[:, 2].min()) - 0.004
+    v0 = np.zeros(robot.nv)
+    v0[0] = 1.5
+    z0 = np.full(4, 1e-4)
+    tau = np.zeros(6)
+
+    def run(dt: float, duration: float = 0.004):
+        q, v, z = q0.copy(), v0.copy(), z0.copy()
+        for _ in range(int(round(duration / dt))):
+            _, _, cs = kernel.evaluate(q, v, z, tau)
+            assert (cs.surface == 0).all() and (cs.velocity[:, 0] > 0.0).all()
+            q, v, z, substeps = kernel.step(q, v, z, tau, dt)
+            assert substeps == 1
+        return q, v, z
+
+    import pinocchio as pin
+
+    q_ref, v_ref, z_ref = run(2.5e-6)
+    errors = []
+    for dt in (1e-4, 5e-5, 2.5e-5):
+        q, v, z = run(dt)
+        errors.append(
+            np.linalg.norm(pin.difference(robot.model, q_ref, q))
+            + 1e-2 * np.linalg.norm(v - v_ref)
+            + 10.0 * np.linalg.norm(z - z_ref)
+        )
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert ratios == pytest.approx([16.0, 16.0], rel=0.25)
