@@ -51,7 +51,7 @@ def test_the_record_replays_into_the_same_metrics(stand_run) -> None:
 
 def test_a_diverging_run_exits_1_and_still_writes_its_log(tmp_path: Path) -> None:
     scenario = (ROOT / "sim" / "scenarios" / "stand.toml").read_text()
-    (tmp_path / "stiff.toml").write_text(scenario + "\n[ground]\nk = 1e9\nd = 1e6\n")
+    (tmp_path / "stiff.toml").write_text(scenario + "\n[ground]\nk = 1e12\nd = 1e9\n")
     proc = harpy("run", "stiff.toml", "--log", "f.npz", "--metrics", "f.json", cwd=tmp_path)
     assert proc.returncode == 1, proc.stderr
     record = Record.load(tmp_path / "f.npz")
