@@ -23,12 +23,11 @@ from sim.terrain import EDGE_RADIUS, Terrain
 try:
     from sim import _harpy_kernel  # type: ignore[attr-defined]
 except ImportError as exc:
-    raise ImportError(f"the compiled kernel is not built ({exc})") from exc
+    raise ImportError(f"not built here: {exc}") from exc
 
 if _harpy_kernel.pinocchio_version != pin.__version__:
     raise ImportError(
-        f"the compiled kernel was built against Pinocchio {_harpy_kernel.pinocchio_version}, "
-        f"this is {pin.__version__}"
+        f"built against Pinocchio {_harpy_kernel.pinocchio_version}, this is {pin.__version__}"
     )
 
 __all__ = ["CompiledStepKernel"]
@@ -56,9 +55,7 @@ class CompiledStepKernel:
     ) -> None:
         p = ground.params
         boxes = np.array([[*b.lower, *b.upper] for b in terrain.boxes], dtype=float)
-        patches = np.array(
-            [[*q.x, *q.y, q.mu_s, q.mu_c] for q in terrain.patches], dtype=float
-        )
+        patches = np.array([[*q.x, *q.y, q.mu_s, q.mu_c] for q in terrain.patches], dtype=float)
         self.pushes = tuple(pushes)
         self._index = {id(q): k for k, q in enumerate(self.pushes)}
         self._k = _harpy_kernel.StepKernel(
@@ -81,7 +78,7 @@ class CompiledStepKernel:
         )
         self.n_feet = len(robot.foot_ids)
         if (self._k.nq, self._k.nv) != (robot.nq, robot.nv):
-            raise ImportError("the compiled kernel built another model from the URDF")
+            raise ImportError("it built another model from the URDF")
 
     @property
     def q(self) -> np.ndarray:
@@ -122,7 +119,8 @@ class CompiledStepKernel:
     def evaluate(self, q, v, z, joint_tau) -> tuple[np.ndarray, np.ndarray, ContactState]:
         """The dynamics at ``(q, v, z)`` with the held inputs and these joint torques:
         ``(dv/dt, d bristle/dt, the feet)`` (as :meth:`sim.dynamics.Dynamics.evaluate`)."""
-        a, zdot, (pos, vel, force, fn, surface) = self._k.evaluate(_c(q), _c(v), _c(z), _c(joint_tau))
+        a, zdot, feet = self._k.evaluate(_c(q), _c(v), _c(z), _c(joint_tau))
+        pos, vel, force, fn, surface = feet
         return a, zdot, ContactState(pos, vel, force, fn, surface, zdot.reshape(-1, 2))
 
     def step(self, q, v, z, joint_tau, dt: float):

@@ -544,7 +544,7 @@ class _RunLog:
     ) -> Record:
         robot, dt, rows, s = sim.robot, sim.dt, self.rows, self.steps
         effort = robot.params.effort_limits
-        arrays = {
+        arrays: dict[str, np.ndarray] = {
             "q": s.q[:rows],
             "v": s.v[:rows],
             "grf": s.grf[:rows],

@@ -149,9 +149,8 @@ class PythonStepKernel:
     ) -> None:
         """Hold the joint law ``tau(t) = c0 + (t - t_tick) c1 - kp q_j - kd v_j`` (the held
         torques and the servo's PD, regrouped by the loop), limited to the efforts."""
-        self._servo = tuple(np.array(a, dtype=float) for a in (c0, c1, kp, kd)) + (
-            float(t_tick),
-        )
+        f = np.array
+        self._servo = (f(c0, float), f(c1, float), f(kp, float), f(kd, float), float(t_tick))
 
     # ------------------------------------------------------------------ the steps
     def observe(self) -> ContactState:
@@ -250,11 +249,13 @@ def kernel_class(choice: str | None = None) -> type:
     if compiled is not None:
         return compiled
     if choice == "compiled":
-        raise ScenarioError(f"{KERNEL_ENV}=compiled, but the compiled kernel does not load: "
-                            f"{_compiled_error}")
+        raise ScenarioError(
+            f"{KERNEL_ENV}=compiled, but the compiled kernel does not load: {_compiled_error}"
+        )
     if not _notice_given:
-        print(f"harpy: compiled step kernel unavailable ({_compiled_error}); "
-              "using the Python path", file=sys.stderr)
+        print(
+            f"harpy: compiled step kernel unavailable ({_compiled_error}); using the Python path",
+            file=sys.stderr,
+        )
         _notice_given = True
     return PythonStepKernel
-

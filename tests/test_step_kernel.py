@@ -37,6 +37,12 @@ def _compiled(robot, terrain, pushes=()):
     )
 
 
+def _close(actual: np.ndarray, expected: np.ndarray, what: str = "") -> None:
+    """Equal to 1e-12 of the larger of 1 and the expected values' magnitude."""
+    scale = 1.0 + float(np.abs(expected).max()) if np.size(expected) else 1.0
+    np.testing.assert_allclose(actual, expected, rtol=0.0, atol=1e-12 * scale, err_msg=what)
+
+
 def _states(robot: HarpyModel, rng: np.random.Generator, n: int, box: bool):
     """Random states with the feet near the surface: pressed in or just above, still
     (sticking) or fast (sliding), the bristles up to past breakaway; over the box, the feet
@@ -74,10 +80,9 @@ def test_the_kernel_evaluates_as_the_reference(robot, terrain) -> None:
         a, zdot = ref.evaluate(q, v, z, tau)
         cs = ref.last_contacts()
         a2, zdot2, cs2 = kernel.evaluate(q, v, z, joint_tau)
-        scale = 1.0 + np.abs(a).max()
-        np.testing.assert_allclose(a2, a, rtol=0.0, atol=1e-12 * scale)
-        np.testing.assert_allclose(zdot2, zdot, rtol=0.0, atol=1e-12 * (1.0 + np.abs(zdot).max()))
-        np.testing.assert_allclose(cs2.force, cs.force, rtol=0.0, atol=1e-12 * (1 + np.abs(cs.force).max()))
+        _close(a2, a)
+        _close(zdot2, zdot)
+        _close(cs2.force, cs.force)
         np.testing.assert_array_equal(cs2.position, cs.position)
         np.testing.assert_array_equal(cs2.surface, cs.surface)
         surfaces.update(cs.surface.tolist())
@@ -92,8 +97,9 @@ def test_the_kernel_steps_and_logs_as_the_reference(robot) -> None:
     terrain = Terrain([BOX])
     pushes = resolve_pushes(robot, [Disturbance(0.0, 1.0, (0.0, 5.0, 0.0), None)])
     kernels = [
-        PythonStepKernel(robot, terrain, GroundModel(), 5e-4, robot.params.effort_limits,
-                         CHECKS, pushes),  # fmt: skip
+        PythonStepKernel(
+            robot, terrain, GroundModel(), 5e-4, robot.params.effort_limits, CHECKS, pushes
+        ),  # fmt: skip
         _compiled(robot, terrain, pushes),
     ]
     scenario = load_scenario("stand")
@@ -114,7 +120,7 @@ def test_the_kernel_steps_and_logs_as_the_reference(robot) -> None:
     assert (i, h) == (i2, h2)
     for name in ("q", "v", "tau", "grf", "foot_pos", "bristle", "push_point"):
         a, b = getattr(ref, name)[:i], getattr(log, name)[:i]
-        np.testing.assert_allclose(b, a, rtol=0.0, atol=1e-12 * (1 + np.abs(a).max()), err_msg=name)
+        _close(b, a, name)
     np.testing.assert_array_equal(log.foot_surface[:i], ref.foot_surface[:i])
     np.testing.assert_allclose(q2, q, rtol=0.0, atol=1e-12)
     assert (ref.foot_surface[:i] >= 0).any()  # it landed (on the box)
