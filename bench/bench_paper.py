@@ -8,9 +8,12 @@ its end, N times (default 5) on the step kernel the package loads (the compiled 
 it is built): the median real-time factor and its spread. For scale, in the same run:
 
 - the loop alone: the same run with one trivial 100 Hz controller instead (standing, its
-  PD in the servo), on that kernel and on the plain Python loop (``HARPY_KERNEL=python``,
-  :class:`sim.step_kernel.PythonStepKernel`); the *plain-Python-loop ratio* is ``paper``'s
-  median real-time factor over that plain Python loop's;
+  PD in the servo), on that kernel and on the Python path (``HARPY_KERNEL=python``,
+  :class:`sim.step_kernel.PythonStepKernel`);
+- a plain Python RK4 loop over Pinocchio on the same URDF, with no controllers, no ground
+  and no record: :func:`sim.integrator.rk4_step` over ``pin.aba`` alone, from ``paper``'s
+  initial state, for as long as ``paper`` (the least a step costs in Python); the
+  *plain-Python-loop ratio* is ``paper``'s median real-time factor over this loop's;
 - the Python path's figure: ``paper`` with every controller on ``HARPY_KERNEL=python``
   (one run).
 
@@ -22,16 +25,19 @@ from __future__ import annotations
 
 import os
 import statistics
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from bench.report import emit, parse_args, require_ok
 from harpy_control import HarpyModel
 from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.standing_controller import StandingController
+from sim.integrator import rk4_step
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
 from sim.step_kernel import KERNEL_ENV, kernel_class
@@ -91,6 +97,25 @@ def _run(
     }
 
 
+def _plain_python_loop(duration: float | None = None) -> float:
+    """Real-time factor of RK4 over ``pin.aba`` alone in Python (module docstring)."""
+    scenario = load_scenario("paper")
+    robot = HarpyModel.load()
+    model, data = robot.model, robot.model.createData()
+    q, v = scenario.initial.state(robot, scenario.ground, scenario.build_controllers())
+    z, zdot, tau = np.zeros(4), np.zeros(4), np.zeros(robot.nv)
+
+    def rhs(qs: np.ndarray, vs: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return pin.aba(model, data, qs, vs, tau), zdot
+
+    sim_s = duration or scenario.duration
+    steps = int(round(sim_s / scenario.dt))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        q, v, z = rk4_step(model, rhs, q, v, z, scenario.dt)
+    return sim_s / (time.perf_counter() - t0)
+
+
 def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
     full = 0.2 if quick else None  # --quick: 0.2 s of each run instead of all of it
     paper = [_run("paper", duration=full) for _ in range(max(1, repeats))]
@@ -112,7 +137,10 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
         plain = [_run("paper", duration=full, trivial=True) for _ in range(max(1, repeats // 2))]
         res["python_loop_alone_rtf"] = statistics.median(r["rtf"] for r in plain)
         res["python_paper_rtf"] = _run("paper", duration=full)["rtf"]
-    res["plain_python_loop_ratio"] = res["paper_rtf"] / res["python_loop_alone_rtf"]
+    res["plain_python_loop_rtf"] = statistics.median(
+        _plain_python_loop(full) for _ in range(max(1, repeats // 2))
+    )
+    res["plain_python_loop_ratio"] = res["paper_rtf"] / res["plain_python_loop_rtf"]
     spans = (0.05, 0.1, 0.2) if quick else (2.0, 4.0, 8.0)
     res["wall_vs_sim_time"] = {s: _run("paper", duration=s)["wall_s"] for s in spans}
     res["wall_vs_dt"] = {
@@ -133,10 +161,8 @@ def main(argv: list[str] | None = None) -> None:
         ),
         ("step kernel", res["kernel"]),
         ("the loop alone (one trivial 100 Hz controller)", f"{res['loop_alone_rtf']:.2f} x"),
-        (
-            "  the same, plain Python loop (HARPY_KERNEL=python)",
-            f"{res['python_loop_alone_rtf']:.2f} x",
-        ),
+        ("  the same on the Python path", f"{res['python_loop_alone_rtf']:.2f} x"),
+        ("plain Python RK4 loop over pin.aba alone", f"{res['plain_python_loop_rtf']:.2f} x"),
         ("`paper` over the plain Python loop", f"{res['plain_python_loop_ratio']:.2f}"),
         ("`paper` on the Python path (one run)", f"{res['python_paper_rtf']:.2f} x"),
         (f"`paper` wall time ({res['paper_sim_s']:g} s simulated)", f"{res['paper_wall_s']:.2f} s"),
