@@ -13,6 +13,8 @@ from sim.ground import GroundParams
 from sim.metrics import compute_metrics
 from sim.simulator import Simulator
 
+pytestmark = pytest.mark.usefixtures("kernel_path")  # both step kernels
+
 
 def run_stand(robot: HarpyModel, scenario, duration: float, extra=()):
     controllers = scenario.build_controllers() + list(extra)
@@ -22,7 +24,7 @@ def run_stand(robot: HarpyModel, scenario, duration: float, extra=()):
 
 
 @pytest.fixture(scope="module")
-def stand_record(stand_scenario) -> Record:
+def stand_record(stand_scenario, kernel_path) -> Record:
     return run_stand(HarpyModel.load(), stand_scenario, 2.0)
 
 
@@ -146,7 +148,7 @@ def test_a_failing_controller_ends_the_run_but_keeps_the_record(robot, stand_sce
 
 
 def test_divergence_stops_the_run_with_a_message_and_keeps_the_record(robot, stand_scenario):
-    stiff = GroundParams(k=1e12, d=1e9)
+    stiff = GroundParams(k=1e12, d=1e9)  # unstable even in the bounded step's substeps
     sim = Simulator(robot, stand_scenario.build_controllers(), ground=stiff, dt=5e-4)
     q0, v0 = stand_scenario.initial.state(robot, GroundParams())
     record = sim.run(q0, v0, 1.0)
