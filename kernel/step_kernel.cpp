@@ -66,6 +66,7 @@ double stribeck(double speed, const GroundLaw& p) {  // ground.stribeck_coeffici
 
 // ground.yield_fraction: the elasto-plastic bristle's yield alpha(z, v)
 double yield_fraction(double z, double v, double g, double sigma0, double elastic) {
+  if (elastic <= 0.0) return 1.0;  // LuGre's own law
   const double a = std::abs(z);
   const double z_ss = g / sigma0;
   const double z_ba = elastic * z_ss;

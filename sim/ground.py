@@ -71,7 +71,7 @@ class GroundParams:
             bristle is purely elastic (:func:`yield_fraction`): a foot loaded below this
             fraction of its friction holds its place exactly. 0.75 covers the walking
             governor's default friction assumption (``friction_margin``); nearer 1 the
-            yield's half sine gets steep and the bristle ODE stiff.
+            yield's half sine gets steep and the bristle ODE stiff. 0: plain LuGre.
     """
 
     k: float = 8000.0
@@ -121,8 +121,11 @@ def yield_fraction(z: float, v: float, g: float, sigma0: float, elastic: float) 
 
     ``dz/dt = v - alpha sigma0 |v| z / g``: below the elastic range the bristle is a pure
     spring (``dz/dt = v``), so a foot loaded below it never drifts, however the load
-    oscillates; at and past the steady deflection it is LuGre's law.
+    oscillates; at and past the steady deflection it is LuGre's law. ``elastic = 0`` is
+    LuGre's law throughout (``alpha = 1``).
     """
+    if elastic <= 0.0:  # LuGre's own law
+        return 1.0
     a = abs(z)
     z_ss = g / sigma0
     z_ba = elastic * z_ss

@@ -11,11 +11,33 @@ import numpy as np
 import pytest
 from processes import become_subreaper, descendants, kill_own
 
-from harpy_control import HarpyModel
-from harpy_control.controller import Command, Controller, Observation
-from sim.scenario import load_scenario
-
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def _import_this_tree() -> None:
+    """The tests import the package of the tree they sit in. A scikit-build-core editable
+    install puts a finder first on ``sys.meta_path`` that maps the package's modules to the
+    sources it was installed from; run from another copy (a worktree, the mutation tester's
+    copy), that finder would test those sources instead. It is dropped unless it maps here
+    (the copy's Python path then runs, its kernel not being built there)."""
+    for finder in list(sys.meta_path):
+        if type(finder).__name__ != "ScikitBuildRedirectingFinder":
+            continue
+        origin = getattr(finder, "known_source_files", {}).get("sim")
+        if origin is None or Path(origin).resolve().parent.parent != ROOT:
+            sys.meta_path.remove(finder)
+            for name in [
+                m for m in sys.modules if m.split(".")[0] in ("harpy_control", "sim", "viz")
+            ]:
+                del sys.modules[name]
+
+
+_import_this_tree()
+
+from harpy_control import HarpyModel  # noqa: E402
+from harpy_control.controller import Command, Controller, Observation  # noqa: E402
+from sim.scenario import load_scenario  # noqa: E402
+
 URDF = ROOT / "urdf" / "harpy.urdf"
 VIEWER_PATTERNS = ("viz.live", "meshcat.servers")
 BROWSER_MARKER = "harpy-viz-test"  # in the --user-data-dir of every browser a test starts

@@ -69,6 +69,8 @@ def paper_yield(z: float, v: float, g: float, p: GroundParams) -> float:
     """Dupont et al.'s elasto-plastic yield, written out: 0 below ``z_ba = e g / sigma0`` or
     when unloading, 1 above ``z_ss = g / sigma0``, ``(1 + sin(pi (|z| - (z_ss + z_ba) / 2)
     / (z_ss - z_ba))) / 2`` between."""
+    if p.elastic_fraction == 0.0:  # LuGre
+        return 1.0
     z_ss = g / p.sigma0
     z_ba = p.elastic_fraction * z_ss
     if np.sign(v) != np.sign(z) or abs(z) <= z_ba:

@@ -185,9 +185,11 @@ def test_the_kernels_rk4_is_fourth_order_with_the_feet_sliding(robot) -> None:
     from sim._kernel_py import CompiledStepKernel
     from sim.ground import GroundParams
 
+    # elastic_fraction = 0: LuGre's law throughout, smooth while the feet slide one way (the
+    # elasto-plastic yield's C1 seams would cost RK4 its order)
     kernel = CompiledStepKernel(
-        robot, Terrain(), GroundModel(GroundParams(d=0.0)), 5e-4, robot.params.effort_limits,
-        CHECKS,
+        robot, Terrain(), GroundModel(GroundParams(d=0.0, elastic_fraction=0.0)), 5e-4,
+        robot.params.effort_limits, CHECKS,
     )  # fmt: skip
     q0 = robot.configuration((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), [0.0, 0.35, -0.7, 0.0, 0.35, -0.7])
     q0[2] = -float(robot.frame_positions(q0, robot.foot_ids)[:, 2].min()) - 0.004

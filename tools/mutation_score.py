@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -110,9 +111,12 @@ pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-x", "-W", "ignore"]
 
 
 def mutmut(workdir: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:
-    """Run the mutmut beside this interpreter in ``workdir``."""
+    """Run the mutmut beside this interpreter in ``workdir``, the physics on the Python
+    path (``HARPY_KERNEL=python``: the mutants are in the Python reference; the compiled
+    kernel, built from the unmutated sources, would hide them)."""
     exe = Path(sys.executable).with_name("mutmut")
-    return subprocess.run([str(exe), *args], cwd=workdir, text=True, **kwargs)
+    env = {**os.environ, "HARPY_KERNEL": "python"}
+    return subprocess.run([str(exe), *args], cwd=workdir, text=True, env=env, **kwargs)
 
 
 def _read_meta(meta: Path) -> dict:
