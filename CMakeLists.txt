@@ -24,9 +24,9 @@ else()
     OUTPUT_VARIABLE nanobind_dir OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE rc_nb)
   if(rc_pin EQUAL 0 AND rc_nb EQUAL 0)
     set(kernel_build "${CMAKE_CURRENT_BINARY_DIR}/kernel")
-    # each install has its own build environment: find its nanobind and pin afresh (the
-    # objects are kept; only what the new paths change is compiled again)
-    file(REMOVE "${kernel_build}/CMakeCache.txt")
+    # each install has its own build environment (pip's isolation): the kernel is built
+    # afresh against it, nothing kept from a previous one (its paths are gone)
+    file(REMOVE_RECURSE "${kernel_build}")
     message(STATUS "harpy: building the compiled step kernel (about 2-3 min on 2 cores)")
     execute_process(
       COMMAND "${CMAKE_COMMAND}" -S "${CMAKE_CURRENT_SOURCE_DIR}/kernel" -B "${kernel_build}"
