@@ -13,11 +13,13 @@ if(DEFINED ENV{HARPY_KERNEL_BUILD} AND "$ENV{HARPY_KERNEL_BUILD}" STREQUAL "0")
   message(STATUS "harpy: HARPY_KERNEL_BUILD=0, the compiled step kernel is not built")
 else()
   find_package(Python 3.11 COMPONENTS Interpreter REQUIRED)
-  # the build environment's pin (the same release as the runtime's: both resolve the
-  # same requirement; the kernel refuses to load against another) and nanobind
+  # the kernel refuses to load against another Pinocchio release than it was built on
+  # the cmeel prefixes on this interpreter's path: first the one of the pinocchio it
+  # imports (the runtime's where pin is installed already, else the build environment's),
+  # then the others (the build environment's cmeel-eigen and cmeel-urdfdom-headers)
   execute_process(
     COMMAND "${Python_EXECUTABLE}" -c
-      "import pathlib, pinocchio; print(pathlib.Path(pinocchio.__file__).resolve().parents[4])"
+      "import pathlib, sys, pinocchio; first = pathlib.Path(pinocchio.__file__).resolve().parents[4]; rest = [p / 'cmeel.prefix' for p in map(pathlib.Path, sys.path) if (p / 'cmeel.prefix').is_dir()]; print(';'.join(dict.fromkeys(str(p) for p in [first, *rest])))"
     OUTPUT_VARIABLE cmeel_prefix OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE rc_pin)
   execute_process(
     COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
