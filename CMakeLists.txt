@@ -29,7 +29,7 @@ else()
     # each install has its own build environment (pip's isolation): the kernel is built
     # afresh against it, nothing kept from a previous one (its paths are gone)
     file(REMOVE_RECURSE "${kernel_build}")
-    message(STATUS "harpy: building the compiled step kernel (about 2-3 min on 2 cores)")
+    message(STATUS "harpy: building the compiled step kernel (about a minute on 2 idle cores)")
     execute_process(
       COMMAND "${CMAKE_COMMAND}" -S "${CMAKE_CURRENT_SOURCE_DIR}/kernel" -B "${kernel_build}"
         -G "${CMAKE_GENERATOR}" -DCMAKE_BUILD_TYPE=Release
