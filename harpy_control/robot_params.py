@@ -26,13 +26,13 @@ gait are not here: they follow the leg's length (:func:`~harpy_control.bezier_ga
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from harpy_control.exceptions import RobotDescriptionError
+from harpy_control.roles_overlay import read_toml
 
 __all__ = ["NESTED", "RobotTuning", "load_robot_params", "check_robot_params"]
 
@@ -89,13 +89,7 @@ def load_robot_params(path: str | Path) -> RobotTuning:
             wrong (:func:`check_robot_params`) or its ``[ground]`` is not a table.
     """
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise RobotDescriptionError(f"cannot read robot file '{path}': {exc.strerror}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise RobotDescriptionError(f"robot file '{path}' is not TOML: {exc}") from exc
+    data = read_toml(path, "robot file")
     ground = data.get("ground", {})
     if not isinstance(ground, dict):
         raise RobotDescriptionError(f"{path}: [ground] must be a table of GroundParams fields")

@@ -57,16 +57,26 @@ def load_overlay(path: str | Path) -> dict[str, Any]:
     Raises:
         RobotDescriptionError: The file cannot be read or is not TOML.
     """
+    data = read_toml(path, "roles overlay")
+    data.setdefault("robot", {})
+    return data
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """A robot-side TOML file (``what`` names it in the errors: "roles overlay", "robot
+    file").
+
+    Raises:
+        RobotDescriptionError: The file cannot be read or is not TOML.
+    """
     path = Path(path)
     try:
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except OSError as exc:
-        raise RobotDescriptionError(f"cannot read roles overlay '{path}': {exc.strerror}") from exc
+        raise RobotDescriptionError(f"cannot read {what} '{path}': {exc.strerror}") from exc
     except tomllib.TOMLDecodeError as exc:
-        raise RobotDescriptionError(f"roles overlay '{path}' is not TOML: {exc}") from exc
-    data.setdefault("robot", {})
-    return data
+        raise RobotDescriptionError(f"{what} '{path}' is not TOML: {exc}") from exc
 
 
 def _entries(overlay: dict[str, Any], key: str, allowed: set[str], origin: str) -> dict[str, dict]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_erg_closed_form import central_differences
 
 from harpy_control.vlip import VLIP
 
@@ -67,15 +68,6 @@ def test_the_default_is_sagittal() -> None:
     mask = np.array([1.0, 0.0, 1.0])
     _, T, leg, _ = expected_command(p, v, c, x_r, v_r, a_r, mask, "demand", np.inf)
     np.testing.assert_allclose(cmd.leg_force, leg, rtol=0.0, atol=1e-11)
-
-
-def central_differences(vlip, p, v, c, x, v_r, a_r, delta=1e-6) -> np.ndarray:
-    columns = []
-    for e in np.eye(3):
-        plus = vlip.command(p, v, c, x + delta * e, v_r, a_r).leg_force
-        minus = vlip.command(p, v, c, x - delta * e, v_r, a_r).leg_force
-        columns.append((plus - minus) / (2.0 * delta))
-    return np.stack(columns, axis=-1)
 
 
 @pytest.mark.parametrize("binding", [False, True])
