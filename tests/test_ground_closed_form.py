@@ -1,5 +1,5 @@
-"""The elasto-plastic bristle law (LuGre with an elastic range) against closed forms, in
-both of its copies.
+"""The elasto-plastic bristle law (LuGre with an elastic range) against closed forms, on
+both step kernels (Python reference and compiled).
 
 A point mass ``m`` resting with a fixed normal force ``f_n`` on the ground model and pushed
 sideways by ``F(t)``:
