@@ -27,6 +27,7 @@ bounds and a largest torso pitch. An obstacle no plan clears is refused with wha
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
@@ -260,9 +261,12 @@ class JumpPlanner:
         return [o for o in obstacles if o.lower[1] < y + reach and o.upper[1] > y - reach]
 
     @staticmethod
-    def _bases(ts: np.ndarray, T: float, t1: float, t2: float) -> dict[str, np.ndarray]:
-        """The reference's parts at times ``ts``, per unit of ``a``, ``b`` and ``sink``
-        (the same law as :meth:`FlightReference.state_tuple`, on arrays)."""
+    @functools.lru_cache(maxsize=64)
+    def _bases(step: float, T: float, t1: float, t2: float) -> dict[str, np.ndarray]:
+        """The reference's parts every ``step`` [s] over a flight of ``T``, per unit of
+        ``a``, ``b`` and ``sink`` (the same law as :meth:`FlightReference.state_tuple`, on
+        arrays; kept for the next plan of the same flight: the arrays are read-only)."""
+        ts = np.arange(0.0, T + 1e-9, step)
         u1 = np.clip(ts / t1, 0.0, 1.0)
         u2 = np.clip((ts - (T - t2)) / t2, 0.0, 1.0)
         F1 = u1**4 * (2.5 - 3.0 * u1 + u1 * u1)
@@ -272,7 +276,7 @@ class JumpPlanner:
         df2 = 30.0 * u2 * u2 * (1.0 - u2) ** 2
         ddf2 = 60.0 * u2 * (1.0 - u2) * (1.0 - 2.0 * u2)
         w = 2.0 * math.pi / T
-        return {
+        parts = {
             "x": t1 * F1 + np.maximum(ts - t1, 0.0) - t2 * F2,  # x - x0 per unit a
             "ax": df1 / t1 - df2 / t2,
             "z_b": (1.0 - np.cos(w * ts)) / w,  # z - z0 per unit b
@@ -280,26 +284,58 @@ class JumpPlanner:
             "z_s": -f2,  # per unit sink
             "az_s": -ddf2 / t2**2,
         }
+        for part in parts.values():
+            part.flags.writeable = False
+        return parts
 
-    def _peak(
-        self, a: float, b: float, sink: float, base: dict[str, np.ndarray]
-    ) -> tuple[float, float, bool]:
-        """Peak net thrust [N] of a reference, its cost (the peak plus five times the peak
-        fore-aft thrust [N]) and whether every bound holds."""
-        fx = self.mass * a * base["ax"]
-        fz = self.mass * (b * base["az_b"] + sink * base["az_s"] + self.gravity)
-        peak = float(np.hypot(fx, fz).max())
-        cost = peak + 5.0 * float(np.abs(fx).max())
+    def _peaks(
+        self, a: np.ndarray, b: np.ndarray, sink: float, base: dict[str, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per candidate reference (the rows of ``a`` and ``b``): its peak net thrust [N],
+        its cost (the peak plus five times the peak fore-aft thrust [N]) and whether every
+        bound holds."""
+        fx = (self.mass * a)[:, None] * base["ax"]
+        fz = self.mass * (b[:, None] * base["az_b"] + sink * base["az_s"] + self.gravity)
+        peak = np.hypot(fx, fz).max(axis=1)
+        fx_peak = np.abs(fx).max(axis=1)
+        cost = peak + 5.0 * fx_peak
         ux, uz = self.mpc_bounds
         lean = math.radians(self.params.max_pitch_deg) - abs(self.hang_pitch)
         ok = (
-            float(np.max(np.arctan2(np.abs(fx), np.maximum(fz, 1e-9)))) <= lean
-            and peak <= self.params.thrust_fraction * self.thrust_limit
-            and float(np.abs(fx).max()) <= ux
-            and float(fz.max()) <= uz
-            and float(fz.min()) >= self.params.min_thrust * self.mass * self.gravity
+            (np.arctan2(np.abs(fx), np.maximum(fz, 1e-9)).max(axis=1) <= lean)
+            & (peak <= self.params.thrust_fraction * self.thrust_limit)
+            & (fx_peak <= ux)
+            & (fz.max(axis=1) <= uz)
+            & (fz.min(axis=1) >= self.params.min_thrust * self.mass * self.gravity)
         )
         return peak, cost, ok
+
+    def _lifts(
+        self,
+        xs: np.ndarray,
+        zs: np.ndarray,
+        gain: np.ndarray,
+        w: np.ndarray,
+        boxes: Sequence[Obstacle],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per candidate path (the rows of ``xs``, each widened by its ``w`` [m]): the least
+        vertical amplitude ``b`` [m/s] that takes the robot's extent over every box it
+        passes, and whether one can (it must not be over a box at touchdown, nor over one
+        where the amplitude cannot lift it)."""
+        env, m = self.envelope, self.params.margin + self.params.allowance
+        b = np.full(len(xs), self.params.min_lift)
+        clear = np.ones(len(xs), dtype=bool)
+        safe_gain = np.maximum(gain, 1e-6)
+        front, rear = xs + env.front + w[:, None], xs - env.rear - w[:, None]
+        for o in boxes:
+            over = (front > o.lower[0]) & (rear < o.upper[0])
+            clear &= ~over[:, -1]  # over it at touchdown, or lands on it
+            need = o.upper[2] + m + env.below - zs
+            lifting = over & (need > 0.0)
+            clear &= ~(lifting & (gain < 1e-6)).any(axis=1)
+            ratio = np.where(lifting, need / safe_gain, 0.0)
+            b = np.maximum(b, ratio.max(axis=1))
+        return b, clear
 
     # ------------------------------------------------------------------ plan
     def plan(
@@ -325,50 +361,36 @@ class JumpPlanner:
         x0, z0 = float(start[0]), float(start[1])
         boxes = [o for o in self._relevant(obstacles, y) if o.upper[0] > x0 - env.rear]
         m = p.margin + p.allowance
-        ts = np.arange(0.0, duration + 1e-9, p.dt)
         best: JumpPlan | None = None
         best_cost = math.inf
         fallback: JumpPlan | None = None
+        speeds = np.asarray(p.speeds, dtype=float)
         for e_in in p.edges:
             for e_out in p.edges:
                 t1, t2 = e_in * duration, e_out * duration
-                base = self._bases(ts, duration, t1, t2)
+                base = self._bases(p.dt, duration, t1, t2)
                 zs = z0 + p.sink * base["z_s"]
                 gain = base["z_b"]
-                for a in p.speeds:
-                    xs = x0 + a * base["x"]
-                    if target is not None and xs[-1] - env.rear - m < target.upper[0]:
-                        continue  # short of the target
-                    b, clear_ok = p.min_lift, True
-                    # widened by one sample's travel, so that between two samples the robot
-                    # is over the box only where a sample next to it counts as over
-                    w = m + a * p.dt
-                    for o in boxes:
-                        over = (xs + env.front + w > o.lower[0]) & (xs - env.rear - w < o.upper[0])
-                        if over[-1]:  # over it at touchdown, or lands on it
-                            clear_ok = False
-                            break
-                        if not over.any():
-                            continue
-                        need = o.upper[2] + m + env.below - zs[over]
-                        g = gain[over]
-                        if np.any((need > 0.0) & (g < 1e-6)):
-                            clear_ok = False
-                            break
-                        ratio = np.where(need > 0.0, need / np.maximum(g, 1e-6), 0.0)
-                        b = max(b, float(ratio.max()))
-                    if not clear_ok:
+                xs = x0 + speeds[:, None] * base["x"]
+                # widened by one sample's travel, so that between two samples the robot is
+                # over a box only where a sample next to it counts as over
+                b, clear = self._lifts(xs, zs, gain, m + speeds * p.dt, boxes)
+                if target is not None:  # short of the target
+                    clear &= ~(xs[:, -1] - env.rear - m < target.upper[0])
+                rows = np.flatnonzero(clear)
+                peak, cost, ok = self._peaks(speeds[rows], b[rows], p.sink, base)
+                for j, k in enumerate(map(int, rows)):
+                    better = best is None or cost[j] < best_cost
+                    lowest = fallback is None or peak[j] < fallback.peak_thrust
+                    if not ((ok[j] and better) or lowest):
                         continue
-                    peak, cost, ok = self._peak(a, b, p.sink, base)
-                    better = best is None or cost < best_cost
-                    if not ((ok and better) or fallback is None or peak < fallback.peak_thrust):
-                        continue
-                    ref = FlightReference((x0, z0), a, b, duration, t1, t2, p.sink)
-                    gap = self._clearance(xs, zs + b * gain, boxes)
-                    plan = JumpPlan(ok, ref, peak, gap, cost=cost)
-                    if ok and better:
-                        best, best_cost = plan, cost
-                    if fallback is None or peak < fallback.peak_thrust:
+                    a, lift = float(speeds[k]), float(b[k])
+                    ref = FlightReference((x0, z0), a, lift, duration, t1, t2, p.sink)
+                    gap = self._clearance(xs[k], zs + lift * gain, boxes)
+                    plan = JumpPlan(bool(ok[j]), ref, float(peak[j]), gap, cost=float(cost[j]))
+                    if ok[j] and better:
+                        best, best_cost = plan, float(cost[j])
+                    if lowest:
                         fallback = plan
         if best is not None:
             return best
