@@ -155,6 +155,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     ):
         check_output_path(path, what)
     robot = _load_robot(args)
+    _say_kernel_notice()
     controllers = scenario.build_controllers()
     sim = scenario.simulator(robot, controllers)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
@@ -196,6 +197,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         return stop.exit_code
     _view_outputs(record, args, live)
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
+
+
+def _say_kernel_notice() -> None:
+    """Once the input is checked: that runs take the Python path, where the compiled step
+    kernel does not load (one line on stdout; stderr is kept for what went wrong)."""
+    from sim.step_kernel import kernel_notice
+
+    notice = kernel_notice()
+    if notice is not None:
+        print(notice, flush=True)
 
 
 def _live_run(
@@ -291,6 +302,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         fields.get("vary", []), fields.get("out"), fields.get("workers"),
         fields.get("scheduler"), fields.get("urdf"), fields.get("robot"),
     )  # fmt: skip
+    _say_kernel_notice()
     show = not args.no_progress and sys.stderr.isatty()
     bar = _ProgressBar("sweep") if show else None
     progress = (lambda done, total: bar(done / total)) if bar is not None else None

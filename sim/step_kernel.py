@@ -21,11 +21,13 @@ the compiled one where it is built and loads, unless ``HARPY_KERNEL=python``.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -44,8 +46,13 @@ __all__ = [
     "StepLog",
     "PythonStepKernel",
     "compiled_kernel_error",
+    "ModelMismatch",
     "kernel_class",
+    "kernel_notice",
+    "make_kernel",
 ]
+
+logger = logging.getLogger(__name__)
 
 KERNEL_ENV = "HARPY_KERNEL"
 """Environment variable: ``python`` forces the Python kernel, ``compiled`` requires the
@@ -218,6 +225,22 @@ _compiled_error: str | None = None
 _notice_given = False
 
 
+class ModelMismatch(ValueError):
+    """The compiled kernel cannot stand for this robot: it builds its model from the robot's
+    URDF text, and the robot's model was changed after loading (but for its gravity)."""
+
+
+def make_kernel(kernel_type: type, robot: HarpyModel, *args: Any) -> Any:
+    """``kernel_type(robot, *args)``; where the compiled kernel refuses the robot's model
+    (:class:`ModelMismatch`), the Python kernel on that model instead, with a logged
+    warning."""
+    try:
+        return kernel_type(robot, *args)
+    except ModelMismatch as exc:
+        logger.warning("%s: this run takes the Python step kernel", exc)
+        return PythonStepKernel(robot, *args)
+
+
 def compiled_kernel_error() -> str | None:
     """Why the compiled kernel does not load here (``None``: it does)."""
     _load_compiled()
@@ -238,8 +261,7 @@ def _load_compiled() -> type | None:
 def kernel_class(choice: str | None = None) -> type:
     """The step kernel to use: ``choice`` (or ``$HARPY_KERNEL``) ``python``, ``compiled``
     or ``auto``; ``auto`` takes the compiled kernel where it loads, else says once, in one
-    line, that it runs on the Python path."""
-    global _notice_given
+    line, that it runs on the Python path (:func:`kernel_notice`)."""
     choice = (os.environ.get(KERNEL_ENV, "auto") if choice is None else choice).strip().lower()
     if choice == "python":
         return PythonStepKernel
@@ -252,10 +274,21 @@ def kernel_class(choice: str | None = None) -> type:
         raise ScenarioError(
             f"{KERNEL_ENV}=compiled, but the compiled kernel does not load: {_compiled_error}"
         )
-    if not _notice_given:
-        print(
-            f"harpy: compiled step kernel unavailable ({_compiled_error}); using the Python path",
-            file=sys.stderr,
-        )
-        _notice_given = True
+    notice = kernel_notice()
+    if notice is not None:
+        print(notice, file=sys.stderr)
     return PythonStepKernel
+
+
+def kernel_notice() -> str | None:
+    """The one line that says runs take the Python path because the compiled kernel does
+    not load (``HARPY_KERNEL`` unset or ``auto``), the first time it is asked for in this
+    process; ``None`` after that, or where the kernel loads or another choice is made.
+    :func:`kernel_class` prints it on stderr; the CLI takes it first and prints it with its
+    run's output on stdout, so that its errors stay one line on stderr."""
+    global _notice_given
+    choice = os.environ.get(KERNEL_ENV, "auto").strip().lower()
+    if _notice_given or choice not in ("", "auto") or _load_compiled() is not None:
+        return None
+    _notice_given = True
+    return f"harpy: compiled step kernel unavailable ({_compiled_error}); using the Python path"

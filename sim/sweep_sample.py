@@ -182,6 +182,9 @@ def run_sample(task: dict[str, Any]) -> dict[str, Any]:
     """
     from sim.metrics import compute_metrics
     from sim.scenario import parse_scenario
+    from sim.step_kernel import kernel_notice
+
+    kernel_notice()  # taken here: the sweep's command line said it once for every worker
 
     # the row says why a run stopped; the loop's warning would only clutter the sweep's output
     logging.getLogger("sim.simulator").setLevel(logging.ERROR)

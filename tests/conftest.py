@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -70,15 +72,26 @@ def no_leftover_viewer_processes():
     assert not left, f"processes this run started are still running (now killed): {left}"
 
 
-def run_harpy(*args: str, cwd: Path, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
-    """Run ``harpy ARGS`` (as ``python -m sim.cli``) in ``cwd``, from this checkout."""
+def run_harpy(
+    *args: str,
+    cwd: Path,
+    timeout: float = 300,
+    entry: Sequence[str] = ("-m", "sim.cli"),
+    **kwargs,
+) -> subprocess.CompletedProcess:
+    """Run ``harpy ARGS`` (as ``python -m sim.cli``, or ``python ENTRY ARGS``) in ``cwd``,
+    from this checkout, in a bare environment but for the step kernel's choice
+    (``HARPY_KERNEL``, see :func:`kernel_path`)."""
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    if "HARPY_KERNEL" in os.environ:
+        env["HARPY_KERNEL"] = os.environ["HARPY_KERNEL"]
     return subprocess.run(
-        [sys.executable, "-m", "sim.cli", *args],
+        [sys.executable, *entry, *args],
         cwd=cwd,
         capture_output=True,
         text=True,
         timeout=timeout,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+        env=env,
         **kwargs,
     )
 

@@ -6,7 +6,10 @@ choice of path (``HARPY_KERNEL``)."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
+from conftest import run_harpy
+from test_run_options import FAILING
 
 from harpy_control import HarpyModel
 from sim import step_kernel
@@ -175,6 +178,67 @@ def test_without_the_compiled_kernel_the_python_path_runs_with_one_line(
     assert err.count("\n") == 1 and "Python path" in err
     with pytest.raises(Exception, match="does not load"):
         kernel_class("compiled")
+
+
+@needs_kernel
+def test_a_model_changed_after_loading_runs_on_the_python_kernel(robot, caplog) -> None:
+    """The compiled kernel builds its model from the URDF text: it takes the model's gravity
+    over, and refuses another change (a heavier torso), on which the run takes the Python
+    kernel, with a warning, and gives the Python path's record."""
+    from sim._kernel_py import CompiledStepKernel
+
+    robot.model.gravity.linear = np.array([0.0, 0.0, -1.62])  # the Moon: taken over
+    args = (Terrain(), GroundModel(), 5e-4, robot.params.effort_limits, CHECKS)
+    assert isinstance(step_kernel.make_kernel(CompiledStepKernel, robot, *args), CompiledStepKernel)
+    torso = robot.model.inertias[1]
+    torso.mass *= 1.5
+    robot.model.inertias[1] = torso
+    q0 = pin.neutral(robot.model)
+    q0[2] = 1.0
+    v0 = np.zeros(robot.nv)
+    with caplog.at_level("WARNING", logger="sim.step_kernel"):
+        refused = Simulator(robot, [], dt=5e-4).run(q0, v0, 0.05)
+    assert "takes the Python step kernel" in caplog.text
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(step_kernel.KERNEL_ENV, "python")
+        python = Simulator(robot, [], dt=5e-4).run(q0, v0, 0.05)
+    np.testing.assert_array_equal(refused["q"], python["q"])
+    # a heavier torso under the Moon's gravity: the free fall is the Moon's
+    assert refused["q"][-1, 2] == pytest.approx(1.0 - 0.5 * 1.62 * 0.0495**2, abs=1e-9)
+
+
+#: ``python -c`` entry of the CLI in a process where the compiled kernel does not import
+WITHOUT_KERNEL = (
+    "-c",
+    "import sys; sys.modules['sim._harpy_kernel'] = None; from sim.cli import main; "
+    "raise SystemExit(main(sys.argv[1:]))",
+)
+
+
+def test_without_the_compiled_kernel_the_cli_says_so_once_and_its_errors_stay_one_line(
+    tmp_path, monkeypatch
+) -> None:
+    """Where the kernel does not load, ``harpy run`` says so in one line of its output
+    (stdout) and runs on the Python path; a failing run's error is still one stderr line,
+    and bad input is refused before any notice."""
+    monkeypatch.delenv(step_kernel.KERNEL_ENV, raising=False)
+    (tmp_path / "failing.py").write_text(FAILING)
+    ok = run_harpy("run", "stand", "--duration", "0.05", cwd=tmp_path, entry=WITHOUT_KERNEL)
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stderr == ""
+    notices = [ln for ln in ok.stdout.splitlines() if "kernel unavailable" in ln]
+    assert len(notices) == 1 and "Python path" in notices[0]
+    assert ok.stdout.splitlines()[1].startswith("stand: ok")
+    failed = run_harpy(
+        "run", "stand", "--duration", "0.05", "--controller", "failing.py:FailsAtFirstTick",
+        cwd=tmp_path, entry=WITHOUT_KERNEL,
+    )  # fmt: skip
+    assert failed.returncode == 1
+    assert len(failed.stderr.strip().splitlines()) == 1, failed.stderr
+    assert "fails_at_first_tick" in failed.stderr
+    bad = run_harpy("run", "stand", "--duration", "-1", cwd=tmp_path, entry=WITHOUT_KERNEL)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert "kernel" not in bad.stdout + bad.stderr
 
 
 @needs_kernel
