@@ -363,6 +363,13 @@ class StepKernel {
     std::fill(surface_mem_.begin(), surface_mem_.end(), NO_CONTACT);
   }
 
+  // the model's gravity (built from the URDF with Pinocchio's default; a caller may have
+  // changed its own model's since)
+  void set_gravity(In g) {
+    if (g.ndim() != 1 || g.shape(0) != 3) throw std::invalid_argument("gravity: 3 values");
+    model_.gravity.linear(Eigen::Vector3d(g.data()[0], g.data()[1], g.data()[2]));
+  }
+
   void hold(In thrust) {
     for (size_t k = 0; k < thrust_.size(); ++k)
       for (int a = 0; a < 3; ++a) thrust_[k][a] = thrust.data()[3 * k + a];
@@ -687,6 +694,7 @@ NB_MODULE(_harpy_kernel, m) {
                     In, In, double,
                     double, In, double, double, double, double, int, std::vector<int>, In>())
       .def("reset", &StepKernel::reset)
+      .def("set_gravity", &StepKernel::set_gravity)
       .def("hold", &StepKernel::hold)
       .def("push", &StepKernel::push)
       .def("servo", &StepKernel::servo)

@@ -17,6 +17,7 @@ from harpy_control.robot_model import HarpyModel
 from sim.disturbances import Push
 from sim.dynamics import ContactState
 from sim.ground import GroundModel
+from sim.step_kernel import ModelMismatch
 from sim.stiff_step import MAX_STEP_DV, SUBSTEPS
 from sim.terrain import EDGE_RADIUS, Terrain
 
@@ -79,6 +80,26 @@ class CompiledStepKernel:
         self.n_feet = len(robot.foot_ids)
         if (self._k.nq, self._k.nv) != (robot.nq, robot.nv):
             raise ImportError("it built another model from the URDF")
+        self._k.set_gravity(_c(robot.model.gravity.linear))
+        self._check_model(robot)
+
+    def _check_model(self, robot: HarpyModel) -> None:
+        """The kernel's model, built from ``robot.urdf_text``, must be ``robot.model``: its
+        free motion at a probe state high above the ground (no contact, no input) is
+        ``pin.aba`` on ``robot.model`` there.
+
+        Raises:
+            ModelMismatch: ``robot.model`` was changed after loading (but for its gravity,
+                which the kernel takes over).
+        """
+        q = pin.neutral(robot.model)
+        q[2] = 1e3
+        v = np.linspace(-1.0, 1.0, robot.nv)
+        tau = np.zeros(robot.nv)
+        a = self._k.evaluate(q, v, np.zeros(2 * self.n_feet), tau[6:])[0]
+        expected = pin.aba(robot.model, robot.model.createData(), q, v, tau)
+        if not np.allclose(a, expected, rtol=1e-9, atol=1e-9):
+            raise ModelMismatch("robot.model is not the model its URDF builds (changed since?)")
 
     @property
     def q(self) -> np.ndarray:

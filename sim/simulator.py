@@ -31,7 +31,7 @@ from sim.ground import GroundModel, GroundParams
 from sim.noise import NoisySensors, SensorNoise
 from sim.observer import StepObserver, StepSample
 from sim.perception import TerrainPerception
-from sim.step_kernel import StepChecks, StepLog, kernel_class
+from sim.step_kernel import StepChecks, StepLog, kernel_class, make_kernel
 from sim.terrain import Terrain
 
 __all__ = ["SimulationLimits", "Simulator"]
@@ -262,9 +262,9 @@ class Simulator:
             raise ScenarioError(f"observe_every = {observe_every!r} must be a positive integer")
         dt = self.dt
         n = max(1, int(round(duration / dt)))
-        kernel = self._kernel_type(
-            self.robot, self.terrain, self.ground, dt, self.robot.params.effort_limits,
-            self._checks, self.pushes,
+        kernel = make_kernel(
+            self._kernel_type, self.robot, self.terrain, self.ground, dt,
+            self.robot.params.effort_limits, self._checks, self.pushes,
         )  # fmt: skip
         kernel.reset(q0, v0)
         log = _RunLog(n, self.robot, len(self.pushes))
