@@ -17,6 +17,8 @@ from sim.scenario import load_scenario, parse_scenario
 from sim.simulator import Simulator
 from sim.terrain import Terrain
 
+pytestmark = pytest.mark.usefixtures("kernel_path")  # both step kernels
+
 
 def point_jacobian(robot: HarpyModel, q: np.ndarray, joint: int, point) -> np.ndarray:
     """World-aligned Jacobian (3, nv) of a point fixed in a joint's frame, from the joint's

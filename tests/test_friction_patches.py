@@ -12,11 +12,13 @@ from test_dynamics import state
 
 from harpy_control import HarpyModel
 from harpy_control.exceptions import ScenarioError
+from sim import step_kernel
 from sim.dynamics import Dynamics
 from sim.friction_patches import FrictionPatch, parse_patches, patch_at
 from sim.ground import GroundModel, GroundParams
 from sim.perception import TerrainPerception
 from sim.scenario import load_scenario, parse_scenario
+from sim.step_kernel import StepChecks
 from sim.terrain import Box, Terrain
 
 ICE = FrictionPatch("ice", (-1.0, 1.0), (-1.0, 1.0), 0.3, 0.27)
@@ -42,21 +44,36 @@ def test_both_physics_paths_feel_the_patch(robot: HarpyModel) -> None:
     assert np.abs(off.last_contacts(zd_off).force[:, :2] - fused.force[:, :2]).max() > 1e-3
 
 
+def feet(path: str, robot: HarpyModel, terrain: Terrain, ground: GroundModel, q, v, z):
+    """The feet's contact state at ``(q, v, z)``, no input, on the ``path``'s evaluation:
+    the Python reference's (:class:`Dynamics`) or the compiled kernel's."""
+    if path == "python":
+        dyn = Dynamics(robot, terrain, ground)
+        _, zdot = dyn.evaluate(q, v, z, np.zeros(robot.nv))
+        return dyn.last_contacts(zdot)
+    if step_kernel.compiled_kernel_error() is not None:
+        pytest.skip(f"compiled kernel not built: {step_kernel.compiled_kernel_error()}")
+    from sim._kernel_py import CompiledStepKernel
+
+    checks = StepChecks(200.0, 0.25, 0.6)
+    k = CompiledStepKernel(robot, terrain, ground, 5e-4, robot.params.effort_limits, checks)
+    return k.evaluate(q, v, z, np.zeros(robot.nv - 6))[2]
+
+
+@pytest.mark.parametrize("path", ["python", "compiled"])
 @pytest.mark.parametrize("speed", [0.005, 0.05, 0.5])
-def test_a_foot_sliding_on_the_patch_meets_its_stribeck_law(robot: HarpyModel, speed) -> None:
+def test_a_foot_sliding_on_the_patch_meets_its_stribeck_law(robot: HarpyModel, speed, path) -> None:
     """Sliding steadily (bristle at its steady deflection ``g(v) / sigma_0``), the friction
     on the patch is ``-(mu_c + (mu_s - mu_c) exp(-(v/v_s)^2)) f_n - mu_v v`` with the patch's
-    coefficients (closed form, eq:ground_model)."""
+    coefficients (closed form, eq:ground_model), on both physics paths."""
     base = GroundParams()
-    dyn = Dynamics(robot, Terrain(patches=[ICE]), GroundModel(base))
     q, v = state(robot, 0.002)
     v[:] = 0.0
     v[0] = speed  # the whole robot slides along x: both feet at the base's speed
     patch = ICE.ground(base)
     g = patch.mu_c + (patch.mu_s - patch.mu_c) * math.exp(-((speed / patch.v_s) ** 2))
     bristle = np.array([[g / patch.sigma0, 0.0], [g / patch.sigma0, 0.0]])
-    _, zdot = dyn.evaluate(q, v, bristle.ravel(), np.zeros(robot.nv))
-    cs = dyn.last_contacts(zdot)
+    cs = feet(path, robot, Terrain(patches=[ICE]), GroundModel(base), q, v, bristle.ravel())
     np.testing.assert_allclose(cs.bristle_rate[:, 0], 0.0, atol=1e-12)
     for k in range(2):
         fn = cs.normal_force[k]

@@ -1,31 +1,64 @@
-"""RK4 on the manifold, through the simulator's own right-hand side."""
+"""RK4 on the manifold, through the simulator's own right-hand side: the closed forms and
+invariants on both step kernels (the Python reference and the compiled one), the order of
+the reference's stages with the feet on the ground."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from harpy_control import HarpyModel
+from sim import step_kernel
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel, GroundParams
 from sim.integrator import _dexpinv, rk4_step
+from sim.step_kernel import PythonStepKernel, StepChecks, StepLog
 from sim.terrain import Terrain
 
 RNG = np.random.default_rng(3)
 
 
-def make_rhs(robot: HarpyModel, tau=None, thrust=None):
-    dyn = Dynamics(robot, Terrain(), GroundModel())
-    tau = np.zeros(robot.nv - 6) if tau is None else tau
-    thrust = np.zeros((2, 3)) if thrust is None else thrust
+#: checks that never hand a step back (these runs tumble high above the ground)
+NEVER = StepChecks(max_speed=math.inf, fall_height=-math.inf, tilt_quick=math.inf)
 
-    def rhs(q, v, z):
-        cs = dyn.contacts(q, v, z.reshape(2, 2))
-        assert (cs.surface < 0).all(), "these tests must stay airborne"
-        return dyn.acceleration(q, v, tau, thrust, cs.force), cs.bristle_rate
 
-    return rhs
+@pytest.fixture(params=["python", "compiled"])
+def kernel(request) -> type:
+    """Each step kernel's class (the compiled one skipped, with the reason, where it is
+    not built)."""
+    if request.param == "python":
+        return PythonStepKernel
+    if step_kernel.compiled_kernel_error() is not None:
+        pytest.skip(f"compiled kernel not built: {step_kernel.compiled_kernel_error()}")
+    from sim._kernel_py import CompiledStepKernel
+
+    return CompiledStepKernel
+
+
+class Flight:
+    """A run of ``kernel`` on flat ground with the joints' torques ``tau`` and the thrust
+    held; :meth:`run` takes its next steps, asserting that the feet never touch."""
+
+    def __init__(self, kernel: type, robot: HarpyModel, q, v, dt: float, tau=None, thrust=None):
+        nj = robot.nv - 6
+        self.robot, self.dt = robot, dt
+        self.k = kernel(robot, Terrain(), GroundModel(), dt, robot.params.effort_limits, NEVER)
+        self.k.reset(q, v)
+        self.k.hold(np.zeros((2, 3)) if thrust is None else thrust)
+        tau = np.zeros(nj) if tau is None else tau
+        self.k.servo(tau, np.zeros(nj), np.zeros(nj), np.zeros(nj), 0.0)
+
+    def run(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        n = int(round(duration / self.dt))
+        log = StepLog(n, self.robot.nq, self.robot.nv, 2, 0)
+        done = 0  # the held inputs do not change with time: each run counts from 0
+        while done < n:
+            done = self.k.advance(done, n, log)[0]
+        assert (log.foot_surface < 0).all(), "these tests must stay airborne"
+        return self.k.q.copy(), self.k.v.copy()
 
 
 def tumbling_state(robot: HarpyModel, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -41,19 +74,16 @@ def zero_gravity(robot: HarpyModel) -> HarpyModel:
     return robot
 
 
-def run(robot, rhs, q, v, dt, duration):
-    z = np.zeros((2, 2))
-    for _ in range(int(round(duration / dt))):
-        q, v, z = rk4_step(robot.model, rhs, q, v, z, dt)
-    return q, v
+def run(robot, kernel, q, v, dt, duration, tau=None, thrust=None):
+    return Flight(kernel, robot, q, v, dt, tau, thrust).run(duration)
 
 
-def test_zero_gravity_conserves_energy_and_momentum(robot: HarpyModel) -> None:
+def test_zero_gravity_conserves_energy_and_momentum(robot: HarpyModel, kernel) -> None:
     """5 s of free tumbling at dt = 0.5 ms: relative energy drift < 1e-8, momentum < 1e-9."""
     robot = zero_gravity(robot)
     model, data = robot.model, robot.model.createData()
     q, v = tumbling_state(robot)
-    rhs = make_rhs(robot)
+    flight = Flight(kernel, robot, q, v, 5e-4)
 
     def invariants(q, v):
         energy = pin.computeKineticEnergy(model, data, q, v)
@@ -64,29 +94,25 @@ def test_zero_gravity_conserves_energy_and_momentum(robot: HarpyModel) -> None:
         return energy, np.array(h.linear), angular_about_origin
 
     e0, p0, l0 = invariants(q, v)
-    z = np.zeros((2, 2))
     drift_e = drift_p = drift_l = 0.0
-    for i in range(10000):
-        q, v, z = rk4_step(model, rhs, q, v, z, 5e-4)
-        if i % 500 == 499:
-            e, p, lm = invariants(q, v)
-            drift_e = max(drift_e, abs(e - e0) / e0)
-            drift_p = max(drift_p, np.linalg.norm(p - p0))
-            drift_l = max(drift_l, np.linalg.norm(lm - l0))
+    for _ in range(20):
+        e, p, lm = invariants(*flight.run(0.25))
+        drift_e = max(drift_e, abs(e - e0) / e0)
+        drift_p = max(drift_p, np.linalg.norm(p - p0))
+        drift_l = max(drift_l, np.linalg.norm(lm - l0))
     assert drift_e < 1e-8
     assert drift_p < 1e-9 * max(1.0, np.linalg.norm(p0))
     assert drift_l < 1e-9 * max(1.0, np.linalg.norm(l0))
 
 
-def test_rk4_is_fourth_order_on_the_manifold(robot: HarpyModel) -> None:
+def test_rk4_is_fourth_order_on_the_manifold(robot: HarpyModel, kernel) -> None:
     """Halving dt divides the error by 16 (a second-order Lie integrator would give 4)."""
     robot = zero_gravity(robot)
     q0, v0 = tumbling_state(robot)
-    rhs = make_rhs(robot)
-    q_ref, v_ref = run(robot, rhs, q0, v0, 2e-4, 1.0)
+    q_ref, v_ref = run(robot, kernel, q0, v0, 2e-4, 1.0)
     errors = []
     for dt in (0.005, 0.0025, 0.00125):
-        q, v = run(robot, rhs, q0, v0, dt, 1.0)
+        q, v = run(robot, kernel, q0, v0, dt, 1.0)
         errors.append(
             np.linalg.norm(pin.difference(robot.model, q_ref, q)) + np.linalg.norm(v - v_ref)
         )
@@ -94,29 +120,27 @@ def test_rk4_is_fourth_order_on_the_manifold(robot: HarpyModel) -> None:
     assert ratios == pytest.approx([16.0, 16.0], rel=0.1)
 
 
-def test_free_fall_matches_the_closed_form(robot: HarpyModel) -> None:
+def test_free_fall_matches_the_closed_form(robot: HarpyModel, kernel) -> None:
     q, _ = tumbling_state(robot)
     v = np.zeros(robot.nv)
-    rhs = make_rhs(robot)
     z0 = q[2]
     g = robot.params.gravity
     for t_end in (0.25, 0.5, 1.0):
-        qt, vt = run(robot, rhs, q, v, 5e-4, t_end)
+        qt, vt = run(robot, kernel, q, v, 5e-4, t_end)
         assert qt[2] == pytest.approx(z0 - 0.5 * g * t_end**2, abs=1e-9)
         np.testing.assert_allclose(qt[7:], q[7:], atol=1e-12)  # nothing else moves
 
 
-def test_constant_thrust_accelerates_the_com_by_f_over_m(robot: HarpyModel) -> None:
+def test_constant_thrust_accelerates_the_com_by_f_over_m(robot: HarpyModel, kernel) -> None:
     """Newton: whatever the joints do, the CoM accelerates by (sum f)/m + g."""
     model, data = robot.model, robot.model.createData()
     q, v = tumbling_state(robot)
     thrust = np.array([[3.0, -1.0, 25.0], [2.0, 0.5, 20.0]])
     tau = RNG.normal(size=robot.nv - 6) * 0.2
-    rhs = make_rhs(robot, tau=tau, thrust=thrust)
     c0 = pin.centerOfMass(model, data, q, v).copy()
     cv0 = data.vcom[0].copy()
     duration = 0.5
-    qt, vt = run(robot, rhs, q, v, 5e-4, duration)
+    qt, vt = run(robot, kernel, q, v, 5e-4, duration, tau, thrust)
     ct = pin.centerOfMass(model, data, qt, vt)
     accel = thrust.sum(axis=0) / robot.params.total_mass + np.array(model.gravity.linear)
     expected = c0 + cv0 * duration + 0.5 * accel * duration**2

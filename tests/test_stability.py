@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+import pytest
 
 from harpy_control import HarpyModel
 from harpy_control.controller import Observation
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel
 from sim.simulator import Simulator
+
+pytestmark = pytest.mark.usefixtures("kernel_path")  # both step kernels
 
 DT = 5e-4
 
