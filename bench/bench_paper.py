@@ -10,10 +10,15 @@ it is built): the median real-time factor and its spread. For scale, in the same
 - the loop alone: the same run with one trivial 100 Hz controller instead (standing, its
   PD in the servo), on that kernel and on the Python path (``HARPY_KERNEL=python``,
   :class:`sim.step_kernel.PythonStepKernel`);
-- a plain Python RK4 loop over Pinocchio on the same URDF, with no controllers, no ground
-  and no record: :func:`sim.integrator.rk4_step` over ``pin.aba`` alone, from ``paper``'s
-  initial state, for as long as ``paper`` (the least a step costs in Python); the
-  *plain-Python-loop ratio* is ``paper``'s median real-time factor over this loop's;
+- two plain Python RK4 loops over Pinocchio on the same URDF, with no controllers and no
+  record, from ``paper``'s initial state for as long as ``paper``, each
+  :func:`sim.integrator.rk4_step` over a derivative written as a user would: *with the
+  ground*, the feet's contact by Pinocchio's frame kinematics and Jacobians and the
+  ground's law (``sim.ground.GroundModel.force`` on ``sim.terrain``'s contacts), then
+  ``pin.aba`` (the physics ``paper`` simulates, the loop the issue measured at ``paper``'s
+  speed before the kernel); and ``pin.aba`` *alone* (no ground: the least a step costs in
+  Python). The *plain-Python-loop ratio* is ``paper``'s median real-time factor over each
+  loop's;
 - the Python path's figure: ``paper`` with every controller on ``HARPY_KERNEL=python``
   (one run).
 
@@ -37,6 +42,7 @@ from bench.report import emit, parse_args, require_ok
 from harpy_control import HarpyModel
 from harpy_control.controller import Command, Controller, JointTargets, Observation
 from harpy_control.standing_controller import StandingController
+from sim.ground import GroundModel
 from sim.integrator import rk4_step
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
@@ -97,16 +103,34 @@ def _run(
     }
 
 
-def _plain_python_loop(duration: float | None = None) -> float:
-    """Real-time factor of RK4 over ``pin.aba`` alone in Python (module docstring)."""
+def _plain_python_loop(duration: float | None = None, ground: bool = True) -> float:
+    """Real-time factor of a plain Python RK4 loop over Pinocchio, with the feet's ground
+    contact or ``pin.aba`` alone (module docstring)."""
     scenario = load_scenario("paper")
     robot = HarpyModel.load()
     model, data = robot.model, robot.model.createData()
     q, v = scenario.initial.state(robot, scenario.ground, scenario.build_controllers())
-    z, zdot, tau = np.zeros(4), np.zeros(4), np.zeros(robot.nv)
+    feet, terrain, law = robot.foot_ids, scenario.terrain, GroundModel(scenario.ground)
+    z, zdot, tau = np.zeros(2 * len(feet)), np.zeros(2 * len(feet)), np.zeros(robot.nv)
+    frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
     def rhs(qs: np.ndarray, vs: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return pin.aba(model, data, qs, vs, tau), zdot
+        if not ground:
+            return pin.aba(model, data, qs, vs, tau), zdot
+        pin.computeJointJacobians(model, data, qs)
+        pin.forwardKinematics(model, data, qs, vs)
+        pin.updateFramePlacements(model, data)
+        generalized = np.zeros(robot.nv)
+        rates = np.empty_like(zs)
+        for k, foot in enumerate(feet):
+            point = data.oMf[foot].translation
+            velocity = pin.getFrameVelocity(model, data, foot, frame).linear
+            force, rate, _ = law.force(
+                terrain.contact(point), tuple(velocity), (zs[2 * k], zs[2 * k + 1])
+            )
+            rates[2 * k : 2 * k + 2] = rate
+            generalized += pin.getFrameJacobian(model, data, foot, frame)[:3].T @ force
+        return pin.aba(model, data, qs, vs, generalized), rates
 
     sim_s = duration or scenario.duration
     steps = int(round(sim_s / scenario.dt))
@@ -137,10 +161,11 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
         plain = [_run("paper", duration=full, trivial=True) for _ in range(max(1, repeats // 2))]
         res["python_loop_alone_rtf"] = statistics.median(r["rtf"] for r in plain)
         res["python_paper_rtf"] = _run("paper", duration=full)["rtf"]
-    res["plain_python_loop_rtf"] = statistics.median(
-        _plain_python_loop(full) for _ in range(max(1, repeats // 2))
-    )
-    res["plain_python_loop_ratio"] = res["paper_rtf"] / res["plain_python_loop_rtf"]
+    for key, ground in (("plain_python_loop", True), ("plain_aba_loop", False)):
+        res[f"{key}_rtf"] = statistics.median(
+            _plain_python_loop(full, ground) for _ in range(max(1, repeats // 2))
+        )
+        res[f"{key}_ratio"] = res["paper_rtf"] / res[f"{key}_rtf"]
     spans = (0.05, 0.1, 0.2) if quick else (2.0, 4.0, 8.0)
     res["wall_vs_sim_time"] = {s: _run("paper", duration=s)["wall_s"] for s in spans}
     res["wall_vs_dt"] = {
@@ -162,8 +187,13 @@ def main(argv: list[str] | None = None) -> None:
         ("step kernel", res["kernel"]),
         ("the loop alone (one trivial 100 Hz controller)", f"{res['loop_alone_rtf']:.2f} x"),
         ("  the same on the Python path", f"{res['python_loop_alone_rtf']:.2f} x"),
-        ("plain Python RK4 loop over pin.aba alone", f"{res['plain_python_loop_rtf']:.2f} x"),
-        ("`paper` over the plain Python loop", f"{res['plain_python_loop_ratio']:.2f}"),
+        (
+            "plain Python RK4 loop over Pinocchio with the ground",
+            f"{res['plain_python_loop_rtf']:.2f} x",
+        ),
+        ("`paper` over that loop", f"{res['plain_python_loop_ratio']:.2f}"),
+        ("plain Python RK4 loop over pin.aba alone", f"{res['plain_aba_loop_rtf']:.2f} x"),
+        ("`paper` over that loop", f"{res['plain_aba_loop_ratio']:.2f}"),
         ("`paper` on the Python path (one run)", f"{res['python_paper_rtf']:.2f} x"),
         (f"`paper` wall time ({res['paper_sim_s']:g} s simulated)", f"{res['paper_wall_s']:.2f} s"),
     ]
