@@ -16,8 +16,11 @@ from harpy_control.two_body_model import TwoBodyModel
 KNEE = 0.38  # flight knee angle [rad] (the jump controller's): nearly straight legs
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def model() -> TwoBodyModel:
+    """The flight model, derived afresh for each test (a module-scoped one would be derived
+    in the first test only, and the mutation tester would run only that test on a change
+    to the derivation)."""
     return TwoBodyModel.from_robot(HarpyModel.load(), KNEE)
 
 

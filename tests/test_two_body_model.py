@@ -40,8 +40,10 @@ def full_state(robot: HarpyModel, qdp, vdp, adp, frontal=(0.0, 0.0)):
     return q_full, v, a
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def setup():
+    """The robot and its flight model, derived afresh for each test (see
+    tests/test_flight_mpc.py's ``model``)."""
     robot = HarpyModel.load()
     return robot, TwoBodyModel.from_robot(robot, KNEE)
 
