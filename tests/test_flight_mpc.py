@@ -306,15 +306,20 @@ def test_targets_are_the_hand_computed_tilts(model) -> None:
     np.testing.assert_array_equal(still[:, 6:], 0.0)
 
 
+@pytest.mark.parametrize("light", [False, True])
 @pytest.mark.parametrize("horizon", [1, 2, 3, 5, 10, 13])
-def test_condensed_qp_is_the_cost_along_the_linear_prediction(model, horizon: int) -> None:
+def test_condensed_qp_is_the_cost_along_the_linear_prediction(
+    model, horizon: int, light: bool
+) -> None:
     """H and g (unit-scaled) equal the cost's quadratic form built plainly: the prediction
     stepped through (Ad, Bd, cd) one input at a time, the error map applied per step, W on
     every error and P_e on the last, W_u on the input changes. The horizons exercise every
-    pattern of the doubled propagation and of the Toeplitz gather."""
+    pattern of the doubled propagation and of the Toeplitz gather; ``light`` weights keep
+    every entry of H below 1, where the unit scale leaves it as it is."""
     from harpy_control.flight_mpc import JumpReference
 
-    mpc = FlightMPC(model, horizon=horizon)
+    light_weights = {"scale": 1e-7, "w_u": (1e-4, 1e-4, 1e-4)} if light else {}
+    mpc = FlightMPC(model, horizon=horizon, **light_weights)
     N, n = mpc.N, 3 * mpc.N
     x = hover_state(mpc)
     x[4:] = (0.9, 0.2, 0.5, -0.3)
@@ -347,6 +352,7 @@ def test_condensed_qp_is_the_cost_along_the_linear_prediction(model, horizon: in
     g_ref = Gam.T @ W @ rhs
     g_ref[:3] -= mpc.w_u * u_prev
     scale = 1.0 / max(1.0, np.abs(H_ref).max())
+    assert (scale == 1.0) == light
     assert np.array_equal(H, H.T)
     np.testing.assert_allclose(H, scale * H_ref, atol=1e-12)
     np.testing.assert_allclose(g, scale * g_ref, atol=1e-10 * np.abs(scale * g_ref).max())

@@ -29,7 +29,7 @@ from scipy.integrate import quad
 
 from harpy_control import HarpyModel
 from sim.dynamics import Dynamics
-from sim.ground import GroundModel, GroundParams
+from sim.ground import GroundModel, GroundParams, yield_fraction
 from sim.terrain import Terrain
 
 P = GroundParams()
@@ -227,3 +227,29 @@ def test_the_law_is_the_same_in_any_contact_frame() -> None:
         assert fn == pytest.approx(f_n, rel=1e-12)
         np.testing.assert_allclose(dz, dz_expected, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(force, f_n * n + f1 * t1 + f2 * t2, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("z", [1e-5, -3e-5, 2e-4, -2e-4])
+@pytest.mark.parametrize("v", [0.3, -0.3, 0.0])
+def test_without_an_elastic_range_the_bristle_always_yields_as_lugre(z: float, v: float) -> None:
+    """``elastic_fraction = 0`` is LuGre's law: the yield is 1 whatever the deflection and
+    the motion, loading or unloading."""
+    assert yield_fraction(z, v, 0.6, 1e4, 0.0) == 1.0
+    assert yield_fraction(z, v, 0.6, 1e4, -0.5) == 1.0
+
+
+def test_a_bristle_unloading_or_at_rest_does_not_yield() -> None:
+    """Past its elastic range but unloading (``v z < 0``) or still (``v = 0``, or ``z = 0``):
+    no yield; loading past the steady deflection: all of it; between: the half sine, 1/2 in
+    the middle of the range."""
+    g, sigma0, elastic = 0.6, 1e4, 0.75
+    z_ss = g / sigma0
+    for z in (0.9 * z_ss, -0.9 * z_ss, 1.5 * z_ss):
+        assert yield_fraction(z, -math.copysign(0.2, z), g, sigma0, elastic) == 0.0
+        assert yield_fraction(z, 0.0, g, sigma0, elastic) == 0.0
+    assert yield_fraction(0.0, 0.2, g, sigma0, elastic) == 0.0
+    assert yield_fraction(1.5 * z_ss, 0.2, g, sigma0, elastic) == 1.0
+    assert yield_fraction(-1.5 * z_ss, -0.2, g, sigma0, elastic) == 1.0
+    middle = 0.5 * (1.0 + elastic) * z_ss
+    assert yield_fraction(middle, 0.2, g, sigma0, elastic) == pytest.approx(0.5, abs=1e-12)
+    assert yield_fraction(0.7 * z_ss, 0.2, g, sigma0, elastic) == 0.0  # inside the range

@@ -56,10 +56,13 @@ def test_parameters_come_from_the_urdf(setup) -> None:
     np.testing.assert_allclose(tb.hip, [0.0, -0.1])
 
 
-def test_dynamics_equal_the_full_model_restricted_to_flight(setup) -> None:
+@pytest.mark.parametrize("name", ["harpy", "bolt"])
+def test_dynamics_equal_the_full_model_restricted_to_flight(name: str) -> None:
     """M_dp a + h_dp equals the full model's RNEA projected on the two-body coordinates
-    (the virtual work of the full generalized force along them), to 1e-9."""
-    robot, tb = setup
+    (the virtual work of the full generalized force along them), to 1e-9; on Harpy and on
+    Bolt, whose torso CoM and hips are off the torso's vertical axis."""
+    robot = HarpyModel.load() if name == "harpy" else HarpyModel.load(robot=name)
+    tb = TwoBodyModel.from_robot(robot, KNEE)
     model, data = robot.model, robot.model.createData()
     for _ in range(10):
         qdp = np.array([RNG.normal(), 0.7 + RNG.normal(scale=0.1), RNG.uniform(-1, 1),

@@ -75,6 +75,7 @@ TESTS = (
     "tests/test_grf_closed_form.py",
     "tests/test_two_body_model.py",
     "tests/test_flight_mpc.py",
+    "tests/test_flight_edges.py",
     "tests/test_linalg3.py",
 )
 
