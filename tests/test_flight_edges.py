@@ -190,3 +190,22 @@ def test_a_tick_reports_its_times_and_a_plan_nobody_can_change(mpc: FlightMPC) -
 def test_the_qp_is_asked_for_only_after_a_tick(mpc: FlightMPC) -> None:
     with pytest.raises(RuntimeError, match="no tick has run yet"):
         mpc.qp_matrices()
+
+
+@pytest.mark.parametrize(("horizon", "dt"), [(0, 0.01), (-2, 0.01), (10, 0.0), (10, -0.01)])
+def test_an_mpc_without_a_horizon_or_a_step_is_refused(horizon: int, dt: float) -> None:
+    model = TwoBodyModel.from_robot(HarpyModel.load(), 0.38)
+    with pytest.raises(ValueError, match=f"horizon >= 1 and dt > 0, got {horizon}, {dt}"):
+        FlightMPC(model, horizon=horizon, dt=dt)
+
+
+def test_the_hover_state_hangs_at_its_height_balanced(mpc: FlightMPC) -> None:
+    """The balanced hover: the torso origin at ``height``, the legs at the landing lean,
+    the torso at the balanced pitch, at rest; its input holds it (no acceleration)."""
+    for height in (0.7, 1.3):
+        x, u = mpc.hover_state(height=height)
+        np.testing.assert_array_equal(x[[0, 1]], [0.0, height])
+        assert x[3] == mpc.theta_h and x[2] == -(mpc.psi0 + mpc.q_c) - mpc.theta_h
+        np.testing.assert_array_equal(x[4:], 0.0)
+        np.testing.assert_allclose(mpc.model.acceleration(x[:4], x[4:], u), 0.0, atol=1e-12)
+    np.testing.assert_array_equal(mpc.hover_state()[0][1], 1.0)

@@ -79,6 +79,10 @@ def test_hover_pitch_puts_the_com_under_the_thrust_point(model) -> None:
     lever = np.hypot(*model.a2)
     assert math.sin(th) * -m1a1 == pytest.approx(model.m2 * lever * math.sin(mpc.q_c), rel=1e-9)
     assert FlightMPC(model, q_c=0.0).theta_h == pytest.approx(0.0, abs=1e-12)
+    for lean in np.radians([-30.0, -10.0, 10.0, 23.0]):  # each lean: the CoM hangs below
+        th = mpc.hover_pitch(float(lean))
+        c = model.com(np.array([0.0, 0.0, -(th + mpc.psi0 + lean), th]))
+        assert abs(c[0]) < 1e-9 and c[1] < 0.0
 
 
 @pytest.mark.parametrize("solver", ["quadprog", "daqp", "clarabel"])
@@ -113,15 +117,26 @@ def test_linearisation_predicts_one_step(model) -> None:
     assert error[:4].max() < 1e-3 and error[4:].max() < 1e-2
 
 
-def test_error_map_is_the_com_and_leg_lean_to_first_order(model) -> None:
+@pytest.mark.parametrize("tilt", [0.0, 0.5, -0.7])
+def test_error_map_is_the_com_and_leg_lean_to_first_order(model, tilt: float) -> None:
+    """About the hover and about tilted, swung states (where the CoM's height moves with
+    the torso's pitch, which it does not at the balanced hover)."""
     mpc = FlightMPC(model)
-    x = hover_state(mpc)
+    x = hover_state(mpc, theta=mpc.theta_h + tilt)
+    x[2] += 0.8 * tilt
     E, e0 = mpc.error_map(x)
     dx = np.zeros(8)
     dx[2:4] = (0.01, -0.02)
     dx[6:] = (0.3, 0.1)
     e = E @ (x + dx) + e0
     np.testing.assert_allclose(e[:2], model.com(x[:4] + dx[:4]), atol=5e-4)  # O(dx^2)
+    # and its first-order part is the CoM's central differences
+    h = 1e-6
+    for i in (2, 3):
+        step = np.zeros(4)
+        step[i] = h
+        slope = (model.com(x[:4] + step) - model.com(x[:4] - step)) / (2 * h)
+        np.testing.assert_allclose(E[:2, i], slope, atol=1e-8)
     assert e[2] == pytest.approx(-(x[2] + dx[2] + x[3] + dx[3] + mpc.psi0))
     assert e[6] == pytest.approx(-0.4) and e[7] == pytest.approx(0.1)
 
@@ -306,10 +321,10 @@ def test_targets_are_the_hand_computed_tilts(model) -> None:
     np.testing.assert_array_equal(still[:, 6:], 0.0)
 
 
-@pytest.mark.parametrize("light", [False, True])
+@pytest.mark.parametrize(("light", "terminal"), [(False, True), (True, True), (False, False)])
 @pytest.mark.parametrize("horizon", [1, 2, 3, 5, 10, 13])
 def test_condensed_qp_is_the_cost_along_the_linear_prediction(
-    model, horizon: int, light: bool
+    model, horizon: int, light: bool, terminal: bool
 ) -> None:
     """H and g (unit-scaled) equal the cost's quadratic form built plainly: the prediction
     stepped through (Ad, Bd, cd) one input at a time, the error map applied per step, W on
@@ -319,7 +334,7 @@ def test_condensed_qp_is_the_cost_along_the_linear_prediction(
     from harpy_control.flight_mpc import JumpReference
 
     light_weights = {"scale": 1e-7, "w_u": (1e-4, 1e-4, 1e-4)} if light else {}
-    mpc = FlightMPC(model, horizon=horizon, **light_weights)
+    mpc = FlightMPC(model, horizon=horizon, terminal=terminal, **light_weights)
     N, n = mpc.N, 3 * mpc.N
     x = hover_state(mpc)
     x[4:] = (0.9, 0.2, 0.5, -0.3)
@@ -345,7 +360,10 @@ def test_condensed_qp_is_the_cost_along_the_linear_prediction(
         xs = Ad @ xs + cd
         rhs[8 * k : 8 * k + 8] = E @ xs + e0 - goal[k]
     W = np.kron(np.eye(N), np.diag(mpc.w))
-    W[-8:, -8:] += mpc._P
+    if terminal:
+        W[-8:, -8:] += mpc._terminal_cost()
+    else:
+        assert mpc._P is None
     D = np.eye(n) - np.eye(n, k=-3)
     Wu = np.diag(np.tile(mpc.w_u, N))
     H_ref = Gam.T @ W @ Gam + D.T @ Wu @ D
@@ -423,10 +441,13 @@ def test_an_unknown_or_uninstalled_solver_is_refused_with_the_installed_ones(mod
 
     with pytest.raises(ScenarioError, match="'nope' is not a qpsolvers solver name.*proxqp"):
         FlightMPC(model, solver="nope")
-    missing = sorted(_known_backends() - set(qpsolvers.available_solvers))
-    if missing:
-        with pytest.raises(ScenarioError, match=f"'{missing[0]}' is a qpsolvers backend not"):
-            FlightMPC(model, solver=missing[0])
+    # real qpsolvers backends (commercial: never installed by this package's extras)
+    for missing in sorted({"gurobi", "mosek"} - set(qpsolvers.available_solvers)):
+        with pytest.raises(
+            ScenarioError, match=f"'{missing}' is a qpsolvers backend not installed here"
+        ):
+            FlightMPC(model, solver=missing)
+    assert {"gurobi", "mosek", "osqp", "daqp", "proxqp"} <= _known_backends()
 
 
 def test_a_qpsolvers_solver_that_spends_its_budget_applies_the_shifted_plan(model) -> None:
