@@ -114,3 +114,9 @@ def test_hold_copies_the_thrust(robot) -> None:
     thrust[:] = 0.0
     a2, _ = dyn.evaluate(q, v, np.zeros(4), np.zeros(robot.nv))
     np.testing.assert_array_equal(a, a2)
+
+
+def test_the_feet_are_asked_for_only_after_an_evaluation(robot) -> None:
+    dyn = Dynamics(robot, Terrain(), GroundModel())
+    with pytest.raises(RuntimeError, match=r"last_contacts\(\) before any evaluate\(\)"):
+        dyn.last_contacts()
