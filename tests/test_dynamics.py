@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from harpy_control import HarpyModel
-from sim.dynamics import Dynamics
+from sim.dynamics import Dynamics, joint_wrench
 from sim.ground import GroundModel
 from sim.terrain import Box, Terrain
 
@@ -120,3 +120,15 @@ def test_the_feet_are_asked_for_only_after_an_evaluation(robot) -> None:
     dyn = Dynamics(robot, Terrain(), GroundModel())
     with pytest.raises(RuntimeError, match=r"last_contacts\(\) before any evaluate\(\)"):
         dyn.last_contacts()
+
+
+def test_a_joint_wrench_is_the_force_and_its_moment_in_joint_axes() -> None:
+    """``(R^T f, r x R^T f)``: against Pinocchio's own spatial force placed at ``r``."""
+    rng = np.random.default_rng(21)
+    for _ in range(10):
+        rotation = pin.rpy.rpyToMatrix(*rng.uniform(-3.0, 3.0, 3))
+        r, f = rng.normal(size=3), rng.normal(size=3) * 10.0
+        local = pin.Force(rotation.T @ f, np.zeros(3))
+        expected = pin.SE3(np.eye(3), r).act(local)  # moved from r to the joint origin
+        got = joint_wrench(rotation, tuple(r), tuple(f))
+        np.testing.assert_allclose(got, expected.vector, rtol=1e-12, atol=1e-12)

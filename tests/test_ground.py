@@ -14,7 +14,7 @@ import pytest
 
 from harpy_control.exceptions import ScenarioError
 from sim.ground import GroundModel, GroundParams, stribeck_coefficient
-from sim.terrain import GROUND, NO_CONTACT, Terrain
+from sim.terrain import GROUND, NO_CONTACT, Box, Terrain
 
 P = GroundParams()
 TERRAIN = Terrain()
@@ -241,3 +241,56 @@ def test_zero_damping_and_viscosity_allowed() -> None:
     p = GroundParams(d=0.0, mu_v=0.0, sigma1=0.0)
     _, _, fn = GroundModel(p).force(ground_contact(), (0.0, 0.0, -1.0), (0.0, 0.0))
     assert fn == p.k * DEPTH
+
+
+# --------------------------------------------------------------------------- a box's law
+BOXED = Terrain(boxes=[Box(center=(1.0, 0.0, 0.1), size=(0.4, 0.6, 0.2), name="step")])
+
+
+def box_top(depth: float):
+    contact = BOXED.contact((1.0, 0.05, 0.2 - depth))
+    assert contact.surface == 1 and contact.depth == pytest.approx(depth, abs=1e-15)
+    return contact
+
+
+@pytest.mark.parametrize("depth", [0.001, 0.004, 0.05])
+@pytest.mark.parametrize("down", [0.0, 0.02, 0.5, 3.0, -0.4])
+def test_a_box_faces_normal_force_is_the_bounded_spring_damper(depth: float, down: float):
+    """On a box face: ``f_n = k min(delta, cap) + min(d delta', k min(delta, cap))`` while
+    going in, the spring alone on the way out (closed form, the module's bounded law)."""
+    spring = P.k * min(depth, P.depth_cap)
+    damping = min(P.d * down, spring) if down > 0.0 else 0.0
+    force, _, fn = GroundModel().force(box_top(depth), (0.0, 0.0, -down), (0.0, 0.0))
+    assert fn == pytest.approx(spring + damping, rel=1e-12)
+    assert force[2] == pytest.approx(spring + damping, rel=1e-12)
+
+
+def test_a_box_faces_friction_sees_a_bounded_load_and_slide() -> None:
+    """Pressed in hard and sliding fast: friction from at most ``box_friction_load`` of
+    normal force, the bristle relaxing at most at ``box_slide_cap`` (closed form of the
+    bristle law with those bounds)."""
+    p = GroundParams(elastic_fraction=0.0)  # LuGre's own yield: alpha = 1
+    contact = box_top(0.03)
+    v = 5.0  # [m/s] along x, past the slide cap
+    z = (2e-4, 0.0)
+    force, zdot, fn = GroundModel(p).force(contact, (v, 0.0, 0.0), z)
+    assert fn == pytest.approx(p.k * p.depth_cap)  # the depth capped
+    assert fn > p.box_friction_load  # more than the friction sees
+    g = stribeck_coefficient(v, p)
+    dz = v - p.sigma0 * min(v, p.box_slide_cap) * z[0] / g
+    assert zdot[0] == pytest.approx(dz, rel=1e-12)
+    friction = -p.box_friction_load * (p.sigma0 * z[0] + p.sigma1 * dz) - p.mu_v * v
+    assert force[0] == pytest.approx(friction, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("fields", "words"),
+    [
+        ({"mu_s": 0.0, "mu_c": 0.0}, "mu_s must be positive"),
+        ({"elastic_fraction": 1.0}, "elastic_fraction = 1.0 must be below 1"),
+        ({"elastic_fraction": 1.5}, "elastic_fraction = 1.5 must be below 1"),
+    ],
+)
+def test_ground_parameters_out_of_range_are_named(fields: dict, words: str) -> None:
+    with pytest.raises(ScenarioError, match=words):
+        GroundParams(**fields)

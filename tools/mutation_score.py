@@ -76,6 +76,8 @@ TESTS = (
     "tests/test_two_body_model.py",
     "tests/test_flight_mpc.py",
     "tests/test_flight_edges.py",
+    "tests/test_friction_patches.py",
+    "tests/test_disturbances.py",
     "tests/test_linalg3.py",
 )
 
