@@ -19,6 +19,7 @@ from harpy_control.roles_overlay import apply_overlay, load_overlay
 from harpy_control.urdf_validation import UrdfSource, read_urdf
 
 __all__ = [
+    "DEFAULT_ROBOT",
     "ROBOTS",
     "RobotEntry",
     "available_robots",
@@ -41,15 +42,23 @@ class RobotEntry:
         overlay: Roles overlay shipped with this package, or ``None`` when the URDF has its
             own ``<harpy>`` element.
         erd: Whether the URDF comes from example-robot-data.
+        params: The robot's file of tuned parameters (:mod:`harpy_control.robot_params`),
+            relative to this package; ``None``: the overlay, if any.
     """
 
     urdf: str
     overlay: str | None = None
     erd: bool = False
+    params: str | None = None
+
+    @property
+    def params_file(self) -> str | None:
+        """The file :func:`robot_params` reads for this robot, relative to this package."""
+        return self.params if self.params is not None else self.overlay
 
 
 ROBOTS: dict[str, RobotEntry] = {
-    "harpy": RobotEntry(str(_HERE.parent / "urdf" / "harpy.urdf")),
+    "harpy": RobotEntry(str(_HERE.parent / "urdf" / "harpy.urdf"), params="robots/harpy.toml"),
     "bolt": RobotEntry("robots/bolt_description/robots/bolt.urdf", "robots/bolt.toml", erd=True),
 }
 
@@ -102,22 +111,28 @@ def robot_source(name: str) -> UrdfSource:
     return UrdfSource(text=text, origin=f"{urdf.origin} + {overlay_path.name}")
 
 
+DEFAULT_ROBOT = "harpy"
+"""The robot of a run that names none (``urdf/harpy.urdf``, or a ``--urdf`` with its own
+``<harpy>`` element and no ``--roles``): its file tunes the run."""
+
+
 def robot_params(name: str | None = None, roles: str | Path | None = None) -> RobotTuning:
-    """What is tuned for a robot (:mod:`harpy_control.robot_params`): the ``[params]``
-    and ``[ground]`` of the roles overlay ``roles``, or of the named robot's file; nothing
-    for a robot without one (Harpy: the controllers' defaults are its gains).
+    """What is tuned for a robot (:mod:`harpy_control.robot_params`): the ``[params]``,
+    ``[scenarios]`` and ``[ground]`` of the roles overlay ``roles``, or else of the named
+    robot's file (:data:`DEFAULT_ROBOT`'s when ``name`` is ``None``); nothing for a robot
+    without one.
 
     Raises:
         RobotDescriptionError: The name is unknown, or the file's ``[params]`` is wrong.
     """
     if roles is not None:
         return load_robot_params(roles)
-    if name is None:
-        return RobotTuning()
+    name = DEFAULT_ROBOT if name is None else name
     entry = ROBOTS.get(name)
     if entry is None:
         raise RobotDescriptionError(f"unknown robot '{name}' (available: {available_robots()})")
-    return RobotTuning() if entry.overlay is None else load_robot_params(_HERE / entry.overlay)
+    file = entry.params_file
+    return RobotTuning() if file is None else load_robot_params(_HERE / file)
 
 
 def package_dirs() -> list[str]:

@@ -21,8 +21,8 @@ each is fixed to, its position in that link's frame and its force limit)::
     max_force = 13.0              # [N]
 
     (top level, before the tables: massless = ["FL_FOOT"], links whose zero-mass
-    <inertial> is dropped; and [params.<controller>] tables, the robot's gains, read by
-    :mod:`harpy_control.robot_params`, not here)
+    <inertial> is dropped; and [params.<controller>], [scenarios] and [ground] tables, the
+    robot's gains, read by :mod:`harpy_control.robot_params`, not here)
 
 (and the right side of each). :func:`apply_overlay` checks it against the URDF and writes one
 URDF text with the ``<harpy>`` element and a massless link per thruster (drawn as a small
@@ -44,7 +44,7 @@ from harpy_control.urdf_validation import parse_urdf_tree
 
 __all__ = ["load_overlay", "apply_overlay"]
 
-_KEYS = {"feet", "legs", "thrusters", "massless", "robot", "params", "ground"}  # robot_params
+_KEYS = {"feet", "legs", "thrusters", "massless", "robot", "params", "ground", "scenarios"}
 _FOOT_KEYS = {"side", "frame"}
 _LEG_KEYS = {"side", "hip_frontal", "hip_sagittal", "knee"}
 _THRUSTER_KEYS = {"side", "parent", "position", "max_force", "name"}

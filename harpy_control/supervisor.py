@@ -32,6 +32,7 @@ completed so far.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -131,6 +132,14 @@ class ModeSupervisor(Controller):
         for bad in ("a", "b", "over", "period", "start_time", "rate_hz"):
             if bad in self.jump_options:
                 raise ValueError(f"jump.{bad} is set per segment by the supervisor")
+        for sub, cls, options in (
+            ("walking", WalkingController, self.walking_options),
+            ("jump", JumpController, self.jump_options),
+        ):
+            accepted = list(inspect.signature(cls).parameters)
+            unknown = sorted(set(options) - set(accepted))
+            if unknown:
+                raise ValueError(f"{sub}: unknown parameter(s) {unknown}; accepted: {accepted}")
         lo, hi = (float(x) for x in stride_range)
         if not (0.0 < lo <= 1.0 <= hi):
             raise ValueError(f"stride_range = {list(stride_range)!r} must hold 1, within (0, inf)")

@@ -142,7 +142,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from sim.run_options import check_output_path, select_controllers
     from sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario).with_robot_params(_robot_params(args))
+    scenario = load_scenario(args.scenario, _robot_params(args))
     scenario = select_controllers(scenario, args.controller, args.param)
     duration = scenario.duration if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0):

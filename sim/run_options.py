@@ -3,8 +3,12 @@
 * ``--controller SPEC``: the run's controllers instead of the scenario's; a controller the
   scenario also names keeps the scenario's parameters for it.
 * ``--param NAME.KEY=VALUE``: one parameter of the run's controller ``NAME`` (its spec or
-  its registered name); ``VALUE`` is read as a TOML value (``3``, ``0.5``, ``true``,
-  ``[1, 2]``, ``"text"``), or else taken as a plain string.
+  its registered name), or of the controller a supervisor builds under that name
+  (``walking``, ``jump``: :data:`~harpy_control.robot_params.NESTED`); ``VALUE`` is read as
+  a TOML value (``3``, ``0.5``, ``true``, ``[1, 2]``, ``"text"``), or else taken as a plain
+  string. A table value is merged key by key into the parameter's table
+  (``--param jump.mpc={solver="clarabel"}`` keeps the MPC's other options), anything else
+  replaces it; ``--param`` goes over everything else (the robot's file, the scenario).
 * Output paths (``--log``, ``--metrics``, ``--html``, ``--plot``) are checked before the
   simulation: the directory exists and is writable, the path is not a directory, and a
   plot's suffix is one :func:`viz.plots.save_plot` can write.
@@ -21,6 +25,7 @@ from typing import Any
 
 from harpy_control.exceptions import HarpyError, ScenarioError
 from harpy_control.registry import resolve_controller
+from harpy_control.robot_params import NESTED, merged
 from sim.scenario import ControllerSpec, Scenario
 
 __all__ = ["parse_param", "select_controllers", "check_output_path"]
@@ -47,6 +52,12 @@ def _names(spec: ControllerSpec) -> set[str]:
     """What ``--param`` may call a controller: its spec and its registered name."""
     cls = _class_of(spec.spec)
     return {spec.spec} | ({cls.name} if cls is not None and cls.name else set())
+
+
+def _nested(spec: ControllerSpec) -> tuple[str, ...]:
+    """The sub-controllers' names ``spec``'s controller builds from its parameters."""
+    name = getattr(_class_of(spec.spec), "name", None)
+    return NESTED.get(name, ()) if isinstance(name, str) else ()
 
 
 def _class_of(spec: str) -> type | None:
@@ -82,15 +93,21 @@ def select_controllers(
         controllers = [ControllerSpec(s, _scenario_params(scenario, s)) for s in specs]
     for text in params or ():
         name, key, value = parse_param(text)
-        matches = [i for i, c in enumerate(controllers) if name in _names(c)]
-        if not matches:
-            known = sorted(set().union(*(_names(c) for c in controllers)))
+        found = False
+        for i, c in enumerate(controllers):
+            if name in _names(c):
+                controllers[i] = ControllerSpec(c.spec, merged(c.params, {key: value}))
+                found = True
+            elif name in _nested(c):
+                sub = c.params.get(name, {})
+                sub = merged(sub if isinstance(sub, dict) else {}, {key: value})
+                controllers[i] = ControllerSpec(c.spec, {**c.params, name: sub})
+                found = True
+        if not found:
+            known = sorted(set().union(*(_names(c) | set(_nested(c)) for c in controllers)))
             raise ScenarioError(
                 f"--param {text!r}: the run has no controller '{name}'; it has {known}"
             )
-        for i in matches:
-            c = controllers[i]
-            controllers[i] = ControllerSpec(c.spec, {**c.params, key: value})
     if not specs and not params:
         return scenario
     raw = dict(scenario.raw)

@@ -70,10 +70,10 @@ import pinocchio as pin
 
 from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from harpy_control.controller import Controller
-from harpy_control.exceptions import ScenarioError
+from harpy_control.exceptions import HarpyError, ScenarioError
 from harpy_control.registry import make_controller, resolve_controller
 from harpy_control.robot_model import HarpyModel
-from harpy_control.robot_params import NESTED, RobotTuning
+from harpy_control.robot_params import RobotTuning, merged
 from harpy_control.standing_controller import standing_posture
 from sim.disturbances import Disturbance, parse_disturbances
 from sim.faults import ThrusterFault, parse_faults
@@ -186,37 +186,6 @@ class Scenario:
 
     def build_controllers(self) -> list[Controller]:
         return [c.build() for c in self.controllers]
-
-    def with_robot_params(self, tuning: RobotTuning) -> Scenario:
-        """This scenario with a robot's tuned parameters on its controllers' own
-        (:mod:`harpy_control.robot_params`): a controller takes the robot's table for its
-        registered name over the scenario's parameters (tables merged key by key: a
-        scenario is written for any robot, and the robot's file holds what this robot needs
-        where the two differ); the supervisor's sub-controllers take theirs over its
-        ``walking`` and ``jump``; the robot's ``[ground]`` goes over the scenario's. The
-        result is parsed again, so its raw dict (the record's scenario) holds what runs.
-        ``--param`` is applied after this, over both.
-
-        Raises:
-            ControllerNotFound: A controller's spec names no controller.
-            ScenarioError: A merged value is wrong (e.g. an unknown ground key).
-        """
-        if not tuning:
-            return self
-        robot_params = tuning.params
-        raw = copy.deepcopy(self.raw)
-        raw["name"] = self.name
-        raw["ground"] = _merged(raw.get("ground", {}), dict(tuning.ground))
-        controllers = []
-        for spec in self.controllers:
-            name = resolve_controller(spec.spec).name
-            params = _merged(spec.params, dict(robot_params.get(name, {})))
-            for sub in NESTED.get(name, ()):
-                if sub in robot_params:
-                    params[sub] = _merged(params.get(sub, {}), dict(robot_params[sub]))
-            controllers.append({"spec": spec.spec, "params": params})
-        raw["controllers"] = controllers
-        return parse_scenario(raw, self.name)
 
     def simulator(self, robot: HarpyModel, controllers: Sequence[Controller]) -> Simulator:
         """The loop of this scenario on ``robot``: its terrain, ground, step, pushes,
@@ -362,24 +331,15 @@ def _scenario_path(name_or_path: str | Path, relative_to: Path | None = None) ->
     return path
 
 
-def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``over`` on ``base``: tables merged key by key, everything else (arrays included)
-    replaced."""
-    out = copy.deepcopy(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merged(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
-def _read_raw(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+def _read_raw(
+    path: Path, chain: tuple[Path, ...] = (), names: list[str] | None = None
+) -> dict[str, Any]:
     """A scenario file's tables, with its ``base`` (another scenario, by name or by a path
-    relative to the file) underneath: a variant names what it changes, nothing else."""
+    relative to the file) underneath: a variant names what it changes, nothing else.
+    ``names`` gets the name of each file of the chain, the base first."""
     if path.resolve() in chain:
-        names = " -> ".join(str(p) for p in (*chain, path.resolve()))
-        raise ScenarioError(f"scenario '{path}': its bases form a cycle ({names})")
+        cycle = " -> ".join(str(p) for p in (*chain, path.resolve()))
+        raise ScenarioError(f"scenario '{path}': its bases form a cycle ({cycle})")
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -387,23 +347,69 @@ def _read_raw(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"scenario '{path}' is not valid TOML: {exc}") from exc
     base = raw.pop("base", None)
-    if base is None:
-        return raw
-    if not isinstance(base, str) or not base:
-        raise ScenarioError(f"scenario '{path}': base must be a scenario's name or path")
-    below = _read_raw(_scenario_path(base, path.parent), (*chain, path.resolve()))
-    return _merged(below, raw)
+    if base is not None:
+        if not isinstance(base, str) or not base:
+            raise ScenarioError(f"scenario '{path}': base must be a scenario's name or path")
+        below = _read_raw(_scenario_path(base, path.parent), (*chain, path.resolve()), names)
+        raw = merged(below, raw)
+    if names is not None:
+        names.append(str(raw["name"]) if isinstance(raw.get("name"), str) else path.stem)
+    return raw
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a built-in scenario by name, or a TOML file by path.
+def load_scenario(name_or_path: str | Path, tuning: RobotTuning | None = None) -> Scenario:
+    """Load a built-in scenario by name, or a TOML file by path, for a robot.
 
     A file may start from another scenario: ``base = "paper"`` (or a path relative to the
     file) takes that scenario's tables, and the file's own replace or extend them (tables
     merged key by key; arrays, such as ``[[disturbances]]``, replaced).
 
+    The robot's tuned parameters go underneath the scenario's
+    (:mod:`harpy_control.robot_params`, layers 2-4): a controller's parameters are the
+    robot's table for its registered name (and for this scenario), with the scenario's over
+    them; the robot's ``[ground]`` under the scenario's. The raw dict (the record's
+    scenario) holds what runs.
+
+    Args:
+        name_or_path: A built-in scenario's name or a TOML path.
+        tuning: The robot's file (:func:`~harpy_control.robot_library.robot_params`);
+            ``None``: the default robot's (Harpy's); ``RobotTuning()``: the scenario alone.
+
     Raises:
         ScenarioError: Not found, not TOML, or invalid; a cycle of bases.
     """
     path = _scenario_path(name_or_path)
-    return parse_scenario(_read_raw(path), str(path))
+    names: list[str] = []
+    raw = _read_raw(path, names=names)
+    if tuning is None:
+        from harpy_control.robot_library import robot_params
+
+        tuning = robot_params()
+    return parse_scenario(_tuned(raw, tuning, names), str(path))
+
+
+def _tuned(raw: dict[str, Any], tuning: RobotTuning, names: Sequence[str]) -> dict[str, Any]:
+    """``raw`` over the robot's tuned parameters (see :func:`load_scenario`); an entry that
+    is not well formed is left as it is, for :func:`parse_scenario` to name."""
+    if not tuning:
+        return raw
+    raw = copy.deepcopy(raw)
+    if tuning.ground:
+        ground = raw.get("ground", {})
+        raw["ground"] = merged(tuning.ground, ground) if isinstance(ground, dict) else ground
+    robot_params = tuning.params_for(names)
+    entries = raw.get("controllers")
+    for entry in entries if isinstance(entries, list) else ():
+        if not isinstance(entry, dict) or not isinstance(entry.get("spec"), str):
+            continue
+        params = entry.get("params", {})
+        if not isinstance(params, dict):
+            continue
+        try:
+            name = resolve_controller(entry["spec"]).name
+        except HarpyError:
+            continue  # named when the controllers are built
+        tuned = tuning.controller_params(name, params, robot_params)
+        if tuned or "params" in entry:
+            entry["params"] = tuned
+    return raw

@@ -69,8 +69,8 @@ class SweepSpec:
         scheduler: Address of an existing Dask scheduler (instead of a local cluster).
         urdf: The robot file (default ``urdf/harpy.urdf``).
         robot: A robot by name instead (:mod:`harpy_control.robot_library`): its URDF with
-            its roles, and its tuned parameters over the scenario's
-            (:mod:`harpy_control.robot_params`).
+            its roles, and its tuned parameters under the scenario's
+            (:mod:`harpy_control.robot_params`; Harpy's when no robot is named).
     """
 
     scenario: str
@@ -420,9 +420,8 @@ def run_sweep(
     """
     from sim.scenario import SCENARIO_DIR, load_scenario
 
-    scenario = load_scenario(spec.scenario)
-    if spec.robot is not None:  # its URDF with its roles; its gains over the scenario's
-        scenario = scenario.with_robot_params(robot_params(spec.robot))
+    scenario = load_scenario(spec.scenario, robot_params(spec.robot))  # Harpy's by default
+    if spec.robot is not None:  # its URDF with its roles
         source = robot_source(spec.robot)
     else:
         source = read_urdf(spec.urdf if spec.urdf is not None else DEFAULT_URDF)
