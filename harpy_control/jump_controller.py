@@ -27,6 +27,7 @@ as :class:`~harpy_control.standing_controller.StandingController` does.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from typing import Any
@@ -73,9 +74,12 @@ class JumpController(Controller):
             the leg's geometry allows).
         foot_y: Lateral foot positions from the centreline when standing [m].
         foot_height: Standing foot height below the hip frontal joint [m].
-        design_leg_length: The leg length ``foot_y`` and ``foot_height`` are
-            given for [m]; on a robot they are scaled by its leg length over this one
-            (:func:`~harpy_control.bezier_gait.leg_scale`). Default: the paper's leg.
+        design_leg_length: The leg length the jump's lengths (``foot_y``, ``foot_height``,
+            ``sink``, ``margin``, and the planner's ``allowance``, ``sink`` and
+            ``min_lift``) are given for [m]; on a robot they are scaled by its leg length
+            over this one (:func:`~harpy_control.bezier_gait.leg_scale`; times are not, so
+            the lift's least speed scales as a length). Default: the paper's leg. Angles
+            (``q_c_deg``, ``knee``) are the same on any leg of the same shape.
         start_time: When the crouch begins [s].
         t_crouch, t_recover: Durations of the ground blends [s].
         t_takeoff, t_landing, sink: The fixed reference's ease-in and ease-out [s] and
@@ -137,7 +141,7 @@ class JumpController(Controller):
         FlightReference((0.0, 0.0), 0.0, 0.0, **self.reference)  # checks the durations
         self.margin = float(margin)
         self.planner_options = dict(planner or {})
-        self.planner_params = PlannerParams(margin=self.margin, **self.planner_options)
+        self.planner_params = PlannerParams(margin=self.margin, **self.planner_options)  # as given
         self.q_c = math.radians(float(q_c_deg))
         self.knee = float(knee)
         self.foot_y = (float(foot_y[0]), float(foot_y[1]))
@@ -195,9 +199,24 @@ class JumpController(Controller):
     def initial_posture(self, robot: HarpyModel) -> np.ndarray:
         return self._standing(robot)
 
+    def _scaled(self, robot: HarpyModel) -> tuple[dict[str, float], PlannerParams]:
+        """The fixed reference's durations and sink, and the planner's parameters, with
+        their lengths (and the lift's least speed) on ``robot``'s legs."""
+        scale = leg_scale(robot, self.design_leg_length)
+        p = self.planner_params
+        planner = dataclasses.replace(
+            p,
+            margin=scale * p.margin,
+            allowance=scale * p.allowance,
+            sink=scale * p.sink,
+            min_lift=scale * p.min_lift,
+        )
+        return {**self.reference, "sink": scale * self.reference["sink"]}, planner
+
     def reset(self, robot: HarpyModel, observation: Observation) -> None:
         self.robot = robot
         self.data = robot.model.createData()
+        self.fixed_reference, planner_params = self._scaled(robot)
         self.stand_joints = self._standing(robot)
         left, right = (float(self.stand_joints[leg.v_index[0] - 6]) for leg in robot.params.legs)
         frontal = (left, right)
@@ -226,7 +245,7 @@ class JumpController(Controller):
             robot.params.gravity,
             float(np.sum(robot.params.thrust_limits)),
             (float(self.flight.mpc.u_max[0]), float(self.flight.mpc.u_max[1])),
-            self.planner_params,
+            planner_params,
             hang_pitch=self.flight.mpc.theta_h,
         )
         self.plan: JumpPlan | None = None
@@ -305,7 +324,7 @@ class JumpController(Controller):
         """The flight from here: the fixed ``a``, ``b``, or the plan over the terrain."""
         start = self.flight.lift_off_com(obs)
         if self.fixed is not None:
-            return FlightReference(start, *self.fixed, **self.reference)
+            return FlightReference(start, *self.fixed, **self.fixed_reference)
         target = self.target(obs.terrain, start[0])
         obstacles = obs.terrain.obstacles
         if target is None:  # free ground: the least jump the planner allows
@@ -316,7 +335,7 @@ class JumpController(Controller):
         if plan.reference is None:
             log.warning("jump at t = %.3f s: %s; flying the paper's a = 0.9, b = 0.8",
                         obs.t, plan.reason)  # fmt: skip
-            return FlightReference(start, 0.9, 0.8, **self.reference)
+            return FlightReference(start, 0.9, 0.8, **self.fixed_reference)
         if not plan.found:
             log.warning("jump at t = %.3f s over '%s': %s; flying the least-thrust plan",
                         obs.t, target.name if target else "-", plan.reason)  # fmt: skip

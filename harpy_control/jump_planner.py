@@ -187,6 +187,11 @@ class PlannerParams:
 
     A plan's cost is its peak net thrust plus five times its peak fore-aft thrust [N]: the
     fore-aft part, acting above the CoM, also swings the hanging robot.
+
+    The values are the robot's: :class:`~harpy_control.jump_controller.JumpController`
+    gives ``margin``, ``allowance``, ``sink`` and ``min_lift`` for the paper's leg and scales
+    them by the robot's leg (exactly 1 on Harpy). The fractions, the angle and the speed
+    grid (a search range, wide enough for either robot) are the same on any robot.
     """
 
     margin: float = 0.05

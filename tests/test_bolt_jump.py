@@ -67,3 +67,37 @@ def test_bolt_jumps_over_a_box_lands_and_stands(tmp_path, bolt, scenario) -> Non
     assert record.mode_names[record["mode"][-1]] == "stand"
     grf = record["grf"][tail, :, 2].sum(axis=1).mean()
     assert grf == pytest.approx(m["weight_n"], rel=0.02)
+
+
+def test_the_jumps_lengths_follow_the_leg(bolt) -> None:
+    """The jump's clearance margin, tracking allowance, landing sink and least lift speed
+    are given for the paper's leg and scaled by the robot's (its largest reach over
+    0.676 m): exactly as given on Harpy, times 0.597 on Bolt; the fixed reference's sink
+    too. Angles and the planner's fractions are the same on both."""
+    from harpy_control.controller import Observation
+    from harpy_control.jump_controller import JumpController
+    from harpy_control.robot_library import robot_params
+
+    given = {"margin": 0.05, "allowance": 0.04, "sink": 0.05, "min_lift": 0.3}
+    for name, robot in (("harpy", HarpyModel.load()), ("bolt", bolt)):
+        scale = leg_length(robot) / (np.hypot(0.1, 0.3) + 0.36)  # Harpy's thigh and shank
+        tuned = robot_params(name).params["jump"]  # e.g. Bolt's legs hang straight
+        jump = JumpController(a=0.9, b=0.8, **tuned)
+        planned = JumpController(**tuned)
+        q = robot.configuration(joints=jump.initial_posture(robot))
+        obs = Observation(
+            t=0.0, q=q, v=np.zeros(robot.nv), foot_position=np.zeros((2, 3)),
+            foot_velocity=np.zeros((2, 3)), foot_force=np.zeros((2, 3)),
+            foot_contact=np.ones(2, bool),
+        )  # fmt: skip
+        for ctrl in (jump, planned):
+            ctrl.reset(robot, obs)
+            p = ctrl.planner.params
+            for key, value in given.items():
+                assert getattr(p, key) == pytest.approx(scale * value, rel=1e-12), key
+            assert (p.thrust_fraction, p.max_pitch_deg) == (0.9, 70.0)
+        assert jump.fixed_reference["sink"] == pytest.approx(scale * 0.05, rel=1e-12)
+        assert jump.parameters()["sink"] == 0.05 and jump.parameters()["margin"] == 0.05
+        if robot is not bolt:  # Harpy: bit for bit as given
+            assert all(getattr(planned.planner.params, k) == v for k, v in given.items())
+    assert scale == pytest.approx(0.5969, abs=1e-4)
