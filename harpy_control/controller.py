@@ -24,7 +24,25 @@ import numpy as np
 from harpy_control.robot_model import HarpyModel
 from harpy_control.terrain_view import FlatTerrainView, TerrainView
 
-__all__ = ["Observation", "JointTargets", "Command", "Controller"]
+__all__ = [
+    "Observation",
+    "JointTargets",
+    "Command",
+    "Controller",
+    "LOADED_FRACTION",
+    "loaded_force",
+]
+
+LOADED_FRACTION = 0.025
+"""Share of the robot's weight above which a foot's normal force counts as load (a floor
+under the contact's small forces while a foot touches down or lifts off): 1.006 N on Harpy,
+0.31 N on Bolt."""
+
+
+def loaded_force(robot: HarpyModel) -> float:
+    """The normal force above which a foot counts as loaded [N] (:data:`LOADED_FRACTION`
+    of the robot's weight, from the model)."""
+    return LOADED_FRACTION * robot.params.total_mass * robot.params.gravity
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_scale
-from harpy_control.controller import Command, Controller, JointTargets, Observation
+from harpy_control.controller import Command, Controller, JointTargets, Observation, loaded_force
 from harpy_control.exceptions import JumpInfeasible
 from harpy_control.flight_controller import FlightStack
 from harpy_control.jump_planner import (
@@ -363,7 +363,7 @@ class JumpController(Controller):
         data = self.data
         tau_ff = pin.computeGeneralizedGravity(robot.model, data, q).copy()
         loads = np.maximum(obs.foot_force[:, 2], 0.0)
-        if loads.sum() > 1.0:
+        if loads.sum() > loaded_force(robot):
             weight = robot.params.total_mass * robot.params.gravity
             for k, fid in enumerate(robot.foot_ids):
                 jac = pin.computeFrameJacobian(

@@ -55,7 +55,7 @@ from harpy_control.bezier_gait import (
     BezierGait,
     leg_scale,
 )
-from harpy_control.controller import Command, Controller, JointTargets, Observation
+from harpy_control.controller import Command, Controller, JointTargets, Observation, loaded_force
 from harpy_control.grf_constraints import GRFConstraints, double_support_split_matrix
 from harpy_control.inverse_kinematics import LegIK
 from harpy_control.lean_constraints import lean_rows
@@ -74,7 +74,6 @@ __all__ = ["WalkingController", "gait_posture"]
 
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
 _H_ROWS = 10  # constraint rows recorded: friction pyramid and minimum load, per foot
-_LOADED = 1.0  # [N] normal force above which a foot counts as loaded (the ERG governs it)
 
 
 def _foot_targets_torso(robot: HarpyModel, rel: np.ndarray) -> np.ndarray:
@@ -371,6 +370,7 @@ class WalkingController(Controller):
         self.feet_now = observation.foot_position
         self.feet_force_now = observation.foot_force
         self.touchdown_load = 0.1 * robot.params.total_mass * robot.params.gravity
+        self.loaded_force = loaded_force(robot)
         self.n_thrusters = len(robot.thruster_ids)
         self.end_offset = self._end_offset() if self.finish == "together" else np.zeros((2, 3))
         self.clock = StepClock(
@@ -624,7 +624,8 @@ class WalkingController(Controller):
         x_w = self.x_w
         contact = observation.foot_contact
         forces = observation.foot_force
-        loaded = np.array([bool(contact[k]) and forces[k, 2] > _LOADED for k in range(2)])
+        floor = self.loaded_force  # a foot above it is loaded: the ERG governs it
+        loaded = np.array([bool(contact[k]) and forces[k, 2] > floor for k in range(2)])
         carrying = np.ones(2, bool) if mode == "stand" else np.arange(2) == stance
         support = loaded | carrying
         mus = self._assumed_friction(observation)
@@ -719,7 +720,7 @@ class WalkingController(Controller):
         p_b = q[:3]
         v_b = rot @ v[:3]
         loads = np.maximum(observation.foot_force[:, 2], 0.0)
-        share = loads / loads.sum() if loads.sum() > 1.0 else np.eye(2)[ph.stance]
+        share = loads / loads.sum() if loads.sum() > self.loaded_force else np.eye(2)[ph.stance]
         pivot = self.anchor[ph.stance]
         if mode == "stand":
             share = _static_share(p_b, self.anchor)

@@ -335,3 +335,14 @@ def test_sweep_robot_bolt_runs_bolt_with_its_file(tmp_path) -> None:
         "--vary", "ground.mu_s=uniform(0.5,0.8)", "--out", "p", cwd=tmp_path,
     )  # fmt: skip
     assert proc.returncode == 2 and "--urdf or --robot" in proc.stderr
+
+
+def test_the_loaded_foot_floor_follows_the_weight() -> None:
+    """A foot counts as loaded above 2.5 % of the robot's weight (about 1 N on Harpy),
+    not above a fixed 1 N: on Bolt that would be 8 % of its weight."""
+    from harpy_control.controller import loaded_force
+
+    harpy, bolt = HarpyModel.load(), HarpyModel.load(robot="bolt")
+    weights = [sum(i.mass for i in r.model.inertias) * 9.81 for r in (harpy, bolt)]
+    assert loaded_force(harpy) == pytest.approx(1.0, rel=0.01)
+    assert loaded_force(bolt) / loaded_force(harpy) == pytest.approx(weights[1] / weights[0])
