@@ -67,7 +67,9 @@ class LegIK:
         self.tolerance = tolerance
         self.damping = damping
         self.max_iterations = max_iterations
-        self.max_step = 0.05  # [m] of foot motion asked of one linearised step
+        # [m] of foot motion asked of one linearised step: a safeguard of the solver (a
+        # shorter leg takes more iterations, lands on the same joints), not a robot length
+        self.max_step = 0.05
         self._max_step_scale = 1.0
         self._q_slices: list[slice] = []
         self._v_slices: list[slice] = []

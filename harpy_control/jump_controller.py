@@ -211,6 +211,7 @@ class JumpController(Controller):
             sink=scale * p.sink,
             min_lift=scale * p.min_lift,
         )
+        self.speed_scale = scale  # times are kept: speeds scale as lengths
         return {**self.reference, "sink": scale * self.reference["sink"]}, planner
 
     def reset(self, robot: HarpyModel, observation: Observation) -> None:
@@ -333,9 +334,10 @@ class JumpController(Controller):
             plan = self.planner.plan(start, self.reference["period"], obstacles, target=target)
         self.plan = plan
         if plan.reference is None:
-            log.warning("jump at t = %.3f s: %s; flying the paper's a = 0.9, b = 0.8",
-                        obs.t, plan.reason)  # fmt: skip
-            return FlightReference(start, 0.9, 0.8, **self.fixed_reference)
+            s = self.speed_scale  # the paper's speeds are for Harpy's leg
+            log.warning("jump at t = %.3f s: %s; flying the paper's a = 0.9, b = 0.8 m/s "
+                        "(times the leg's scale, %.3f)", obs.t, plan.reason, s)  # fmt: skip
+            return FlightReference(start, s * 0.9, s * 0.8, **self.fixed_reference)
         if not plan.found:
             log.warning("jump at t = %.3f s over '%s': %s; flying the least-thrust plan",
                         obs.t, target.name if target else "-", plan.reason)  # fmt: skip

@@ -103,7 +103,8 @@ def _clear_of_edges(terrain: TerrainView, x: float, y: float, margin: float) -> 
     """How far to move a landing point along x [m] so that the surface is level within
     ``margin`` of it on either side: the smallest shift (in 5 mm steps, up to three margins,
     forward first) that keeps a point foot off a step's edge; 0 where the ground is level
-    or no such point is near."""
+    or no such point is near. The 5 mm is the search's resolution, not a robot's length
+    (``margin``, the edge margin, is scaled by the leg)."""
     if margin <= 0.0:
         return 0.0
     for i in range(int(round(3.0 * margin / 0.005)) + 1):
