@@ -129,6 +129,14 @@ def test_a_robots_scenario_tables_go_over_its_params_by_name_and_base(tmp_path) 
     assert _params(load_scenario("ice"), "walking")["min_normal_force"] == 5.0
     bolt = load_scenario("walk", robot_params("bolt"))
     assert _params(bolt, "frontal_stabilizer")["kp_yaw"] == 7.30
+    # a scenario's own value goes over the robot's table for the scenario
+    mine = tmp_path / "yaw.toml"
+    mine.write_text(
+        'base = "walk"\n[[controllers]]\nspec = "walking"\n[[controllers]]\n'
+        'spec = "frontal_stabilizer"\n[controllers.params]\nkp_yaw = 5.0\n'
+    )
+    frontal = _params(load_scenario(mine), "frontal_stabilizer")
+    assert (frontal["kp_yaw"], frontal["kd_yaw"]) == (5.0, 2.0)
 
 
 def _tuned_keys(tuning: RobotTuning) -> set[tuple[str, str]]:
