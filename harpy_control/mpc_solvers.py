@@ -27,7 +27,14 @@ import qpsolvers
 
 from harpy_control.exceptions import ScenarioError
 
-__all__ = ["DEFAULT_SOLVER", "QPSolution", "QPSolver", "available_qp_solvers", "make_qp_solver"]
+__all__ = [
+    "DEFAULT_SOLVER",
+    "QPSolution",
+    "QPSolver",
+    "available_qp_solvers",
+    "make_qp_solver",
+    "polish_box_qp",
+]
 
 DEFAULT_SOLVER = "proxqp"
 _PROXQP_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -112,8 +119,47 @@ class _ProxQP(QPSolver):
         x = results.x
         # a solved x is in the box, so its squared norm is finite iff all its entries are
         if status == _PROXQP_SOLVED and math.isfinite(float(x @ x)):
-            return QPSolution(x.copy(), "solved")
+            exact = polish_box_qp(H, g, self.lower, self.upper, x)
+            return QPSolution(x.copy() if exact is None else exact, "solved")
         return QPSolution(None, f"failed ({status})")
+
+
+def polish_box_qp(
+    H: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray
+) -> np.ndarray | None:
+    """The exact minimiser of ``1/2 U^T H U + g^T U`` in the box, from the active set of an
+    approximate one ``x``: the bounds ``x`` sits on (within 1e-7 of the box's size) held,
+    the free entries from the stationarity ``H_ff U_f = -(g_f + H_fa U_a)``, the set
+    corrected until the KKT conditions hold (free entries inside the box, the gradient
+    pushing each held entry out of it); ``None`` if that takes more changes than entries.
+
+    Why: ProxQP's dense solver returns, for the same problem from the same start, minimisers
+    that differ by ~1e-13 between solver objects (its workspace's memory), and a closed loop
+    amplifies that into records that differ run to run. The polished point depends only on
+    ``H``, ``g`` and the active set, so the same inputs give the same plan, bit for bit.
+    """
+    n = len(g)
+    tol = 1e-7 * np.maximum(upper - lower, 1.0)
+    at_lower = x <= lower + tol
+    at_upper = ~at_lower & (x >= upper - tol)
+    for _ in range(n + 1):
+        held = at_lower | at_upper
+        free = ~held
+        u = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
+        if free.any():
+            rhs = -(g[free] + H[np.ix_(free, held)] @ u[held])
+            try:
+                u[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+            except np.linalg.LinAlgError:
+                return None
+        gradient = H @ u + g
+        below, above = free & (u < lower), free & (u > upper)
+        release = (at_lower & (gradient < 0.0)) | (at_upper & (gradient > 0.0))
+        if not (below.any() or above.any() or release.any()):
+            return u
+        at_lower = (at_lower & ~release) | below
+        at_upper = (at_upper & ~release) | above
+    return None
 
 
 class _Qpsolvers(QPSolver):

@@ -101,3 +101,21 @@ def test_the_jumps_lengths_follow_the_leg(bolt) -> None:
         if robot is not bolt:  # Harpy: bit for bit as given
             assert all(getattr(planned.planner.params, k) == v for k, v in given.items())
     assert scale == pytest.approx(0.5969, abs=1e-4)
+
+
+def test_bolts_paper_run_is_the_same_record_twice(tmp_path) -> None:
+    """Bolt's paper run, twice: the same record bit for bit (wall-clock signals aside).
+    Its MPC's QPs are where ProxQP's minimisers differ between solver objects by ~1e-13,
+    which the polish removes (harpy_control/mpc_solvers.py); without it the two runs part
+    at the second flight."""
+    for k in (1, 2):
+        proc = run_harpy(
+            "run", "paper", "--robot", "bolt", "--log", f"r{k}.npz", "--no-progress", cwd=tmp_path
+        )
+        assert proc.returncode == 0, proc.stderr
+    a, b = Record.load(tmp_path / "r1.npz"), Record.load(tmp_path / "r2.npz")
+    clock = {"signal/erg_us", "signal/mpc_solve_us", "signal/mpc_tick_us", "signal/mpc_late"}
+    keys = [k for k in a.arrays if k not in clock]
+    assert set(keys) == {k for k in b.arrays if k not in clock} and "q" in keys
+    for key in keys:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)

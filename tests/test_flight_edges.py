@@ -209,3 +209,53 @@ def test_the_hover_state_hangs_at_its_height_balanced(mpc: FlightMPC) -> None:
         np.testing.assert_array_equal(x[4:], 0.0)
         np.testing.assert_allclose(mpc.model.acceleration(x[:4], x[4:], u), 0.0, atol=1e-12)
     np.testing.assert_array_equal(mpc.hover_state()[0][1], 1.0)
+
+
+# ---------------------------------------------------------------- the polished minimiser
+def random_box_qp(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A strictly convex 12-variable QP whose unconstrained minimiser leaves its box."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(12, 12))
+    H = A @ A.T + 0.1 * np.eye(12)
+    g = rng.normal(size=12) * 5.0
+    upper = rng.uniform(0.2, 1.0, 12)
+    return H, g, -upper, upper
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_polished_minimiser_is_the_exact_kkt_point(seed: int) -> None:
+    """From ProxQP's approximate minimiser: the KKT conditions exactly (the free entries'
+    gradient zero to rounding, each held entry's gradient pushing out of the box), and the
+    same point as an active-set solver's (quadprog, through qpsolvers)."""
+    from harpy_control.mpc_solvers import polish_box_qp
+
+    H, g, lower, upper = random_box_qp(seed)
+    approx = make_qp_solver("proxqp", lower, upper, 200).solve(H, g, np.zeros(12))
+    assert approx.status == "solved"
+    u = polish_box_qp(H, g, lower, upper, approx.x)
+    assert u is not None
+    gradient = H @ u + g
+    at_lower, at_upper = u == lower, u == upper
+    free = ~(at_lower | at_upper)
+    assert (at_lower | at_upper).any() and free.any()  # both kinds in every draw
+    np.testing.assert_allclose(gradient[free], 0.0, atol=1e-11)
+    assert (gradient[at_lower] >= 0.0).all() and (gradient[at_upper] <= 0.0).all()
+    assert ((lower <= u) & (u <= upper)).all()
+    pytest.importorskip("quadprog")
+    other = make_qp_solver("quadprog", lower, upper, 200).solve(H, g, np.zeros(12))
+    np.testing.assert_allclose(u, other.x, atol=1e-9)
+
+
+def test_the_polished_minimiser_does_not_depend_on_the_start() -> None:
+    """Starts that differ by what ProxQP's minimisers differ by between solver objects
+    (~1e-13), and a start with a wrong active set: the same point, bit for bit."""
+    from harpy_control.mpc_solvers import polish_box_qp
+
+    H, g, lower, upper = random_box_qp(3)
+    x = make_qp_solver("proxqp", lower, upper, 200).solve(H, g, np.zeros(12)).x
+    exact = polish_box_qp(H, g, lower, upper, x)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        nudged = np.clip(x + rng.normal(scale=1e-13, size=12), lower, upper)
+        np.testing.assert_array_equal(polish_box_qp(H, g, lower, upper, nudged), exact)
+    np.testing.assert_array_equal(polish_box_qp(H, g, lower, upper, np.zeros(12)), exact)
