@@ -210,6 +210,8 @@ class JumpController(Controller):
             allowance=scale * p.allowance,
             sink=scale * p.sink,
             min_lift=scale * p.min_lift,
+            lift_off_reach=(scale * p.lift_off_reach[0], scale * p.lift_off_reach[1]),
+            lift_off_step=scale * p.lift_off_step,
         )
         self.speed_scale = scale  # times are kept: speeds scale as lengths
         return {**self.reference, "sink": scale * self.reference["sink"]}, planner

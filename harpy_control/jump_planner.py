@@ -181,6 +181,10 @@ class PlannerParams:
         dt: Time step of the clearance check along the reference [s].
         min_thrust: Least vertical thrust a plan may ask for, per unit of weight (the thrust
             never pulls down, and the hanging robot's attitude needs some to act on).
+        lift_off_reach: How far before an obstacle's near face the robot's front may be at
+            lift-off, the least and the most [m] (where the walk before a jump may end).
+        lift_off_step: Spacing of the lift-offs tried over that reach [m] (twice as wide in
+            the check made before a run, :meth:`JumpPlanner.feasible_somewhere`).
         max_pitch_deg: Largest torso pitch a plan may ask for [deg]: the MPC's attitude
             leans with the thrust (:meth:`~harpy_control.flight_mpc.FlightMPC.tilt`), so the
             thrust's lean from vertical is kept within this less the hanging pitch
@@ -205,6 +209,8 @@ class PlannerParams:
     dt: float = 0.01
     max_pitch_deg: float = 70.0
     min_thrust: float = 0.1
+    lift_off_reach: tuple[float, float] = (0.1, 1.5)
+    lift_off_step: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -435,11 +441,12 @@ class JumpPlanner:
         y: float = 0.0,
     ) -> JumpPlan:
         """The best plan over ``obstacle`` from any lift-off in front of it (the CoM at
-        ``height``, its front 0.1 to 1.5 m before the near face, every 5 cm), the other
-        ``obstacles`` cleared too: the check made before a run, when where the walk ends is
-        not known yet."""
+        ``height``, its front over :attr:`PlannerParams.lift_off_reach` before the near
+        face, every twice ``lift_off_step``), the other ``obstacles`` cleared too: the
+        check made before a run, when where the walk ends is not known yet."""
         best: JumpPlan | None = None
-        gaps = np.arange(0.1, 1.5001, 0.1)
+        (near, far), step = self.params.lift_off_reach, 2.0 * self.params.lift_off_step
+        gaps = np.arange(near, far + 1e-4 * step, step)
         for _, plan in self._lift_offs(obstacle, height, duration, obstacles, y, gaps):
             if plan.found:
                 return plan
@@ -471,17 +478,17 @@ class JumpPlanner:
         duration: float,
         obstacles: Sequence[Obstacle] = (),
         y: float = 0.0,
-        step: float = 0.05,
-        reach: tuple[float, float] = (0.1, 1.5),
     ) -> tuple[float, JumpPlan] | None:
         """Where the walk before a jump over ``obstacle`` should end: the CoM's x at
         lift-off [m] in the middle of the widest run of lift-offs that clear (the robot's
-        front ``reach`` [m] before the near face, every ``step``; the CoM at ``height``),
+        front :attr:`PlannerParams.lift_off_reach` before the near face, every
+        ``lift_off_step``; the CoM at ``height``),
         with its plan; ``None`` when none clears. The middle, not the cheapest: a walk
         ends where it is told only to a few centimetres, and the plan made at the actual
         lift-off must still clear (the cheapest is often at the run's near end, where the
         flight is slowest)."""
-        gaps = np.arange(reach[0], reach[1] + 1e-9, step)
+        (near, far), step = self.params.lift_off_reach, self.params.lift_off_step
+        gaps = np.arange(near, far + 1e-9, step)
         found = [
             (x0, plan) if plan.found else None
             for x0, plan in self._lift_offs(obstacle, height, duration, obstacles, y, gaps)

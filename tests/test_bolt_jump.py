@@ -96,6 +96,9 @@ def test_the_jumps_lengths_follow_the_leg(bolt) -> None:
             for key, value in given.items():
                 assert getattr(p, key) == pytest.approx(scale * value, rel=1e-12), key
             assert (p.thrust_fraction, p.max_pitch_deg) == (0.9, 70.0)
+            # where the walk before a jump may end: a length, scaled too
+            np.testing.assert_allclose(p.lift_off_reach, (scale * 0.1, scale * 1.5), rtol=1e-12)
+            assert p.lift_off_step == pytest.approx(scale * 0.05, rel=1e-12)
         assert jump.fixed_reference["sink"] == pytest.approx(scale * 0.05, rel=1e-12)
         assert jump.parameters()["sink"] == 0.05 and jump.parameters()["margin"] == 0.05
         if robot is not bolt:  # Harpy: bit for bit as given
