@@ -1,16 +1,20 @@
-# scikit-build-core's entry (pyproject.toml): the package is pure Python plus an optional
-# compiled step kernel (kernel/, a nanobind module on the pin wheel's libpinocchio).
+# scikit-build-core's entry (pyproject.toml): the package is pure Python plus two optional
+# compiled modules (kernel/, nanobind): the step kernel on the pin wheel's libpinocchio
+# (installed as sim/_harpy_kernel) and the flight MPC's tick on ProxQP's headers
+# (harpy_control/_harpy_mpc).
 #
-# The kernel is configured and built here as a project of its own, at configure time, so
+# They are configured and built here as a project of their own, at configure time, so
 # that any failure (no compiler, no Pinocchio CMake config, a compile error) leaves an
 # install that succeeds and runs on the Python path (sim/step_kernel.py says so in one
-# line). HARPY_KERNEL_BUILD=0 skips it.
+# line; the MPC falls back silently), and a failure of one leaves the other.
+# HARPY_KERNEL_BUILD=0 skips both.
 cmake_minimum_required(VERSION 3.18)
 project(harpy_control LANGUAGES NONE)
 
 set(kernel_built FALSE)
+set(mpc_built FALSE)
 if(DEFINED ENV{HARPY_KERNEL_BUILD} AND "$ENV{HARPY_KERNEL_BUILD}" STREQUAL "0")
-  message(STATUS "harpy: HARPY_KERNEL_BUILD=0, the compiled step kernel is not built")
+  message(STATUS "harpy: HARPY_KERNEL_BUILD=0, the compiled modules are not built")
 else()
   find_package(Python 3.11 COMPONENTS Interpreter REQUIRED)
   # the kernel refuses to load against another Pinocchio release than it was built on
@@ -29,7 +33,8 @@ else()
     # each install has its own build environment (pip's isolation): the kernel is built
     # afresh against it, nothing kept from a previous one (its paths are gone)
     file(REMOVE_RECURSE "${kernel_build}")
-    message(STATUS "harpy: building the compiled step kernel (about a minute on 2 idle cores)")
+    message(STATUS "harpy: building the compiled step kernel and MPC tick (about a minute "
+                   "on 2 idle cores)")
     execute_process(
       COMMAND "${CMAKE_COMMAND}" -S "${CMAKE_CURRENT_SOURCE_DIR}/kernel" -B "${kernel_build}"
         -G "${CMAKE_GENERATOR}" -DCMAKE_BUILD_TYPE=Release
@@ -37,13 +42,28 @@ else()
         "-DCMAKE_PREFIX_PATH=${cmeel_prefix};${nanobind_dir}"
       RESULT_VARIABLE rc_configure)
     if(rc_configure EQUAL 0)
+      # both at once; where that fails, each alone, so that one's failure leaves the other
       execute_process(
         COMMAND "${CMAKE_COMMAND}" --build "${kernel_build}" --parallel
         RESULT_VARIABLE rc_build)
-      file(GLOB kernel_module "${kernel_build}/_harpy_kernel*.so")
-      if(rc_build EQUAL 0 AND kernel_module)
-        install(FILES ${kernel_module} DESTINATION sim)
+      foreach(module _harpy_kernel _harpy_mpc)
+        if(NOT rc_build EQUAL 0)
+          execute_process(
+            COMMAND "${CMAKE_COMMAND}" --build "${kernel_build}" --target ${module}
+            RESULT_VARIABLE rc_module)
+        endif()
+        file(GLOB found "${kernel_build}/${module}*.so")
+        if(found AND (rc_build EQUAL 0 OR rc_module EQUAL 0))
+          set(${module}_so ${found})
+        endif()
+      endforeach()
+      if(_harpy_kernel_so)
+        install(FILES ${_harpy_kernel_so} DESTINATION sim)
         set(kernel_built TRUE)
+      endif()
+      if(_harpy_mpc_so)
+        install(FILES ${_harpy_mpc_so} DESTINATION harpy_control)
+        set(mpc_built TRUE)
       endif()
     endif()
   endif()
@@ -51,4 +71,8 @@ endif()
 if(NOT kernel_built)
   message(WARNING "harpy: the compiled step kernel was not built; the package runs on the "
                   "Python path")
+endif()
+if(NOT mpc_built)
+  message(WARNING "harpy: the compiled MPC tick was not built; the flight MPC runs on the "
+                  "Python tick")
 endif()

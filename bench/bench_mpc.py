@@ -6,13 +6,15 @@ All in one run, on the paper's first jump (a = 0.9, b = 0.8, 1.5 s) flown in clo
 on the nonlinear two-body model (RK4, 0.5 ms; MPC at 100 Hz, horizon 10):
 
 * the MPC tick (linearisation, condensing, ProxQP update and solve) with p50 and p99, and
-  its parts; the same ticks replayed back to back on the flight's recorded states (warm
-  caches: the loop's RK4 in between is what makes the first figure larger);
+  its parts, on both ticks: the compiled one (``kernel/mpc_kernel.cpp``, where built; the
+  default) and the Python one (``HARPY_MPC=python``, its reference); the same ticks replayed
+  back to back on the flight's recorded states (warm caches: the loop's RK4 in between is
+  what makes the first figure larger);
 * the solver table: the QP sequence of one such flight recorded (every tick's ``H``, ``g``
   and warm start) and solved again by each selectable solver (``FlightMPC(solver=...)``:
   ProxQP's dense update, the others through ``qpsolvers``), per solve p50 / p99 and the
   largest difference of the solution from ProxQP's; and each solver flying the jump itself,
-  its tick p50 / p99;
+  its tick p50 / p99, all on the Python tick (the same glue around every solver);
 * the nonlinear MPC the paper solved (same cost, the two-body dynamics by RK4 multiple
   shooting, input bounds) by IPOPT through CasADi, warm-started from the previous
   solution, if ``casadi`` is installed (``pip install -e '.[bench]'``);
@@ -34,6 +36,7 @@ import numpy as np
 
 from bench.report import add_quick, emit
 from harpy_control import HarpyModel
+from harpy_control.compiled_mpc import compiled_mpc_error
 from harpy_control.exceptions import ScenarioError
 from harpy_control.flight_mpc import BallisticReference, FlightMPC
 from harpy_control.mpc_solvers import available_qp_solvers, make_qp_solver
@@ -94,8 +97,8 @@ def _pct(values: list[float], q: float) -> float:
 
 def record_qps(tb: TwoBodyModel, ticks: int) -> list[tuple[np.ndarray, ...]]:
     """Every tick's QP of one closed-loop flight with the default solver: ``(H, g, guess,
-    ProxQP's solution)``."""
-    mpc = FlightMPC(tb)
+    ProxQP's solution)``, on the Python tick (the compiled one does not call ``solver``)."""
+    mpc = FlightMPC(tb, implementation="python")
     solver = mpc.solver
     recorded = []
 
@@ -121,7 +124,7 @@ def solver_table(
     of every repeat, and its largest difference from ProxQP's solution), and flying the
     jump itself (its tick p50 / p99 and RMS CoM error)."""
     qps = record_qps(tb, ticks)
-    probe = FlightMPC(tb)
+    probe = FlightMPC(tb, implementation="python")
     lower, upper = probe.bounds()
     table: dict[str, dict[str, Any]] = {}
     for name in names:
@@ -139,7 +142,7 @@ def solver_table(
         ticks_us: list[float] = []
         rms = []
         for _ in range(repeats):
-            flown = fly(FlightMPC(tb, solver=name), ticks)
+            flown = fly(FlightMPC(tb, solver=name, implementation="python"), ticks)
             ticks_us += flown["tick_us"]
             rms.append(flown["rms_m"])
         table[name] = {
@@ -152,6 +155,56 @@ def solver_table(
             "flight_rms_m": statistics.median(rms),
         }
     return table
+
+
+def tick_figures(tb: TwoBodyModel, path: str, repeats: int, flight: int) -> dict[str, Any]:
+    """The tick on ``path`` (``"compiled"`` or ``"python"``): over ``repeats`` closed-loop
+    flights of ``flight`` ticks, p50 / p99 of the tick and of its solve; the same ticks back
+    to back on the last flight's states; the tick's parts; the RMS CoM error and failures."""
+    ticks, solves, rms, fails = [], [], [], 0
+    for _ in range(repeats):
+        out = fly(FlightMPC(tb, implementation=path), flight)
+        ticks += out["tick_us"]
+        solves += out["solve_us"]
+        rms.append(out["rms_m"])
+        fails += out["failures"]
+    # the same ticks back to back, on the last flight's states (the same QPs: the MPC's
+    # only memory is its plan, which follows the same states the same way)
+    replayed: list[float] = []
+    parts: list[tuple[float, float, float]] = []
+    for _ in range(repeats):
+        mpc = FlightMPC(tb, implementation=path)
+        for x, u, horizon in out["inputs"]:
+            replayed.append(mpc.step(x, u, horizon).tick_us)
+            if mpc.kernel is not None:
+                parts.append(mpc.kernel.parts_us())
+    x = take_off(mpc)
+    u = np.array([0.0, 40.0, 0.0])
+    horizon = out["inputs"][len(out["inputs"]) // 2][2]
+    t0 = time.perf_counter()
+    for _ in range(200):
+        mpc.targets(*horizon)
+    targets_us = (time.perf_counter() - t0) / 200 * 1e6
+    figures = {
+        "tick_us_p50": _pct(ticks, 50),
+        "tick_us_p99": _pct(ticks, 99),
+        "solve_us_p50": _pct(solves, 50),
+        "solve_us_p99": _pct(solves, 99),
+        "tick_replayed_us_p50": _pct(replayed, 50),
+        "tick_replayed_us_p99": _pct(replayed, 99),
+        "flight_rms_m": statistics.median(rms),
+        "failures": fails,
+        "python_targets_us": targets_us,
+    }
+    if parts:  # measured inside the compiled tick, back to back
+        lin, cond, _ = np.median(np.array(parts), axis=0).tolist()
+        figures.update(linearise_us=lin, condense_us=cond)
+    else:
+        t0 = time.perf_counter()
+        for _ in range(200):
+            mpc._affine_model(x, u)
+        figures["linearise_us"] = (time.perf_counter() - t0) / 200 * 1e6
+    return figures
 
 
 def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
@@ -242,39 +295,21 @@ def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None)
     tb = TwoBodyModel.from_robot(HarpyModel.load(), KNEE)
     res: dict[str, Any] = {"horizon": 10, "knee_rad": KNEE}
 
-    # -- the MPC tick over the flight, p50/p99 over every tick of every repeat
-    ticks, solves, rms, fails = [], [], [], 0
-    for _ in range(repeats):
-        mpc = FlightMPC(tb)
-        out = fly(mpc, flight)
-        ticks += out["tick_us"]
-        solves += out["solve_us"]
-        rms.append(out["rms_m"])
-        fails += out["failures"]
-    # the same ticks back to back, on the last flight's states (the same QPs: the MPC's
-    # only memory is its plan, which follows the same states the same way)
-    replayed: list[float] = []
-    for _ in range(repeats):
-        mpc = FlightMPC(tb)
-        for x, u, horizon in out["inputs"]:
-            replayed.append(mpc.step(x, u, horizon).tick_us)
-    x = take_off(mpc)
-    u = np.array([0.0, 40.0, 0.0])
-    t0 = time.perf_counter()
-    for _ in range(200):
-        mpc._affine_model(x, u)
-    lin_us = (time.perf_counter() - t0) / 200 * 1e6
+    # -- the MPC tick over the flight, p50/p99 over every tick of every repeat, on each tick
+    paths = ["python"] if compiled_mpc_error() is not None else ["compiled", "python"]
+    res["mpc_compiled_error"] = compiled_mpc_error()
+    res["mpc_paths"] = {path: tick_figures(tb, path, repeats, flight) for path in paths}
+    default = res["mpc_paths"][paths[0]]  # what FlightMPC runs by default here
+    res.update({f"mpc_{key}": default[key] for key in ("tick_us_p50", "tick_us_p99",
+                "solve_us_p50", "solve_us_p99", "tick_replayed_us_p50",
+                "tick_replayed_us_p99")})  # fmt: skip
     res.update(
-        mpc_tick_us_p50=_pct(ticks, 50),
-        mpc_tick_us_p99=_pct(ticks, 99),
-        mpc_solve_us_p50=_pct(solves, 50),
-        mpc_solve_us_p99=_pct(solves, 99),
-        mpc_tick_replayed_us_p50=_pct(replayed, 50),
-        mpc_tick_replayed_us_p99=_pct(replayed, 99),
-        linearise_us=lin_us,
-        flight_rms_m=statistics.median(rms),
-        solver_failures=fails,
+        mpc_default_tick=paths[0],
+        linearise_us=res["mpc_paths"]["python"]["linearise_us"],
+        flight_rms_m=default["flight_rms_m"],
+        solver_failures=default["failures"],
     )
+    mpc = FlightMPC(tb)
 
     # -- the solver table: the same recorded QPs, and each solver flying the jump
     names = default_solvers() if solvers is None else solvers
@@ -373,16 +408,30 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> None:
     args = parse(argv)
     res = run(args.repeats, args.quick, args.solvers)
-    rows = [
-        ("MPC tick p50 (horizon 10, closed loop)", f"{res['mpc_tick_us_p50']:.0f} us"),
-        ("MPC tick p99", f"{res['mpc_tick_us_p99']:.0f} us"),
-        ("  ProxQP update+solve p50", f"{res['mpc_solve_us_p50']:.0f} us"),
-        ("  ProxQP update+solve p99", f"{res['mpc_solve_us_p99']:.0f} us"),
-        ("  the same ticks back to back: p50", f"{res['mpc_tick_replayed_us_p50']:.0f} us"),
-        ("  the same ticks back to back: p99", f"{res['mpc_tick_replayed_us_p99']:.0f} us"),
-        ("  linearisation (closed form)", f"{res['linearise_us']:.0f} us"),
-        ("flight RMS CoM error (two-body model)", f"{res['flight_rms_m'] * 1e3:.1f} mm"),
-        ("solver failures (iteration budget spent or not solved)", f"{res['solver_failures']}"),
+    rows = []
+    if res["mpc_compiled_error"] is not None:
+        rows.append(("compiled MPC tick", f"not built ({res['mpc_compiled_error']})"))
+    names = {"compiled": "compiled tick", "python": "Python tick (HARPY_MPC=python)"}
+    for path, f in res["mpc_paths"].items():
+        rows += [
+            (f"MPC tick p50 / p99, {names[path]} (horizon 10, closed loop)",
+             f"{f['tick_us_p50']:.0f} / {f['tick_us_p99']:.0f} us"),
+            ("  ProxQP update+solve p50 / p99",
+             f"{f['solve_us_p50']:.0f} / {f['solve_us_p99']:.0f} us"),
+            ("  the same ticks back to back: p50 / p99",
+             f"{f['tick_replayed_us_p50']:.0f} / {f['tick_replayed_us_p99']:.0f} us"),
+        ]  # fmt: skip
+        if path == "compiled":
+            rows.append(("  back to back: linearisation / targets, error map, condensing",
+                         f"{f['linearise_us']:.1f} / {f['condense_us']:.1f} us"))  # fmt: skip
+        else:
+            rows.append(("  linearisation (closed form) / targets", f"{f['linearise_us']:.0f} / "
+                         f"{f['python_targets_us']:.0f} us"))  # fmt: skip
+        rows += [
+            ("  flight RMS CoM error (two-body model)", f"{f['flight_rms_m'] * 1e3:.4f} mm"),
+            ("  solver failures (iteration budget spent or not solved)", f"{f['failures']}"),
+        ]
+    rows += [
         ("solver table: same recorded QPs (solve p50 / p99, max diff from ProxQP, fails);", ""),
         ("  each solver flying the jump (tick p50 / p99, RMS)", ""),
     ]

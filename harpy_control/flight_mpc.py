@@ -46,6 +46,11 @@ says so in the result. The budget is a count of iterations, not a time, so a run
 not depend on how busy the machine is; a solve slower than its deadline is applied all the
 same and flagged ``late``.
 
+With ProxQP the whole tick also exists in compiled code (``kernel/mpc_kernel.cpp``, the same
+steps and the same C++ solver, held to this one by ``tests/test_mpc_kernel.py``), which runs
+where it is built unless ``HARPY_MPC=python`` (:mod:`harpy_control.compiled_mpc`); this
+class's Python tick is its readable reference.
+
 The references (:class:`BallisticReference`, :class:`JumpReference`) live in
 :mod:`harpy_control.flight_references` and are importable from here.
 """
@@ -56,10 +61,12 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 
+from harpy_control.compiled_mpc import load_mpc_kernel
 from harpy_control.flight_references import BallisticReference, JumpReference
 from harpy_control.mpc_condensing import Condensing
 from harpy_control.mpc_solvers import DEFAULT_SOLVER, make_qp_solver
@@ -147,10 +154,17 @@ class FlightMPC:
         max_iter: The solver's iteration budget per solve; a solve that spends it applies
             the shifted previous plan (warm-started ProxQP solves take a handful).
         solver: The QP solver, by its ``qpsolvers`` name (:mod:`harpy_control.mpc_solvers`).
+        implementation: The tick with ``"proxqp"``: ``"python"``, ``"compiled"`` (C++,
+            :mod:`harpy_control.compiled_mpc`) or ``"auto"`` (compiled where built); ``None``
+            reads ``$HARPY_MPC``. Other solvers always run the Python tick.
+
+    Attributes:
+        compiled: The ticks run in compiled code.
 
     Raises:
         ValueError: ``horizon < 1`` or ``dt <= 0``.
-        ScenarioError: ``solver`` is not an installed ``qpsolvers`` solver.
+        ScenarioError: ``solver`` is not an installed ``qpsolvers`` solver, or
+            ``implementation`` is unknown, or ``"compiled"`` where that is not built.
     """
 
     def __init__(
@@ -168,6 +182,7 @@ class FlightMPC:
         deadline_us: float = 5000.0,
         max_iter: int = 200,
         solver: str = DEFAULT_SOLVER,
+        implementation: str | None = None,
     ) -> None:
         if horizon < 1 or dt <= 0.0:
             raise ValueError(f"the MPC needs horizon >= 1 and dt > 0, got {horizon}, {dt}")
@@ -225,12 +240,56 @@ class FlightMPC:
         self._guess = np.empty(n)
         self._H: np.ndarray | None = None
         self._g: np.ndarray | None = None
+        module = load_mpc_kernel(implementation)
+        if solver != DEFAULT_SOLVER:
+            module = None  # the compiled tick is ProxQP's
+        self._kernel_module = module
+        self._kernel = None if module is None else self._compiled(module)
+        self._kernel_ticked = False
+        self.compiled = self._kernel is not None
         self.reset()
+
+    def _compiled(self, module: Any) -> Any:
+        """The compiled tick (``kernel/mpc_kernel.cpp``), handed this MPC's numbers once: the
+        two-body table's basis and levers, the error patterns and both weightings, the input
+        changes' cost, the box and the ProxQP solver's settings."""
+        tb = self.model
+        lever = np.array([tb.m1, tb.m2, *tb.a1, *tb.hip, *tb.a2], dtype=float)
+        hessian, gradient = self.condensing.input_change_cost
+        settings = self.solver.qp.settings  # type: ignore[attr-defined]
+        return module.MPCKernel(
+            self.N, self.dt, self.q_c, self.theta_h, tb.gravity,
+            np.ascontiguousarray(tb.mass_bias_basis), lever, self._error_basis, self._sqrt_w,
+            np.ascontiguousarray(self._LT), np.ascontiguousarray(hessian),
+            np.ascontiguousarray(gradient), self._lower, self._upper, settings.eps_abs,
+            settings.eps_rel, settings.default_rho, settings.max_iter,
+        )  # fmt: skip
+
+    @property
+    def kernel(self) -> Any:
+        """The compiled tick (``harpy_control._harpy_mpc.MPCKernel``: ``linearise``,
+        ``error_map``, ``targets``, ``condense`` for checks against this class's methods), or
+        ``None`` where the ticks run in Python."""
+        return self._kernel
+
+    @property
+    def plan(self) -> np.ndarray:
+        """The plan of the last tick (N, 3) (a failed solve's tick: the shifted previous
+        one), which the next tick shifts as its warm start and its fallback."""
+        return self._plan
+
+    @plan.setter
+    def plan(self, plan: np.ndarray) -> None:
+        self._plan = np.asarray(plan, dtype=float).reshape(self.N, 3)
+        if self._kernel is not None:
+            self._kernel.set_plan(np.ascontiguousarray(self._plan))
 
     def reset(self) -> None:
         """Forget the previous plan (a new flight)."""
         self.plan = np.zeros((self.N, 3))
         self.solver.reset()
+        if self._kernel is not None:
+            self._kernel.reset()
 
     def hover_state(self, height: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """The balanced hover: state (legs at ``q_c``, torso at ``theta_h``, at rest) and the
@@ -385,10 +444,12 @@ class FlightMPC:
                 the paper's ballistic phase has none in x.
         """
         start = time.perf_counter()
-        F, Bd = self._affine_model(x, u_prev)
         if callable(reference):
             rows = [reference(k) for k in range(1, self.N + 1)]
             reference = tuple(np.array([r[i] for r in rows]) for i in range(len(rows[0])))
+        if self._kernel is not None:
+            return self._compiled_step(start, x, u_prev, reference)
+        F, Bd = self._affine_model(x, u_prev)
         goal = self.targets(*reference)
         last = np.dot(self._LT, goal[-1])  # the terminal weighting on the last step
         goal *= self._sqrt_w
@@ -409,10 +470,35 @@ class FlightMPC:
         else:
             plan = guess.reshape(self.N, 3).copy()
         plan.setflags(write=False)  # shared with the result, never changed in place
-        self.plan = plan
+        self._plan = plan
         tick_us = (time.perf_counter() - start) * 1e6
         late = solve_us > self.deadline_us
         return MPCResult(plan[0].copy(), plan, solution.status, solve_us, tick_us, late)
+
+    def _compiled_step(
+        self, start: float, x: np.ndarray, u_prev: np.ndarray, reference: tuple[Any, ...]
+    ) -> MPCResult:
+        """:meth:`step` in compiled code: the whole tick in one call, which writes the plan
+        (the solution, or the shifted previous plan when the solve fails), keeps it for the
+        next tick's warm start, and reports the solver's status and the update + solve time.
+        The tick's few Python operations are what it costs beyond the C++ (each is slow on
+        the cold caches that the simulation between two ticks leaves)."""
+        plan = np.empty((self.N, 3))
+        try:
+            ok, code, solve_us = self._kernel.step(x, u_prev, plan, *reference)  # type: ignore[union-attr]
+        except TypeError:  # not arrays (lists, tuples): as arrays, once more
+            f = np.asarray
+            arrays = [None if r is None else f(r, dtype=float) for r in reference]
+            ok, code, solve_us = self._kernel.step(  # type: ignore[union-attr]
+                f(x, dtype=float), f(u_prev, dtype=float), plan, *arrays
+            )
+        plan.setflags(write=False)
+        self._plan = plan
+        self._kernel_ticked = True
+        status = "solved" if ok else f"failed ({self._kernel_module.status_name(code)})"  # type: ignore[union-attr]
+        tick_us = (time.perf_counter() - start) * 1e6
+        late = solve_us > self.deadline_us
+        return MPCResult(plan[0].copy(), plan, status, solve_us, tick_us, late)
 
     def qp_matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """The last QP's ``H`` and ``g`` (for checks against other solvers); the MPC's work
@@ -421,6 +507,9 @@ class FlightMPC:
         Raises:
             RuntimeError: No tick has run yet.
         """
+        if self._kernel is not None and self._kernel_ticked:
+            H, g = self._kernel.qp_matrices()
+            return H, g
         if self._H is None or self._g is None:
             raise RuntimeError("FlightMPC.qp_matrices: no tick has run yet")
         return self._H, self._g

@@ -102,6 +102,16 @@ class Condensing:
         self._H = np.empty((n, n))
         self._g = np.empty(n)
 
+    @property
+    def input_change_cost(self) -> tuple[np.ndarray, np.ndarray]:
+        """The input changes' part of the QP before the unit scale, read-only: ``2 D^T W_u D``
+        (3N, 3N), added to ``H``, and the first three columns of ``D^T W_u`` (3N, 3), whose
+        product with the last input is taken from ``g``."""
+        hessian, gradient = self._DWD2.view(), self._DW0.view()
+        hessian.setflags(write=False)
+        gradient.setflags(write=False)
+        return hessian, gradient
+
     def weighted_rows(
         self,
         F: np.ndarray,

@@ -242,6 +242,14 @@ class TwoBodyModel:
         features = np.array(_feature_derivatives(q, th))
         return np.dot(features, self._mass_bias_basis).reshape(3, 4, 7)
 
+    @property
+    def mass_bias_basis(self) -> np.ndarray:
+        """The basis of :meth:`mass_bias_table` (7, 28), read-only (the compiled MPC tick
+        takes it once)."""
+        basis = self._mass_bias_basis.view()
+        basis.setflags(write=False)
+        return basis
+
     @functools.cached_property
     def _mass_bias_basis(self) -> np.ndarray:
         """(7, 28): the rows of :meth:`mass_bias_table` (flattened) as ``_features(q, theta)

@@ -1,6 +1,12 @@
-# The compiled step kernel (step_kernel.cpp), a nanobind module on the pin wheel's own
-# libpinocchio. Built by the top-level CMakeLists.txt as a separate project, so that a
-# failure here leaves the package pure Python (sim/step_kernel.py falls back).
+# The compiled kernels, nanobind modules built by the top-level CMakeLists.txt as a separate
+# project, so that a failure here leaves the package pure Python:
+#
+# - _harpy_kernel (step_kernel.cpp), the simulation's steps on the pin wheel's own
+#   libpinocchio (sim/step_kernel.py falls back);
+# - _harpy_mpc (mpc_kernel.cpp), the flight MPC's tick on ProxQP's header-only dense solver
+#   and Eigen, no Pinocchio (harpy_control/flight_mpc.py falls back).
+#
+# Each is configured only where what it needs is found, and built as its own target.
 cmake_minimum_required(VERSION 3.18)
 project(harpy_kernel LANGUAGES CXX)
 
@@ -12,13 +18,33 @@ endif()
 
 find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)
 find_package(nanobind CONFIG REQUIRED)
-find_package(pinocchio CONFIG REQUIRED)
 
-nanobind_add_module(_harpy_kernel NB_STATIC step_kernel.cpp)
-target_link_libraries(_harpy_kernel PRIVATE pinocchio::pinocchio)
-# the Python reference rounds every product: no fused multiply-add, no fast-math
-target_compile_options(_harpy_kernel PRIVATE -O2 -ffp-contract=off -fno-fast-math)
-# at run time libpinocchio is the one `import pinocchio` has loaded (same soname); the
-# rpath finds the wheel's copy beside site-packages/sim/ where nothing is loaded yet
-set_target_properties(_harpy_kernel PROPERTIES
-  INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH ON)
+find_package(pinocchio CONFIG QUIET)
+if(pinocchio_FOUND)
+  nanobind_add_module(_harpy_kernel NB_STATIC step_kernel.cpp)
+  target_link_libraries(_harpy_kernel PRIVATE pinocchio::pinocchio)
+  # the Python reference rounds every product: no fused multiply-add, no fast-math
+  target_compile_options(_harpy_kernel PRIVATE -O2 -ffp-contract=off -fno-fast-math)
+  # at run time libpinocchio is the one `import pinocchio` has loaded (same soname); the
+  # rpath finds the wheel's copy beside site-packages/sim/ where nothing is loaded yet
+  set_target_properties(_harpy_kernel PROPERTIES
+    INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH ON)
+else()
+  message(WARNING "harpy: no Pinocchio CMake config; the step kernel is not configured")
+endif()
+
+# the MPC: ProxQP's headers (the proxsuite wheel's cmeel prefix) and Eigen's (cmeel-eigen);
+# the headers only, not proxsuite's CMake target (it asks for cereal, which the tick does
+# not use)
+find_package(Eigen3 CONFIG QUIET)
+find_path(PROXSUITE_INCLUDE_DIR proxsuite/proxqp/dense/dense.hpp)
+if(Eigen3_FOUND AND PROXSUITE_INCLUDE_DIR)
+  nanobind_add_module(_harpy_mpc NB_STATIC mpc_kernel.cpp)
+  target_include_directories(_harpy_mpc PRIVATE "${PROXSUITE_INCLUDE_DIR}")
+  target_link_libraries(_harpy_mpc PRIVATE Eigen3::Eigen)
+  # matched to the Python tick to rounding, not bit for bit (tests/test_mpc_kernel.py)
+  target_compile_options(_harpy_mpc PRIVATE -O2 -fno-fast-math)
+else()
+  message(WARNING "harpy: Eigen3 (${Eigen3_FOUND}) or ProxQP's headers "
+                  "(${PROXSUITE_INCLUDE_DIR}) not found; the MPC kernel is not configured")
+endif()

@@ -114,11 +114,12 @@ pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-x", "-W", "ignore"]
 
 
 def mutmut(workdir: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:
-    """Run the mutmut beside this interpreter in ``workdir``, the physics on the Python
-    path (``HARPY_KERNEL=python``: the mutants are in the Python reference; the compiled
-    kernel, built from the unmutated sources, would hide them)."""
+    """Run the mutmut beside this interpreter in ``workdir``, the physics and the MPC's tick
+    on the Python path (``HARPY_KERNEL=python``, ``HARPY_MPC=python``: the mutants are in
+    the Python references; the compiled kernels, built from the unmutated sources, would
+    hide them)."""
     exe = Path(sys.executable).with_name("mutmut")
-    env = {**os.environ, "HARPY_KERNEL": "python"}
+    env = {**os.environ, "HARPY_KERNEL": "python", "HARPY_MPC": "python"}
     return subprocess.run([str(exe), *args], cwd=workdir, text=True, env=env, **kwargs)
 
 

@@ -1,0 +1,496 @@
+// The flight MPC's tick in C++: harpy_control/flight_mpc.py's FlightMPC.step on its default
+// solver, ProxQP's dense QP (the same C++ solver the Python binding wraps, header-only).
+//
+// One tick: the linearisation about (x, u_prev) (FlightMPC._affine_model), the error map
+// (FlightMPC._error_terms on the fixed patterns), the targets (FlightMPC.targets), the
+// condensing into the unit-scaled H and g (harpy_control/mpc_condensing.py), and the solve
+// with the box, warm-started from the shifted previous plan, the previous plan shifted as
+// the fallback when a solve fails. Every number it needs beyond the tick's inputs is handed
+// over once at construction, from the Python objects that define it (the two-body table's
+// basis, the CoM levers, the error patterns and weightings, the input-change cost, the box,
+// the solver's settings): no law is derived a second time here. tests/test_mpc_kernel.py
+// holds it to the Python tick (the oracle) to rounding.
+//
+// The algebra follows the Python's, with one difference of method: H = Gam^T Gam is summed
+// by blocks over the lower block-Toeplitz structure of Gam (each block once) instead of one
+// dense product, which at these sizes is what keeps the tick small in scalar code.
+
+#include <proxsuite/proxqp/dense/dense.hpp>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+
+#include <Eigen/Core>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace nb = nanobind;
+namespace pq = proxsuite::proxqp;
+
+namespace {
+
+constexpr int NX = 8;  // states
+constexpr int NU = 3;  // inputs
+constexpr int NE = 8;  // error rows
+constexpr int NZ = NX + 1;  // the augmented state z = [x; 1]
+constexpr int NTERMS = 7;  // the error map's moving terms (FlightMPC._error_terms)
+
+using M9 = Eigen::Matrix<double, NZ, NZ>;
+using M94 = Eigen::Matrix<double, NZ, NU + 1>;
+using M84 = Eigen::Matrix<double, NE, NU + 1>;
+using M83 = Eigen::Matrix<double, NE, NU>;
+using M89 = Eigen::Matrix<double, NE, NZ>;
+using M88 = Eigen::Matrix<double, NE, NE>;
+using M33 = Eigen::Matrix<double, NU, NU>;
+using V8 = Eigen::Matrix<double, NE, 1>;
+using MatrixXd = Eigen::MatrixXd;
+using VectorXd = Eigen::VectorXd;
+
+using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+
+using Clock = std::chrono::steady_clock;
+
+double us_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+}
+
+void check_size(const In& a, size_t n, const char* what) {
+  if (a.size() != n)
+    throw std::invalid_argument(std::string("MPCKernel: ") + what + " has " +
+                                std::to_string(a.size()) + " entries, expected " +
+                                std::to_string(n));
+}
+
+// a row-major (rows, cols) numpy array as an Eigen matrix (its own copy)
+MatrixXd matrix_of(const In& a, int rows, int cols, const char* what) {
+  check_size(a, size_t(rows) * size_t(cols), what);
+  MatrixXd m(rows, cols);
+  const double* p = a.data();
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < cols; ++c) m(r, c) = p[r * cols + c];
+  return m;
+}
+
+template <class M>
+nb::ndarray<nb::numpy, double> to_numpy(const M& m) {  // a row-major copy
+  const size_t rows = size_t(m.rows()), cols = size_t(m.cols());
+  double* data = new double[rows * cols];
+  for (size_t r = 0; r < rows; ++r)
+    for (size_t c = 0; c < cols; ++c) data[r * cols + c] = m(Eigen::Index(r), Eigen::Index(c));
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  if (cols == 1) return nb::ndarray<nb::numpy, double>(data, {rows}, owner);
+  return nb::ndarray<nb::numpy, double>(data, {rows, cols}, owner);
+}
+
+std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolverOutput
+  switch (static_cast<pq::QPSolverOutput>(code)) {
+    case pq::QPSolverOutput::PROXQP_SOLVED: return "QPSolverOutput.PROXQP_SOLVED";
+    case pq::QPSolverOutput::PROXQP_MAX_ITER_REACHED:
+      return "QPSolverOutput.PROXQP_MAX_ITER_REACHED";
+    case pq::QPSolverOutput::PROXQP_PRIMAL_INFEASIBLE:
+      return "QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE";
+    case pq::QPSolverOutput::PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE:
+      return "QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE";
+    case pq::QPSolverOutput::PROXQP_DUAL_INFEASIBLE:
+      return "QPSolverOutput.PROXQP_DUAL_INFEASIBLE";
+    case pq::QPSolverOutput::PROXQP_NOT_RUN: return "QPSolverOutput.PROXQP_NOT_RUN";
+  }
+  return "QPSolverOutput(" + std::to_string(code) + ")";
+}
+
+class MPCKernel {
+ public:
+  // The MPC of horizon N and step dt. basis: TwoBodyModel._mass_bias_basis (7, 28);
+  // lever: (m1, m2, a1x, a1z, hip_x, hip_z, a2x, a2z); error_basis: the patterns of
+  // [E | e0] (7, 72); sqrt_w (8,) and LT (8, 8): the weightings along the horizon and at its
+  // end; input_hessian (3N, 3N) and input_gradient (3N, 3): Condensing's input-change cost;
+  // lower, upper (3N,): the box; the ProxQP settings of the Python solver.
+  MPCKernel(int N, double dt, double q_c, double theta_h, double gravity, In basis, In lever,
+            In error_basis, In sqrt_w, In LT, In input_hessian, In input_gradient, In lower,
+            In upper, double eps_abs, double eps_rel, double default_rho, int max_iter)
+      : N_(N), n_(NU * N), dt_(dt), q_c_(q_c), theta_h_(theta_h), gravity_(gravity),
+        qp_(NU * N, 0, 0, true) {
+    if (N < 1 || !(dt > 0.0)) throw std::invalid_argument("MPCKernel: N >= 1 and dt > 0");
+    basis_ = matrix_of(basis, 7, 4 * 7, "basis");
+    check_size(lever, 8, "lever");
+    std::memcpy(lever_, lever.data(), sizeof lever_);
+    MatrixXd eb = matrix_of(error_basis, NTERMS, NE * NZ, "error_basis");
+    for (int i = 0; i < NTERMS; ++i)
+      for (int r = 0; r < NE; ++r)
+        for (int c = 0; c < NZ; ++c) patterns_[i](r, c) = eb(i, r * NZ + c);
+    check_size(sqrt_w, NE, "sqrt_w");
+    for (int i = 0; i < NE; ++i) sqrt_w_(i) = sqrt_w.data()[i];
+    LT_ = matrix_of(LT, NE, NE, "LT");
+    input_hessian_ = matrix_of(input_hessian, n_, n_, "input_hessian");
+    input_gradient_ = matrix_of(input_gradient, n_, NU, "input_gradient");
+    lower_ = matrix_of(lower, n_, 1, "lower");
+    upper_ = matrix_of(upper, n_, 1, "upper");
+    qp_.settings.eps_abs = eps_abs;
+    qp_.settings.eps_rel = eps_rel;
+    qp_.settings.default_rho = default_rho;
+    qp_.settings.max_iter = max_iter;
+    S_.resize(N + 1);
+    Y_.resize(N + 1);
+    Q_.resize(N);
+    T_.resize(N);
+    rhs_.resize(N);
+    goal_.resize(N, NE);
+    H_.setZero(n_, n_);
+    g_.setZero(n_);
+    guess_.setZero(n_);
+    plan_.setZero(n_);
+  }
+
+  void reset() { initialised_ = false; }
+
+  // FlightMPC._affine_model: F (9, 9) and Bd (8, 3)
+  nb::tuple linearise(In x, In u) {
+    check_size(x, NX, "x");
+    check_size(u, NU, "u");
+    affine_model(x.data(), u.data());
+    return nb::make_tuple(to_numpy(F_), to_numpy(Bd_));
+  }
+
+  // FlightMPC.error_map's [E | e0] (8, 9)
+  nb::ndarray<nb::numpy, double> error_map(In x) {
+    check_size(x, NX, "x");
+    error_terms(x.data());
+    return to_numpy(E_);
+  }
+
+  // FlightMPC.targets (N, 8)
+  nb::ndarray<nb::numpy, double> targets(In c_ref, In v_ref, std::optional<In> a_ref) {
+    set_targets(c_ref, v_ref, a_ref);
+    return to_numpy(goal_);
+  }
+
+  // The tick's H and g (unit-scaled), without the solve
+  nb::tuple condense(In x, In u_prev, In c_ref, In v_ref, std::optional<In> a_ref) {
+    build(x, u_prev, c_ref, v_ref, a_ref);
+    return nb::make_tuple(to_numpy(H_), to_numpy(g_));
+  }
+
+  // The previous plan (N, 3), which the next tick shifts (step keeps it itself)
+  void set_plan(In plan) {
+    check_size(plan, size_t(n_), "plan");
+    std::memcpy(plan_.data(), plan.data(), sizeof(double) * size_t(n_));
+  }
+
+  // The whole tick: the plan (N, 3) written into plan_out and kept; returns (ok, status
+  // code, update + solve time [us]). A failed solve (not PROXQP_SOLVED, or a non-finite x)
+  // writes the shifted previous plan.
+  nb::tuple step(In x, In u_prev, Out plan_out, In c_ref, In v_ref, std::optional<In> a_ref) {
+    if (plan_out.size() != size_t(n_)) throw std::invalid_argument("MPCKernel: plan_out size");
+    build(x, u_prev, c_ref, v_ref, a_ref);
+    for (int i = 0; i < n_ - NU; ++i) guess_(i) = plan_(i + NU);  // the shifted previous plan
+    for (int i = n_ - NU; i < n_; ++i) guess_(i) = plan_(i);
+    const auto t_solve = Clock::now();
+    if (initialised_) {
+      qp_.update(H_, g_, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt,
+                 false);
+    } else {
+      qp_.init(H_, g_, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, lower_,
+               upper_, true);
+      initialised_ = true;
+    }
+    qp_.solve(guess_, proxsuite::nullopt, proxsuite::nullopt);
+    const double solve_us = us_since(t_solve);
+    solve_us_ = solve_us;
+    const int code = static_cast<int>(qp_.results.info.status);
+    const VectorXd& sol = qp_.results.x;
+    const bool ok = qp_.results.info.status == pq::QPSolverOutput::PROXQP_SOLVED &&
+                    std::isfinite(sol.squaredNorm());
+    plan_ = ok ? sol : guess_;
+    std::memcpy(plan_out.data(), plan_.data(), sizeof(double) * size_t(n_));
+    return nb::make_tuple(ok, code, solve_us);
+  }
+
+  nb::tuple qp_matrices() const { return nb::make_tuple(to_numpy(H_), to_numpy(g_)); }
+
+  // the last tick's parts [us]: linearisation, error map + targets + condensing, solve
+  nb::tuple parts_us() const { return nb::make_tuple(linearise_us_, condense_us_, solve_us_); }
+
+  int iterations() const { return int(qp_.results.info.iter); }
+
+ private:
+  // ---------------------------------------------------------------- the linearisation
+  // FlightMPC._affine_model, operation by operation
+  void affine_model(const double* x, const double* u) {
+    const double q = x[2], th = x[3], dq = x[6], dth = x[7];
+    // TwoBodyModel._feature_derivatives, then mass_bias_jacobian: features @ basis
+    const double c1 = std::cos(th), s1 = std::sin(th);
+    const double c2 = std::cos(th + q), s2 = std::sin(th + q);
+    const double c3 = std::cos(q), s3 = std::sin(q);
+    const double feat[3][7] = {{1.0, c1, s1, c2, s2, c3, s3},
+                               {0.0, 0.0, 0.0, -s2, c2, -s3, c3},
+                               {0.0, -s1, c1, -s2, c2, 0.0, 0.0}};
+    double table[3][4][7];
+    for (int r = 0; r < 3; ++r)
+      for (int k = 0; k < 28; ++k) {
+        double s = 0.0;
+        for (int f = 0; f < 7; ++f) s += feat[r][f] * basis_(f, k);
+        table[r][k / 7][k % 7] = s;
+      }
+    const auto& T0 = table[0];
+    double Minv[4][4];
+    inverse_mass_rows(T0, Minv);
+    const double w1 = dth * dth, w2 = (dth + dq) * (dth + dq);
+    const double rl = 2.0 * (dth + dq), rt = 2.0 * dth;
+    double h[4];
+    for (int i = 0; i < 4; ++i) h[i] = T0[i][4] + w1 * T0[i][5] + w2 * T0[i][6];
+    const double b[4] = {u[0] - h[0], u[1] - h[1], u[2] - h[2], -h[3]};
+    double v[7];
+    for (int i = 0; i < 4; ++i)
+      v[i] = Minv[i][0] * b[0] + Minv[i][1] * b[1] + Minv[i][2] * b[2] + Minv[i][3] * b[3];
+    v[4] = 1.0;
+    v[5] = w1;
+    v[6] = w2;
+    double d_q[4], d_th[4];
+    for (int i = 0; i < 4; ++i) {
+      double sq = 0.0, st = 0.0;
+      for (int c = 0; c < 7; ++c) {
+        sq += table[1][i][c] * v[c];
+        st += table[2][i][c] * v[c];
+      }
+      d_q[i] = sq;
+      d_th[i] = st;
+    }
+    // the acceleration rows before M^-1: [0, 0, R_q, R_th, 0, 0, R_q', R_th' | c~ | B_dp]
+    double R[4][12] = {};
+    for (int i = 0; i < 4; ++i) {
+      const double r_dq = -rl * T0[i][6], r_dth = -(rt * T0[i][5] + rl * T0[i][6]);
+      const double r_q = -d_q[i], r_th = -d_th[i];
+      R[i][2] = r_q;
+      R[i][3] = r_th;
+      R[i][6] = r_dq;
+      R[i][7] = r_dth;
+      R[i][8] = -h[i] - r_q * q - r_th * th - r_dq * dq - r_dth * dth;
+    }
+    R[0][9] = R[1][10] = R[2][11] = 1.0;
+    // Z = [A~ | B~] (9, 12): the rates, M^-1 R, a zero row
+    double Z[NZ][12] = {};
+    for (int i = 0; i < 4; ++i) Z[i][4 + i] = 1.0;
+    for (int i = 0; i < 4; ++i)
+      for (int c = 0; c < 12; ++c)
+        Z[4 + i][c] = Minv[i][0] * R[0][c] + Minv[i][1] * R[1][c] + Minv[i][2] * R[2][c] +
+                      Minv[i][3] * R[3][c];
+    // F = I + (dt I + dt^2/2 A~) [A~ | B~]
+    const double half = 0.5 * dt_ * dt_;
+    double K[NZ][NZ];
+    for (int r = 0; r < NZ; ++r)
+      for (int c = 0; c < NZ; ++c) K[r][c] = Z[r][c] * half + (r == c ? dt_ : 0.0);
+    for (int r = 0; r < NZ; ++r)
+      for (int c = 0; c < 12; ++c) {
+        double s = 0.0;
+        for (int k = 0; k < NZ; ++k) s += K[r][k] * Z[k][c];
+        if (r == c) s += 1.0;
+        if (c < NZ)
+          F_(r, c) = s;
+        else if (r < NX)
+          Bd_(r, c - NZ) = s;
+      }
+  }
+
+  // flight_mpc._inverse_mass_rows: M^-1 by its 2x2 Schur complement
+  static void inverse_mass_rows(const double (&M)[4][7], double (&out)[4][4]) {
+    const double m = M[0][0], c11 = M[0][2], c12 = M[0][3], c21 = M[1][2], c22 = M[1][3];
+    const double d11 = M[2][2], d12 = M[2][3], d22 = M[3][3];
+    const double s11 = d11 - (c11 * c11 + c21 * c21) / m;
+    const double s12 = d12 - (c11 * c12 + c21 * c22) / m;
+    const double s22 = d22 - (c12 * c12 + c22 * c22) / m;
+    const double det = s11 * s22 - s12 * s12;
+    const double i11 = s22 / det, i12 = -s12 / det, i22 = s11 / det;
+    const double t11 = -(c11 * i11 + c12 * i12) / m, t12 = -(c11 * i12 + c12 * i22) / m;
+    const double t21 = -(c21 * i11 + c22 * i12) / m, t22 = -(c21 * i12 + c22 * i22) / m;
+    const double l11 = (1.0 - (c11 * t11 + c12 * t12)) / m;
+    const double l12 = -(c11 * t21 + c12 * t22) / m;
+    const double l22 = (1.0 - (c21 * t21 + c22 * t22)) / m;
+    const double rows[4][4] = {
+        {l11, l12, t11, t12}, {l12, l22, t21, t22}, {t11, t21, i11, i12}, {t12, t22, i12, i22}};
+    std::memcpy(out, rows, sizeof rows);
+  }
+
+  // ---------------------------------------------------------------- the error map
+  // FlightMPC._error_terms (TwoBodyModel.com_lever) placed on the fixed patterns: E_ = [E | e0]
+  void error_terms(const double* x) {
+    const double q = x[2], th = x[3];
+    const double c1 = std::cos(th), s1 = std::sin(th);
+    const double c2 = std::cos(th + q), s2 = std::sin(th + q);
+    const double m1 = lever_[0], m2 = lever_[1];
+    const double a1x = lever_[2], a1z = lever_[3], hx = lever_[4], hz = lever_[5];
+    const double a2x = lever_[6], a2z = lever_[7];
+    const double f1 = m1 / (m1 + m2), f2 = m2 / (m1 + m2);
+    const double dx = f1 * (c1 * a1x + s1 * a1z) + f2 * (c1 * hx + s1 * hz + c2 * a2x + s2 * a2z);
+    const double dz =
+        f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz - s2 * a2x + c2 * a2z);
+    const double lx = f2 * (-s2 * a2x + c2 * a2z), lz = f2 * (-c2 * a2x - s2 * a2z);
+    const double tx = f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz) + lx;
+    const double tz = f1 * (-c1 * a1x - s1 * a1z) + f2 * (-c1 * hx - s1 * hz) + lz;
+    const double s[NTERMS] = {1.0, lx, tx, lz, tz, dx - lx * q - tx * th, dz - lz * q - tz * th};
+    E_ = s[0] * patterns_[0];
+    for (int i = 1; i < NTERMS; ++i) E_ += s[i] * patterns_[i];
+  }
+
+  // ---------------------------------------------------------------- the targets
+  // FlightMPC.targets: the CoM reference, the balanced attitude tilted by the reference's
+  // acceleration (FlightMPC.tilt), the tilt's rate by forward differences
+  void set_targets(const In& c_ref, const In& v_ref, const std::optional<In>& a_ref) {
+    check_size(c_ref, size_t(2 * N_), "c_ref");
+    check_size(v_ref, size_t(2 * N_), "v_ref");
+    const double *c = c_ref.data(), *v = v_ref.data();
+    for (int k = 0; k < N_; ++k) {
+      goal_(k, 0) = c[2 * k];
+      goal_(k, 1) = c[2 * k + 1];
+      goal_(k, 2) = q_c_;
+      goal_(k, 3) = theta_h_;
+      goal_(k, 4) = v[2 * k];
+      goal_(k, 5) = v[2 * k + 1];
+      goal_(k, 6) = 0.0;
+      goal_(k, 7) = 0.0;
+    }
+    if (a_ref.has_value()) {
+      check_size(*a_ref, size_t(2 * N_), "a_ref");
+      const double* a = a_ref->data();
+      double previous = 0.0;
+      for (int k = 0; k < N_; ++k) {
+        const double d = std::atan2(a[2 * k], gravity_ + a[2 * k + 1]);
+        goal_(k, 2) -= d;
+        goal_(k, 3) += d;
+        if (k > 0) goal_(k - 1, 7) = (d - previous) / dt_;
+        previous = d;
+      }
+      goal_(N_ - 1, 7) = 0.0;  // the last tilt is held past the horizon
+      for (int k = 0; k < N_; ++k) goal_(k, 6) = -goal_(k, 7);
+    }
+  }
+
+  // ---------------------------------------------------------------- the condensing
+  // the model, error map and targets of a tick, condensed into H_ and g_ (Condensing's)
+  void build(const In& x, const In& u_prev, const In& c_ref, const In& v_ref,
+             const std::optional<In>& a_ref) {
+    check_size(x, NX, "x");
+    check_size(u_prev, NU, "u_prev");
+    const auto t0 = Clock::now();
+    affine_model(x.data(), u_prev.data());
+    const auto t1 = Clock::now();
+    linearise_us_ = std::chrono::duration<double, std::micro>(t1 - t0).count();
+    set_targets(c_ref, v_ref, a_ref);
+    error_terms(x.data());
+    condense_qp(x.data(), u_prev.data());
+    condense_us_ = us_since(t1);
+  }
+
+  // Condensing.weighted_rows and Condensing.qp: the responses S_i = F^i [[Bd, x], [0, 1]],
+  // their errors Y_i = [E | e0] S_i, weighted (W^1/2 along the horizon, L^T at its end) into
+  // the blocks of Gam (Gam_kj = Ew_k Y_(k-j)) and rhs (Ew_k (Y_(k+1) z-column) - Ew_k r_k);
+  // H = 2 (Gam^T Gam) + the input-change cost, g = Gam^T rhs - that cost's map of u_prev,
+  // then the unit scale.
+  void condense_qp(const double* x, const double* u_prev) {
+    const int N = N_;
+    M94& S0 = S_[0];
+    S0.setZero();
+    S0.topLeftCorner<NX, NU>() = Bd_;
+    for (int i = 0; i < NX; ++i) S0(i, NU) = x[i];
+    S0(NX, NU) = 1.0;
+    for (int i = 1; i <= N; ++i) S_[i].noalias() = F_ * S_[i - 1];
+    for (int i = 0; i <= N; ++i) Y_[i].noalias() = E_ * S_[i];
+    for (int i = 0; i < N; ++i) {
+      Q_[i] = sqrt_w_.asDiagonal() * Y_[i].leftCols<NU>();
+      T_[i].noalias() = LT_ * Y_[i].leftCols<NU>();
+    }
+    for (int k = 0; k < N - 1; ++k)
+      rhs_[k] = sqrt_w_.cwiseProduct(Y_[k + 1].col(NU)) -
+                sqrt_w_.cwiseProduct(goal_.row(k).transpose());
+    rhs_[N - 1] = LT_ * Y_[N].col(NU) - LT_ * goal_.row(N - 1).transpose();
+    // Gam^T Gam by blocks: for j <= l (d = l - j), sum over the horizon rows k >= l of
+    // Gam_kj^T Gam_kl = sum_{m=0}^{N-2-l} Q_(m+d)^T Q_m (rows before the end) plus the end's
+    // T_(N-1-j)^T T_(N-1-l); the first sum grows as l goes down, one product a block.
+    for (int d = 0; d < N; ++d) {
+      M33 acc = M33::Zero();
+      for (int l = N - 1; l >= d; --l) {
+        const int j = l - d, m = N - 2 - l;
+        if (m >= 0) acc.noalias() += Q_[m + d].transpose() * Q_[m];
+        M33 block = acc;
+        block.noalias() += T_[N - 1 - j].transpose() * T_[N - 1 - l];
+        H_.block<NU, NU>(NU * j, NU * l) = block;
+        H_.block<NU, NU>(NU * l, NU * j) = block.transpose();
+      }
+    }
+    // Gam^T rhs
+    for (int j = 0; j < N; ++j) {
+      Eigen::Matrix<double, NU, 1> s = T_[N - 1 - j].transpose() * rhs_[N - 1];
+      for (int k = j; k < N - 1; ++k) s.noalias() += Q_[k - j].transpose() * rhs_[k];
+      g_.segment<NU>(NU * j) = s;
+    }
+    H_ *= 2.0;
+    H_ += input_hessian_;
+    // unit scale: H is positive semi-definite, so its largest entry is on its diagonal
+    const double norm = 1.0 / std::max(1.0, 0.5 * H_.diagonal().maxCoeff());
+    H_ *= 0.5 * norm;
+    g_.noalias() -= input_gradient_ * Eigen::Map<const Eigen::Vector3d>(u_prev);
+    g_ *= norm;
+  }
+
+  int N_, n_;
+  double dt_, q_c_, theta_h_, gravity_;
+  MatrixXd basis_;
+  double lever_[8];
+  M89 patterns_[NTERMS];
+  V8 sqrt_w_;
+  M88 LT_;
+  MatrixXd input_hessian_, input_gradient_;
+  VectorXd lower_, upper_;
+  // each tick's work
+  M9 F_;
+  M83 Bd_;
+  M89 E_;
+  Eigen::Matrix<double, Eigen::Dynamic, NE, Eigen::RowMajor> goal_;
+  std::vector<M94> S_;
+  std::vector<M84> Y_;
+  std::vector<M83> Q_, T_;
+  std::vector<V8> rhs_;
+  MatrixXd H_;
+  VectorXd g_, guess_, plan_;
+  pq::dense::QP<double> qp_;
+  bool initialised_ = false;
+  double linearise_us_ = 0.0, condense_us_ = 0.0, solve_us_ = 0.0;
+};
+
+}  // namespace
+
+NB_MODULE(_harpy_mpc, m) {
+  m.doc() = "The flight MPC's tick in C++ on ProxQP's dense solver (harpy_control.flight_mpc)";
+  m.attr("PROXSUITE_VERSION") = PROXSUITE_VERSION;
+  m.def("status_name", &status_name, nb::arg("code"));
+  nb::class_<MPCKernel>(m, "MPCKernel")
+      .def(nb::init<int, double, double, double, double, In, In, In, In, In, In, In, In, In,
+                    double, double, double, int>(),
+           nb::arg("N"), nb::arg("dt"), nb::arg("q_c"), nb::arg("theta_h"), nb::arg("gravity"),
+           nb::arg("basis"), nb::arg("lever"), nb::arg("error_basis"), nb::arg("sqrt_w"),
+           nb::arg("LT"), nb::arg("input_hessian"), nb::arg("input_gradient"),
+           nb::arg("lower"), nb::arg("upper"), nb::arg("eps_abs"), nb::arg("eps_rel"),
+           nb::arg("default_rho"), nb::arg("max_iter"))
+      .def("reset", &MPCKernel::reset)
+      .def("linearise", &MPCKernel::linearise, nb::arg("x"), nb::arg("u"))
+      .def("error_map", &MPCKernel::error_map, nb::arg("x"))
+      .def("targets", &MPCKernel::targets, nb::arg("c_ref"), nb::arg("v_ref"),
+           nb::arg("a_ref").none() = nb::none())
+      .def("condense", &MPCKernel::condense, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
+           nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
+      .def("set_plan", &MPCKernel::set_plan, nb::arg("plan"))
+      .def("step", &MPCKernel::step, nb::arg("x"), nb::arg("u_prev"), nb::arg("plan_out").noconvert(),
+           nb::arg("c_ref"), nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
+      .def("qp_matrices", &MPCKernel::qp_matrices)
+      .def("parts_us", &MPCKernel::parts_us)
+      .def("iterations", &MPCKernel::iterations);
+}

@@ -1,0 +1,222 @@
+"""The compiled MPC tick (``kernel/mpc_kernel.cpp``) against the Python tick, its oracle: the
+linearisation, the error map, the targets and the condensed QP to rounding, the ProxQP plan
+to the solver's accuracy, the same statuses and fallbacks, the same closed-loop flight; and
+the choice of tick (``HARPY_MPC``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_flight_mpc import KNEE, fly, hover_state
+
+from harpy_control import HarpyModel, compiled_mpc
+from harpy_control.exceptions import ScenarioError
+from harpy_control.flight_mpc import FlightMPC, JumpReference
+from harpy_control.two_body_model import TwoBodyModel
+
+_ERROR = compiled_mpc.compiled_mpc_error()
+needs_kernel = pytest.mark.skipif(
+    _ERROR is not None, reason=f"the compiled MPC tick is not built here ({_ERROR})"
+)
+
+
+@pytest.fixture(scope="module")
+def model() -> TwoBodyModel:
+    return TwoBodyModel.from_robot(HarpyModel.load(), KNEE)
+
+
+def pair(model: TwoBodyModel, **options) -> tuple[FlightMPC, FlightMPC]:
+    """The same MPC twice: the Python tick and the compiled one."""
+    python = FlightMPC(model, implementation="python", **options)
+    compiled = FlightMPC(model, implementation="compiled", **options)
+    assert not python.compiled and compiled.compiled
+    return python, compiled
+
+
+def random_ticks(mpc: FlightMPC, model: TwoBodyModel, count: int, seed: int):
+    """States about the hover (large angles, rates), inputs about the weight, and the
+    horizon of a jump's reference at a random time (take-off, ballistic and landing: the
+    targets tilt, or do not)."""
+    rng = np.random.default_rng(seed)
+    x0, u0 = mpc.hover_state(height=0.7)
+    reference = JumpReference(tuple(model.com(x0[:4])), 0.9, 0.8)
+    for _ in range(count):
+        x = x0 + rng.normal(scale=(0.1, 0.1, 0.4, 0.4, 0.8, 0.8, 2.0, 2.0))
+        u = u0 + rng.normal(scale=(3.0, 5.0, 1.0))
+        t = float(rng.uniform(0.0, reference.duration))
+        yield x, u, reference.horizon(t, mpc.dt, mpc.N)
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest difference relative to the largest entry of ``b``."""
+    return float(np.abs(np.asarray(a) - b).max() / np.abs(b).max())
+
+
+@needs_kernel
+def test_linearisation_and_error_map_equal_the_python_ones(model) -> None:
+    python, compiled = pair(model)
+    for x, u, _ in random_ticks(python, model, 40, seed=1):
+        F, Bd = python._affine_model(x, u)
+        Fc, Bdc = compiled.kernel.linearise(x, u)
+        assert relative(Fc, F) < 1e-12 and relative(Bdc, Bd) < 1e-12
+        E, e0 = python.error_map(x)
+        np.testing.assert_allclose(
+            compiled.kernel.error_map(x), np.column_stack((E, e0)), rtol=0, atol=1e-12
+        )
+
+
+@needs_kernel
+def test_targets_equal_the_python_ones(model) -> None:
+    """With the accelerations (the attitude tilts with them) and without."""
+    python, compiled = pair(model)
+    for _, _, (c, v, a) in random_ticks(python, model, 20, seed=2):
+        np.testing.assert_allclose(compiled.kernel.targets(c, v, a), python.targets(c, v, a),
+                                   rtol=1e-13, atol=1e-12)  # fmt: skip
+        np.testing.assert_array_equal(compiled.kernel.targets(c, v, None), python.targets(c, v))
+
+
+@pytest.mark.parametrize("horizon", [1, 2, 3, 5, 10, 13])
+@needs_kernel
+def test_condensed_qp_equals_the_python_one(model, horizon: int) -> None:
+    """H and g, unit-scaled, to 1e-12 of their largest entries; the horizons exercise every
+    pattern of the Python's doubling and of the compiled block sums (the terminal row
+    alone, one row before it, ...)."""
+    python, compiled = pair(model, horizon=horizon)
+    for x, u, reference in random_ticks(python, model, 10, seed=3 + horizon):
+        python.step(x, u, reference)
+        H, g = python.qp_matrices()
+        Hc, gc = compiled.kernel.condense(x, u, *reference)
+        assert relative(Hc, H) < 1e-12 and relative(gc, g) < 1e-12
+        assert np.array_equal(Hc, Hc.T)
+        # without the accelerations
+        python.step(x, u, reference[:2])
+        H, g = python.qp_matrices()
+        Hc, gc = compiled.kernel.condense(x, u, *reference[:2])
+        assert relative(Hc, H) < 1e-12 and relative(gc, g) < 1e-12
+
+
+@needs_kernel
+def test_the_compiled_tick_plans_what_the_python_tick_plans(model) -> None:
+    """Tick after tick on the same MPC (each warm-started from its shifted plan): the same
+    status, the plan to the solver's accuracy, the QP of the tick's state as the Python's."""
+    python, compiled = pair(model)
+    for x, u, reference in random_ticks(python, model, 30, seed=4):
+        ours, theirs = compiled.step(x, u, reference), python.step(x, u, reference)
+        assert ours.status == theirs.status == "solved"
+        np.testing.assert_allclose(ours.plan, theirs.plan, rtol=0, atol=1e-8)
+        np.testing.assert_array_equal(ours.u, ours.plan[0])
+        assert not ours.plan.flags.writeable and ours.solve_us > 0.0
+        assert relative(compiled.qp_matrices()[0], python.qp_matrices()[0]) < 1e-12
+    assert np.abs(ours.plan).max() > 1.0  # plans that do something
+
+
+@needs_kernel
+def test_a_spent_budget_takes_the_same_fallback(model) -> None:
+    """One iteration: both ticks fail alike and apply the shifted previous plan (set by
+    hand, as the Python test does), with the same status."""
+    python, compiled = pair(model, max_iter=1)
+    previous = np.tile([1.0, 40.0, 0.0], (python.N, 1)) + np.arange(python.N)[:, None]
+    results = []
+    for mpc in (python, compiled):
+        mpc.plan = previous
+        x, u, reference = next(random_ticks(mpc, model, 1, seed=5))
+        results.append(mpc.step(x, u, reference))
+    theirs, ours = results
+    assert ours.status == theirs.status
+    assert "MAX_ITER" in ours.status and ours.status.startswith("failed")
+    np.testing.assert_array_equal(ours.plan, theirs.plan)
+    np.testing.assert_array_equal(ours.u, [2.0, 41.0, 1.0])
+    np.testing.assert_array_equal(ours.plan[-1], ours.plan[-2])
+
+
+@needs_kernel
+def test_a_non_finite_state_takes_the_same_fallback(model) -> None:
+    """A state with a NaN rate: no plan from the solver on either path, the shifted
+    previous plan applied, the same status."""
+    python, compiled = pair(model)
+    results = []
+    for mpc in (python, compiled):
+        x, u, reference = next(random_ticks(mpc, model, 1, seed=6))
+        mpc.step(x, u, reference)  # a plan to fall back on
+        planned = mpc.plan.copy()
+        x = x.copy()
+        x[7] = math.nan
+        res = mpc.step(x, u, reference)
+        assert res.status.startswith("failed")
+        np.testing.assert_array_equal(res.plan[:-1], planned[1:])
+        results.append(res)
+    assert results[0].status == results[1].status
+    np.testing.assert_allclose(results[0].plan, results[1].plan, rtol=0, atol=1e-8)
+
+
+@needs_kernel
+def test_the_compiled_tick_flies_the_jump_as_the_python_tick(model) -> None:
+    """The whole ballistic jump in closed loop on the nonlinear two-body model (the flight
+    of tests/test_flight_mpc.py), twice with a reset between: every solve succeeds and the
+    CoM errors agree to 1e-9 m tick by tick (the plans differ by the solver's accuracy)."""
+    python, compiled = pair(model, deadline_us=math.inf)
+    for _ in range(2):
+        flown = []
+        for mpc in (python, compiled):
+            mpc.reset()
+            errors, states, statuses = fly(mpc, hover_state(mpc), 0.9, 0.8)
+            assert set(statuses) == {"solved"}
+            flown.append((errors, states))
+        (errors, states), (errors_c, states_c) = flown
+        np.testing.assert_allclose(errors_c, errors, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(states_c, states, rtol=0, atol=1e-8)
+        rms = float(np.sqrt(np.mean(errors**2)))
+        assert abs(float(np.sqrt(np.mean(errors_c**2))) - rms) < 1e-9 and rms < 0.005
+
+
+@needs_kernel
+def test_references_as_lists_or_a_callable(model) -> None:
+    python, compiled = pair(model)
+    x, u, (c, v, a) = next(random_ticks(python, model, 1, seed=7))
+    theirs = python.step(x, u, (c, v, a))
+    ours = compiled.step(list(x), u.tolist(), (c.tolist(), v.tolist(), a.tolist()))
+    np.testing.assert_allclose(ours.plan, theirs.plan, rtol=0, atol=1e-8)
+    for mpc in (python, compiled):
+        mpc.reset()
+    rows = list(zip(c, v, strict=True))
+    ours = compiled.step(x, u, lambda k: rows[k - 1])
+    theirs = python.step(x, u, lambda k: rows[k - 1])
+    np.testing.assert_allclose(ours.plan, theirs.plan, rtol=0, atol=1e-8)
+
+
+@needs_kernel
+def test_qp_matrices_before_a_tick_is_an_error(model) -> None:
+    with pytest.raises(RuntimeError, match="no tick has run yet"):
+        FlightMPC(model, implementation="compiled").qp_matrices()
+
+
+@needs_kernel
+def test_harpy_mpc_chooses_the_tick(model, monkeypatch) -> None:
+    """``HARPY_MPC``: compiled by default where built, ``python`` forces the Python tick;
+    another solver than ProxQP always runs the Python tick; the argument wins over the
+    variable."""
+    monkeypatch.delenv(compiled_mpc.MPC_ENV, raising=False)
+    assert FlightMPC(model).compiled
+    monkeypatch.setenv(compiled_mpc.MPC_ENV, "python")
+    assert not FlightMPC(model).compiled
+    assert FlightMPC(model, implementation="compiled").compiled
+    monkeypatch.setenv(compiled_mpc.MPC_ENV, "Compiled")
+    assert FlightMPC(model).compiled
+    assert not FlightMPC(model, solver="daqp").compiled
+    monkeypatch.setenv(compiled_mpc.MPC_ENV, "fortran")
+    with pytest.raises(ScenarioError, match="HARPY_MPC.*'fortran'.*expected 'python'"):
+        FlightMPC(model)
+
+
+def test_without_the_module_the_python_tick_runs(model, monkeypatch) -> None:
+    """Where the module is not built: ``auto`` runs the Python tick without a word, and
+    ``compiled`` is a one-line error that says why."""
+    monkeypatch.setattr(compiled_mpc, "_load", lambda: None)
+    monkeypatch.setattr(compiled_mpc, "_error", "No module named 'harpy_control._harpy_mpc'")
+    mpc = FlightMPC(model, implementation="auto")
+    assert not mpc.compiled and mpc.kernel is None
+    with pytest.raises(ScenarioError, match="HARPY_MPC=compiled, but .*_harpy_mpc") as error:
+        FlightMPC(model, implementation="compiled")
+    assert "\n" not in str(error.value)
