@@ -486,8 +486,8 @@ class FlightMPC:
         plan = np.empty((self.N, 3))
         try:
             ok, code, solve_us = self._kernel.step(x, u_prev, plan, *reference)  # type: ignore[union-attr]
-        except TypeError:  # not arrays (lists, tuples): as arrays, once more
-            f = np.asarray
+        except TypeError:  # not float arrays (lists, tuples, integers): as arrays, once more
+            f = np.ascontiguousarray
             arrays = [None if r is None else f(r, dtype=float) for r in reference]
             ok, code, solve_us = self._kernel.step(  # type: ignore[union-attr]
                 f(x, dtype=float), f(u_prev, dtype=float), plan, *arrays

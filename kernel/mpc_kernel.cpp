@@ -108,6 +108,52 @@ std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolv
   return "QPSolverOutput(" + std::to_string(code) + ")";
 }
 
+// A float64 array of n entries seen through the buffer protocol, for the tick's arguments:
+// on the cold caches a simulation leaves between two ticks, this costs a third of
+// nanobind's ndarray import (measured: 8 against 22 us for the tick's five arrays). A
+// strided input (a column slice of a reference's table) is copied into C order; anything
+// else (a list, another dtype, another size, an output that is not C-contiguous and
+// writable) is a TypeError, which the Python side answers by converting once.
+class Buffer {
+ public:
+  Buffer(nb::handle obj, size_t n, bool writable, const char* what) {
+    const int flags = writable ? (PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE)
+                               : (PyBUF_STRIDES | PyBUF_FORMAT);
+    if (PyObject_GetBuffer(obj.ptr(), &view_, flags) != 0) {
+      PyErr_Clear();
+      throw nb::type_error((std::string("MPCKernel: ") + what + " is not a float64 array" +
+                            (writable ? " that is C-contiguous and writable" : ""))
+                               .c_str());
+    }
+    if (view_.itemsize != sizeof(double) || view_.format == nullptr ||
+        std::strcmp(view_.format, "d") != 0 || size_t(view_.len) != n * sizeof(double)) {
+      PyBuffer_Release(&view_);
+      throw nb::type_error((std::string("MPCKernel: ") + what + " is not " +
+                            std::to_string(n) + " float64 entries")
+                               .c_str());
+    }
+    data_ = static_cast<double*>(view_.buf);
+    if (!writable && !PyBuffer_IsContiguous(&view_, 'C')) {
+      copy_.resize(n);
+      if (PyBuffer_ToContiguous(copy_.data(), &view_, view_.len, 'C') != 0) {
+        PyErr_Clear();
+        PyBuffer_Release(&view_);
+        throw nb::type_error((std::string("MPCKernel: ") + what + " cannot be read").c_str());
+      }
+      data_ = copy_.data();
+    }
+  }
+  ~Buffer() { PyBuffer_Release(&view_); }
+  Buffer(const Buffer&) = delete;
+  Buffer& operator=(const Buffer&) = delete;
+  double* data() const { return data_; }
+
+ private:
+  Py_buffer view_;
+  double* data_ = nullptr;
+  std::vector<double> copy_;
+};
+
 class MPCKernel {
  public:
   // The MPC of horizon N and step dt. basis: TwoBodyModel._mass_bias_basis (7, 28);
@@ -170,13 +216,17 @@ class MPCKernel {
 
   // FlightMPC.targets (N, 8)
   nb::ndarray<nb::numpy, double> targets(In c_ref, In v_ref, std::optional<In> a_ref) {
-    set_targets(c_ref, v_ref, a_ref);
+    check_references(c_ref, v_ref, a_ref);
+    set_targets(c_ref.data(), v_ref.data(), a_ref ? a_ref->data() : nullptr);
     return to_numpy(goal_);
   }
 
   // The tick's H and g (unit-scaled), without the solve
   nb::tuple condense(In x, In u_prev, In c_ref, In v_ref, std::optional<In> a_ref) {
-    build(x, u_prev, c_ref, v_ref, a_ref);
+    check_size(x, NX, "x");
+    check_size(u_prev, NU, "u_prev");
+    check_references(c_ref, v_ref, a_ref);
+    build(x.data(), u_prev.data(), c_ref.data(), v_ref.data(), a_ref ? a_ref->data() : nullptr);
     return nb::make_tuple(to_numpy(H_), to_numpy(g_));
   }
 
@@ -189,9 +239,14 @@ class MPCKernel {
   // The whole tick: the plan (N, 3) written into plan_out and kept; returns (ok, status
   // code, update + solve time [us]). A failed solve (not PROXQP_SOLVED, or a non-finite x)
   // writes the shifted previous plan.
-  nb::tuple step(In x, In u_prev, Out plan_out, In c_ref, In v_ref, std::optional<In> a_ref) {
-    if (plan_out.size() != size_t(n_)) throw std::invalid_argument("MPCKernel: plan_out size");
-    build(x, u_prev, c_ref, v_ref, a_ref);
+  nb::tuple step(nb::handle x, nb::handle u_prev, nb::handle plan_out, nb::handle c_ref,
+                 nb::handle v_ref, nb::handle a_ref) {
+    const Buffer bx(x, NX, false, "x"), bu(u_prev, NU, false, "u_prev");
+    const Buffer out(plan_out, size_t(n_), true, "plan_out");
+    const Buffer bc(c_ref, size_t(2 * N_), false, "c_ref"), bv(v_ref, size_t(2 * N_), false, "v_ref");
+    std::optional<Buffer> ba;
+    if (!a_ref.is_none()) ba.emplace(a_ref, size_t(2 * N_), false, "a_ref");
+    build(bx.data(), bu.data(), bc.data(), bv.data(), ba ? ba->data() : nullptr);
     for (int i = 0; i < n_ - NU; ++i) guess_(i) = plan_(i + NU);  // the shifted previous plan
     for (int i = n_ - NU; i < n_; ++i) guess_(i) = plan_(i);
     const auto t_solve = Clock::now();
@@ -211,7 +266,7 @@ class MPCKernel {
     const bool ok = qp_.results.info.status == pq::QPSolverOutput::PROXQP_SOLVED &&
                     std::isfinite(sol.squaredNorm());
     plan_ = ok ? sol : guess_;
-    std::memcpy(plan_out.data(), plan_.data(), sizeof(double) * size_t(n_));
+    std::memcpy(out.data(), plan_.data(), sizeof(double) * size_t(n_));
     return nb::make_tuple(ok, code, solve_us);
   }
 
@@ -344,10 +399,14 @@ class MPCKernel {
   // ---------------------------------------------------------------- the targets
   // FlightMPC.targets: the CoM reference, the balanced attitude tilted by the reference's
   // acceleration (FlightMPC.tilt), the tilt's rate by forward differences
-  void set_targets(const In& c_ref, const In& v_ref, const std::optional<In>& a_ref) {
+  void check_references(const In& c_ref, const In& v_ref, const std::optional<In>& a_ref) {
     check_size(c_ref, size_t(2 * N_), "c_ref");
     check_size(v_ref, size_t(2 * N_), "v_ref");
-    const double *c = c_ref.data(), *v = v_ref.data();
+    if (a_ref) check_size(*a_ref, size_t(2 * N_), "a_ref");
+  }
+
+  // c, v, a: (N, 2) row-major; a may be null (no accelerations: no tilt)
+  void set_targets(const double* c, const double* v, const double* a) {
     for (int k = 0; k < N_; ++k) {
       goal_(k, 0) = c[2 * k];
       goal_(k, 1) = c[2 * k + 1];
@@ -358,9 +417,7 @@ class MPCKernel {
       goal_(k, 6) = 0.0;
       goal_(k, 7) = 0.0;
     }
-    if (a_ref.has_value()) {
-      check_size(*a_ref, size_t(2 * N_), "a_ref");
-      const double* a = a_ref->data();
+    if (a != nullptr) {
       double previous = 0.0;
       for (int k = 0; k < N_; ++k) {
         const double d = std::atan2(a[2 * k], gravity_ + a[2 * k + 1]);
@@ -376,17 +433,15 @@ class MPCKernel {
 
   // ---------------------------------------------------------------- the condensing
   // the model, error map and targets of a tick, condensed into H_ and g_ (Condensing's)
-  void build(const In& x, const In& u_prev, const In& c_ref, const In& v_ref,
-             const std::optional<In>& a_ref) {
-    check_size(x, NX, "x");
-    check_size(u_prev, NU, "u_prev");
+  void build(const double* x, const double* u_prev, const double* c, const double* v,
+             const double* a) {
     const auto t0 = Clock::now();
-    affine_model(x.data(), u_prev.data());
+    affine_model(x, u_prev);
     const auto t1 = Clock::now();
     linearise_us_ = std::chrono::duration<double, std::micro>(t1 - t0).count();
-    set_targets(c_ref, v_ref, a_ref);
-    error_terms(x.data());
-    condense_qp(x.data(), u_prev.data());
+    set_targets(c, v, a);
+    error_terms(x);
+    condense_qp(x, u_prev);
     condense_us_ = us_since(t1);
   }
 
@@ -488,7 +543,7 @@ NB_MODULE(_harpy_mpc, m) {
       .def("condense", &MPCKernel::condense, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
            nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
       .def("set_plan", &MPCKernel::set_plan, nb::arg("plan"))
-      .def("step", &MPCKernel::step, nb::arg("x"), nb::arg("u_prev"), nb::arg("plan_out").noconvert(),
+      .def("step", &MPCKernel::step, nb::arg("x"), nb::arg("u_prev"), nb::arg("plan_out"),
            nb::arg("c_ref"), nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
       .def("qp_matrices", &MPCKernel::qp_matrices)
       .def("parts_us", &MPCKernel::parts_us)
