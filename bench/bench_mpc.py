@@ -27,6 +27,7 @@ an unknown or uninstalled name stops the bench with one line and exit code 2.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -293,7 +294,9 @@ def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
 def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None) -> dict[str, Any]:
     flight = 20 if quick else 150  # MPC ticks of each flight
     tb = TwoBodyModel.from_robot(HarpyModel.load(), KNEE)
-    res: dict[str, Any] = {"horizon": 10, "knee_rad": KNEE}
+    # the closed-loop tick runs on the caches the loop's RK4 leaves, and on a shared machine
+    # on those other jobs leave: the load says which the figures met
+    res: dict[str, Any] = {"horizon": 10, "knee_rad": KNEE, "load_1min": [os.getloadavg()[0]]}
 
     # -- the MPC tick over the flight, p50/p99 over every tick of every repeat, on each tick
     paths = ["python"] if compiled_mpc_error() is not None else ["compiled", "python"]
@@ -367,6 +370,7 @@ def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None)
             "solve_us_p50": _pct(out["solve_us"], 50),
         }
     res["horizon_scan"] = scan
+    res["load_1min"].append(os.getloadavg()[0])
     return res
 
 
@@ -408,7 +412,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> None:
     args = parse(argv)
     res = run(args.repeats, args.quick, args.solvers)
-    rows = []
+    rows = [("load average (1 min), start / end", "{:.1f} / {:.1f}".format(*res["load_1min"]))]
     if res["mpc_compiled_error"] is not None:
         rows.append(("compiled MPC tick", f"not built ({res['mpc_compiled_error']})"))
     names = {"compiled": "compiled tick", "python": "Python tick (HARPY_MPC=python)"}
