@@ -56,7 +56,6 @@ using MatrixXd = Eigen::MatrixXd;
 using VectorXd = Eigen::VectorXd;
 
 using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 
 using Clock = std::chrono::steady_clock;
 
@@ -243,22 +242,24 @@ class MPCKernel {
                  nb::handle v_ref, nb::handle a_ref) {
     const Buffer bx(x, NX, false, "x"), bu(u_prev, NU, false, "u_prev");
     const Buffer out(plan_out, size_t(n_), true, "plan_out");
-    const Buffer bc(c_ref, size_t(2 * N_), false, "c_ref"), bv(v_ref, size_t(2 * N_), false, "v_ref");
+    const Buffer bc(c_ref, size_t(2 * N_), false, "c_ref");
+    const Buffer bv(v_ref, size_t(2 * N_), false, "v_ref");
     std::optional<Buffer> ba;
     if (!a_ref.is_none()) ba.emplace(a_ref, size_t(2 * N_), false, "a_ref");
     build(bx.data(), bu.data(), bc.data(), bv.data(), ba ? ba->data() : nullptr);
     for (int i = 0; i < n_ - NU; ++i) guess_(i) = plan_(i + NU);  // the shifted previous plan
     for (int i = n_ - NU; i < n_; ++i) guess_(i) = plan_(i);
+    // the calls of mpc_solvers._ProxQP.solve: init with the box at the first tick (and
+    // after a reset), then update(H, g) keeping the preconditioner, solve from the guess
+    const auto none = proxsuite::nullopt;
     const auto t_solve = Clock::now();
     if (initialised_) {
-      qp_.update(H_, g_, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt,
-                 false);
+      qp_.update(H_, g_, none, none, none, none, none, false);
     } else {
-      qp_.init(H_, g_, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, lower_,
-               upper_, true);
+      qp_.init(H_, g_, none, none, none, none, none, lower_, upper_, true);
       initialised_ = true;
     }
-    qp_.solve(guess_, proxsuite::nullopt, proxsuite::nullopt);
+    qp_.solve(guess_, none, none);
     const double solve_us = us_since(t_solve);
     solve_us_ = solve_us;
     const int code = static_cast<int>(qp_.results.info.status);
