@@ -35,12 +35,22 @@ else()
     file(REMOVE_RECURSE "${kernel_build}")
     message(STATUS "harpy: building the compiled step kernel and MPC tick (about a minute "
                    "on 2 idle cores)")
-    execute_process(
-      COMMAND "${CMAKE_COMMAND}" -S "${CMAKE_CURRENT_SOURCE_DIR}/kernel" -B "${kernel_build}"
-        -G "${CMAKE_GENERATOR}" -DCMAKE_BUILD_TYPE=Release
-        "-DPython_EXECUTABLE=${Python_EXECUTABLE}"
-        "-DCMAKE_PREFIX_PATH=${cmeel_prefix};${nanobind_dir}"
-      RESULT_VARIABLE rc_configure)
+    # a Pinocchio CMake config whose own dependencies are missing stops the configure even
+    # when asked quietly: then once more without it, for the MPC module alone
+    set(without "")
+    foreach(attempt first without_pinocchio)
+      execute_process(
+        COMMAND "${CMAKE_COMMAND}" -S "${CMAKE_CURRENT_SOURCE_DIR}/kernel" -B "${kernel_build}"
+          -G "${CMAKE_GENERATOR}" -DCMAKE_BUILD_TYPE=Release
+          "-DPython_EXECUTABLE=${Python_EXECUTABLE}"
+          "-DCMAKE_PREFIX_PATH=${cmeel_prefix};${nanobind_dir}" ${without}
+        RESULT_VARIABLE rc_configure)
+      if(rc_configure EQUAL 0)
+        break()
+      endif()
+      file(REMOVE_RECURSE "${kernel_build}")
+      set(without -DCMAKE_DISABLE_FIND_PACKAGE_pinocchio=ON)
+    endforeach()
     if(rc_configure EQUAL 0)
       # both at once; where that fails, each alone, so that one's failure leaves the other
       execute_process(

@@ -30,7 +30,8 @@ if(pinocchio_FOUND)
   set_target_properties(_harpy_kernel PROPERTIES
     INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH ON)
 else()
-  message(WARNING "harpy: no Pinocchio CMake config; the step kernel is not configured")
+  message(WARNING "harpy: Pinocchio's CMake config is missing or incomplete; the step kernel "
+                  "is not configured")
 endif()
 
 # the MPC: ProxQP's headers (the proxsuite wheel's cmeel prefix) and Eigen's (cmeel-eigen);
