@@ -23,8 +23,10 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -89,6 +91,63 @@ nb::ndarray<nb::numpy, double> to_numpy(const M& m) {  // a row-major copy
   nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
   if (cols == 1) return nb::ndarray<nb::numpy, double>(data, {rows}, owner);
   return nb::ndarray<nb::numpy, double>(data, {rows, cols}, owner);
+}
+
+// mpc_solvers.polish_box_qp: the exact minimiser of 1/2 u^T H u + g^T u in the box from the
+// active set of ProxQP's approximate one x (the bounds x sits on within 1e-7 of the box's
+// size held, the free entries from H_ff u_f = -(g_f + H_fa u_a), the set corrected until the
+// KKT conditions hold); false if that takes more changes than entries. It makes the plan a
+// function of H, g and the active set alone (ProxQP's minimisers differ by ~1e-13 between
+// solver objects).
+bool polish_box_qp(const MatrixXd& H, const VectorXd& g, const VectorXd& lower,
+                   const VectorXd& upper, const VectorXd& x, VectorXd& u) {
+  const int n = static_cast<int>(g.size());
+  std::vector<char> at_lower(n), at_upper(n);
+  for (int i = 0; i < n; ++i) {
+    const double tol = 1e-7 * std::max(upper(i) - lower(i), 1.0);
+    at_lower[i] = x(i) <= lower(i) + tol;
+    at_upper[i] = !at_lower[i] && x(i) >= upper(i) - tol;
+  }
+  u.resize(n);
+  for (int round = 0; round <= n; ++round) {
+    std::vector<int> free, held;
+    for (int i = 0; i < n; ++i) {
+      u(i) = at_lower[i] ? lower(i) : (at_upper[i] ? upper(i) : 0.0);
+      (at_lower[i] || at_upper[i] ? held : free).push_back(i);
+    }
+    const int nf = static_cast<int>(free.size());
+    if (nf > 0) {
+      MatrixXd Hff(nf, nf);
+      VectorXd rhs(nf);
+      for (int a = 0; a < nf; ++a) {
+        double r = g(free[a]);
+        for (int h : held) r += H(free[a], h) * u(h);
+        rhs(a) = -r;
+        for (int b = 0; b < nf; ++b) Hff(a, b) = H(free[a], free[b]);
+      }
+      const Eigen::LLT<MatrixXd> llt(Hff);
+      if (llt.info() != Eigen::Success) return false;
+      const VectorXd uf = llt.solve(rhs);
+      for (int a = 0; a < nf; ++a) u(free[a]) = uf(a);
+    }
+    const VectorXd gradient = H * u + g;
+    bool changed = false;
+    for (int i = 0; i < n; ++i) {
+      const bool held_i = at_lower[i] || at_upper[i];
+      if (!held_i && u(i) < lower(i)) {
+        at_lower[i] = 1;
+        changed = true;
+      } else if (!held_i && u(i) > upper(i)) {
+        at_upper[i] = 1;
+        changed = true;
+      } else if ((at_lower[i] && gradient(i) < 0.0) || (at_upper[i] && gradient(i) > 0.0)) {
+        at_lower[i] = at_upper[i] = 0;
+        changed = true;
+      }
+    }
+    if (!changed) return true;
+  }
+  return false;
 }
 
 std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolverOutput
@@ -266,7 +325,11 @@ class MPCKernel {
     const VectorXd& sol = qp_.results.x;
     const bool ok = qp_.results.info.status == pq::QPSolverOutput::PROXQP_SOLVED &&
                     std::isfinite(sol.squaredNorm());
-    plan_ = ok ? sol : guess_;
+    if (!ok) {
+      plan_ = guess_;
+    } else if (!polish_box_qp(H_, g_, lower_, upper_, sol, plan_)) {
+      plan_ = sol;
+    }
     std::memcpy(out.data(), plan_.data(), sizeof(double) * size_t(n_));
     return nb::make_tuple(ok, code, solve_us);
   }
