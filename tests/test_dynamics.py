@@ -7,6 +7,7 @@ import pinocchio as pin
 import pytest
 
 from harpy_control import HarpyModel
+from harpy_control.exceptions import RobotDescriptionError
 from sim.dynamics import Dynamics, joint_wrench
 from sim.ground import GroundModel
 from sim.terrain import Box, Terrain
@@ -118,7 +119,7 @@ def test_hold_copies_the_thrust(robot) -> None:
 
 def test_the_feet_are_asked_for_only_after_an_evaluation(robot) -> None:
     dyn = Dynamics(robot, Terrain(), GroundModel())
-    with pytest.raises(RuntimeError, match=r"last_contacts\(\) before any evaluate\(\)"):
+    with pytest.raises(RuntimeError, match=r"^last_contacts\(\) before any evaluate\(\)$"):
         dyn.last_contacts()
 
 
@@ -132,3 +133,12 @@ def test_a_joint_wrench_is_the_force_and_its_moment_in_joint_axes() -> None:
         expected = pin.SE3(np.eye(3), r).act(local)  # moved from r to the joint origin
         got = joint_wrench(rotation, tuple(r), tuple(f))
         np.testing.assert_allclose(got, expected.vector, rtol=1e-12, atol=1e-12)
+
+
+def test_two_feet_on_one_joint_are_refused_by_name(robot) -> None:
+    robot.foot_ids = (robot.foot_ids[0], robot.foot_ids[0])
+    with pytest.raises(
+        RobotDescriptionError,
+        match="^two feet hang from the same joint: each foot must end its own leg$",
+    ):
+        Dynamics(robot, Terrain(), GroundModel())

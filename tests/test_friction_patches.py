@@ -140,3 +140,31 @@ def test_the_cli_refuses_a_bad_patch_with_one_line(tmp_path) -> None:
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "terrain patch 'patch0': mu_s = 3.0" in lines[0]
+
+
+@pytest.mark.parametrize("path", ["python", "compiled"])
+def test_a_patch_under_one_foot_is_felt_by_that_foot_only(robot: HarpyModel, path) -> None:
+    """A patch ahead of the robot's origin and to its left, the robot moved onto it: the
+    left foot (y > 0) slides on ice at its steady deflection, the right one on the floor;
+    each feels its own surface's Stribeck law (the patch is found at the foot's x and y)."""
+    half = FrictionPatch("left", (0.5, 1.0), (0.0, 1.0), 0.3, 0.27)
+    base = GroundParams()
+    q, v = state(robot, 0.002)
+    q[0] = 0.7  # the robot's origin over the patch's x range
+    v[:] = 0.0
+    v[0] = 0.05
+    feet_y = robot.frame_positions(q, robot.foot_ids)[:, 1]
+    left = int(np.argmax(feet_y))
+    assert feet_y[left] > 0.0 > feet_y[1 - left]
+    bristle = np.zeros((2, 2))
+    cs = feet(path, robot, Terrain(patches=[half]), GroundModel(base), q, v, bristle.ravel())
+    for k, params in ((left, half.ground(base)), (1 - left, base)):
+        g = params.mu_c + (params.mu_s - params.mu_c) * math.exp(-((0.05 / params.v_s) ** 2))
+        steady = g / params.sigma0
+        at_steady = feet(
+            path, robot, Terrain(patches=[half]), GroundModel(base), q, v,
+            np.array([[steady, 0.0]] * 2).ravel(),
+        )  # fmt: skip
+        fn = at_steady.normal_force[k]
+        assert at_steady.force[k, 0] == pytest.approx(-g * fn - base.mu_v * 0.05, rel=1e-9)
+    assert cs.normal_force.min() > 0.0  # both feet pressed in

@@ -286,7 +286,7 @@ def test_a_box_faces_friction_sees_a_bounded_load_and_slide() -> None:
 @pytest.mark.parametrize(
     ("fields", "words"),
     [
-        ({"mu_s": 0.0, "mu_c": 0.0}, "mu_s must be positive"),
+        ({"mu_s": 0.0, "mu_c": 0.0}, "^ground parameter mu_s must be positive$"),
         ({"elastic_fraction": 1.0}, "elastic_fraction = 1.0 must be below 1"),
         ({"elastic_fraction": 1.5}, "elastic_fraction = 1.5 must be below 1"),
     ],
