@@ -127,39 +127,34 @@ class _ProxQP(QPSolver):
 def polish_box_qp(
     H: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray
 ) -> np.ndarray | None:
-    """The exact minimiser of ``1/2 U^T H U + g^T U`` in the box, from the active set of an
-    approximate one ``x``: the bounds ``x`` sits on (within 1e-7 of the box's size) held,
-    the free entries from the stationarity ``H_ff U_f = -(g_f + H_fa U_a)``, the set
-    corrected until the KKT conditions hold (free entries inside the box, the gradient
-    pushing each held entry out of it); ``None`` if that takes more changes than entries.
+    """The exact minimiser of ``1/2 U^T H U + g^T U`` in the box on the active set of a
+    converged one ``x``: the bounds ``x`` sits on (within 1e-7 of the box's size) held, the
+    free entries from the stationarity ``H_ff U_f = -(g_f + H_fa U_a)``; ``None`` unless
+    that point meets the KKT conditions (its free entries inside the box, the gradient
+    pushing each held entry out of it), i.e. unless ``x`` had the right active set.
 
     Why: ProxQP's dense solver returns, for the same problem from the same start, minimisers
     that differ by ~1e-13 between solver objects (its workspace's memory), and a closed loop
     amplifies that into records that differ run to run. The polished point depends only on
-    ``H``, ``g`` and the active set, so the same inputs give the same plan, bit for bit.
+    ``H``, ``g`` and the active set, so the same inputs give the same plan, bit for bit. It
+    is one step, not a solver of its own: a wrong ``x`` is not repaired (``None``).
     """
-    n = len(g)
     tol = 1e-7 * np.maximum(upper - lower, 1.0)
     at_lower = x <= lower + tol
     at_upper = ~at_lower & (x >= upper - tol)
-    for _ in range(n + 1):
-        held = at_lower | at_upper
-        free = ~held
-        u = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
-        if free.any():
-            rhs = -(g[free] + H[np.ix_(free, held)] @ u[held])
-            try:
-                u[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
-            except np.linalg.LinAlgError:
-                return None
-        gradient = H @ u + g
-        below, above = free & (u < lower), free & (u > upper)
-        release = (at_lower & (gradient < 0.0)) | (at_upper & (gradient > 0.0))
-        if not (below.any() or above.any() or release.any()):
-            return u
-        at_lower = (at_lower & ~release) | below
-        at_upper = (at_upper & ~release) | above
-    return None
+    held = at_lower | at_upper
+    free = ~held
+    u = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
+    if free.any():
+        rhs = -(g[free] + H[np.ix_(free, held)] @ u[held])
+        try:
+            u[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        except np.linalg.LinAlgError:
+            return None
+    gradient = H @ u + g
+    inside = ((lower <= u) & (u <= upper))[free].all()
+    pushed = (gradient[at_lower] >= 0.0).all() and (gradient[at_upper] <= 0.0).all()
+    return u if inside and pushed else None
 
 
 class _Qpsolvers(QPSolver):

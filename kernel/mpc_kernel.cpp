@@ -93,61 +93,46 @@ nb::ndarray<nb::numpy, double> to_numpy(const M& m) {  // a row-major copy
   return nb::ndarray<nb::numpy, double>(data, {rows, cols}, owner);
 }
 
-// mpc_solvers.polish_box_qp: the exact minimiser of 1/2 u^T H u + g^T u in the box from the
-// active set of ProxQP's approximate one x (the bounds x sits on within 1e-7 of the box's
-// size held, the free entries from H_ff u_f = -(g_f + H_fa u_a), the set corrected until the
-// KKT conditions hold); false if that takes more changes than entries. It makes the plan a
-// function of H, g and the active set alone (ProxQP's minimisers differ by ~1e-13 between
-// solver objects).
+// mpc_solvers.polish_box_qp: the exact minimiser of 1/2 u^T H u + g^T u in the box on the
+// active set of ProxQP's converged one x (the bounds x sits on within 1e-7 of the box's size
+// held, the free entries from H_ff u_f = -(g_f + H_fa u_a)); false unless that point meets
+// the KKT conditions. It makes the plan a function of H, g and the active set alone
+// (ProxQP's minimisers differ by ~1e-13 between solver objects); a wrong x is not repaired.
 bool polish_box_qp(const MatrixXd& H, const VectorXd& g, const VectorXd& lower,
                    const VectorXd& upper, const VectorXd& x, VectorXd& u) {
   const int n = static_cast<int>(g.size());
   std::vector<char> at_lower(n), at_upper(n);
+  std::vector<int> free, held;
+  u.resize(n);
   for (int i = 0; i < n; ++i) {
     const double tol = 1e-7 * std::max(upper(i) - lower(i), 1.0);
     at_lower[i] = x(i) <= lower(i) + tol;
     at_upper[i] = !at_lower[i] && x(i) >= upper(i) - tol;
+    u(i) = at_lower[i] ? lower(i) : (at_upper[i] ? upper(i) : 0.0);
+    (at_lower[i] || at_upper[i] ? held : free).push_back(i);
   }
-  u.resize(n);
-  for (int round = 0; round <= n; ++round) {
-    std::vector<int> free, held;
-    for (int i = 0; i < n; ++i) {
-      u(i) = at_lower[i] ? lower(i) : (at_upper[i] ? upper(i) : 0.0);
-      (at_lower[i] || at_upper[i] ? held : free).push_back(i);
+  const int nf = static_cast<int>(free.size());
+  if (nf > 0) {
+    MatrixXd Hff(nf, nf);
+    VectorXd rhs(nf);
+    for (int a = 0; a < nf; ++a) {
+      double r = g(free[a]);
+      for (int h : held) r += H(free[a], h) * u(h);
+      rhs(a) = -r;
+      for (int b = 0; b < nf; ++b) Hff(a, b) = H(free[a], free[b]);
     }
-    const int nf = static_cast<int>(free.size());
-    if (nf > 0) {
-      MatrixXd Hff(nf, nf);
-      VectorXd rhs(nf);
-      for (int a = 0; a < nf; ++a) {
-        double r = g(free[a]);
-        for (int h : held) r += H(free[a], h) * u(h);
-        rhs(a) = -r;
-        for (int b = 0; b < nf; ++b) Hff(a, b) = H(free[a], free[b]);
-      }
-      const Eigen::LLT<MatrixXd> llt(Hff);
-      if (llt.info() != Eigen::Success) return false;
-      const VectorXd uf = llt.solve(rhs);
-      for (int a = 0; a < nf; ++a) u(free[a]) = uf(a);
-    }
-    const VectorXd gradient = H * u + g;
-    bool changed = false;
-    for (int i = 0; i < n; ++i) {
-      const bool held_i = at_lower[i] || at_upper[i];
-      if (!held_i && u(i) < lower(i)) {
-        at_lower[i] = 1;
-        changed = true;
-      } else if (!held_i && u(i) > upper(i)) {
-        at_upper[i] = 1;
-        changed = true;
-      } else if ((at_lower[i] && gradient(i) < 0.0) || (at_upper[i] && gradient(i) > 0.0)) {
-        at_lower[i] = at_upper[i] = 0;
-        changed = true;
-      }
-    }
-    if (!changed) return true;
+    const Eigen::LLT<MatrixXd> llt(Hff);
+    if (llt.info() != Eigen::Success) return false;
+    const VectorXd uf = llt.solve(rhs);
+    for (int a = 0; a < nf; ++a) u(free[a]) = uf(a);
   }
-  return false;
+  const VectorXd gradient = H * u + g;
+  for (int i = 0; i < n; ++i) {
+    if (at_lower[i] ? gradient(i) < 0.0
+                    : (at_upper[i] ? gradient(i) > 0.0 : (u(i) < lower(i) || u(i) > upper(i))))
+      return false;
+  }
+  return true;
 }
 
 std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolverOutput

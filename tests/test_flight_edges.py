@@ -248,7 +248,8 @@ def test_the_polished_minimiser_is_the_exact_kkt_point(seed: int) -> None:
 
 def test_the_polished_minimiser_does_not_depend_on_the_start() -> None:
     """Starts that differ by what ProxQP's minimisers differ by between solver objects
-    (~1e-13), and a start with a wrong active set: the same point, bit for bit."""
+    (~1e-13): the same point, bit for bit; a start with the wrong active set is not
+    repaired (the polish is one step on ProxQP's answer, not a solver of its own)."""
     from harpy_control.mpc_solvers import polish_box_qp
 
     H, g, lower, upper = random_box_qp(3)
@@ -258,4 +259,18 @@ def test_the_polished_minimiser_does_not_depend_on_the_start() -> None:
     for _ in range(5):
         nudged = np.clip(x + rng.normal(scale=1e-13, size=12), lower, upper)
         np.testing.assert_array_equal(polish_box_qp(H, g, lower, upper, nudged), exact)
-    np.testing.assert_array_equal(polish_box_qp(H, g, lower, upper, np.zeros(12)), exact)
+    assert polish_box_qp(H, g, lower, upper, np.zeros(12)) is None
+
+
+def test_proxqps_minimiser_is_the_polished_one() -> None:
+    """What the ProxQP solver returns sits exactly on the bounds it holds, its free entries
+    exactly stationary: the polished point, not ProxQP's own (which is within 1e-12)."""
+    H, g, lower, upper = random_box_qp(4)
+    x = make_qp_solver("proxqp", lower, upper, 200).solve(H, g, np.zeros(12)).x
+    held = (x == lower) | (x == upper)
+    assert held.any() and not held.all()
+    gradient = H @ x + g
+    np.testing.assert_allclose(gradient[~held], 0.0, atol=1e-12)
+    other = make_qp_solver("proxqp", lower, upper, 200)
+    other.solve(np.eye(12), np.ones(12), np.zeros(12))  # another history, the same answer
+    np.testing.assert_array_equal(other.solve(H, g, np.zeros(12)).x, x)
