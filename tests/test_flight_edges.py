@@ -188,7 +188,7 @@ def test_a_tick_reports_its_times_and_a_plan_nobody_can_change(mpc: FlightMPC) -
 
 
 def test_the_qp_is_asked_for_only_after_a_tick(mpc: FlightMPC) -> None:
-    with pytest.raises(RuntimeError, match="no tick has run yet"):
+    with pytest.raises(RuntimeError, match=r"^FlightMPC.qp_matrices: no tick has run yet$"):
         mpc.qp_matrices()
 
 
