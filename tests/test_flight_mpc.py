@@ -439,8 +439,10 @@ def test_an_unknown_or_uninstalled_solver_is_refused_with_the_installed_ones(mod
     from harpy_control.exceptions import ScenarioError
     from harpy_control.mpc_solvers import _known_backends
 
-    with pytest.raises(ScenarioError, match="'nope' is not a qpsolvers solver name.*proxqp"):
+    listed = ", ".join(sorted(qpsolvers.available_solvers))
+    with pytest.raises(ScenarioError, match="'nope' is not a qpsolvers solver name") as refused:
         FlightMPC(model, solver="nope")
+    assert str(refused.value).endswith(f"; installed: {listed}") and "proxqp" in listed
     # real qpsolvers backends (commercial: never installed by this package's extras)
     for missing in sorted({"gurobi", "mosek"} - set(qpsolvers.available_solvers)):
         with pytest.raises(

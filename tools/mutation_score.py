@@ -25,6 +25,7 @@ while no test reaches it. ``docs/mutation.md`` has the figures and the reasons.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import shutil
@@ -76,6 +77,7 @@ TESTS = (
     "tests/test_two_body_model.py",
     "tests/test_flight_mpc.py",
     "tests/test_flight_edges.py",
+    "tests/test_mpc_kernel.py",
     "tests/test_friction_patches.py",
     "tests/test_disturbances.py",
     "tests/test_linalg3.py",
@@ -98,6 +100,12 @@ def copy_tree(workdir: Path) -> None:
         dst = workdir / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(src, dst)
+    # the compiled MPC tick, where it is built: so that the tests of its Python side
+    # (tests/test_mpc_kernel.py, which choose the compiled tick themselves) reach it
+    spec = importlib.util.find_spec("harpy_control._harpy_mpc")
+    if spec is not None and spec.origin:
+        built = Path(spec.origin)
+        shutil.copy2(built, workdir / "harpy_control" / built.name)
 
 
 def configure(workdir: Path, modules: list[str], tests: list[str]) -> None:
