@@ -77,3 +77,10 @@ def kill_own(pids: dict[int, str]) -> None:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def sigint_default() -> None:
+    """``preexec_fn`` of a child a test stops with Ctrl-C: SIGINT at its default, even where
+    the suite was started with it ignored (a background job of a non-interactive shell),
+    which the child would inherit and never be stopped by."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

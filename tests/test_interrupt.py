@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT, ConstantController, run_harpy
+from processes import sigint_default
 
 from harpy_control import HarpyModel
 from harpy_control.interrupt import stop_on_signals
@@ -70,6 +71,7 @@ def run_until_started(tmp_path: Path, *args: str) -> subprocess.Popen:
     (tmp_path / "marker.py").write_text(MARKER)
     proc = subprocess.Popen(
         [sys.executable, "-m", "sim.cli", "run", *args],
+        preexec_fn=sigint_default,
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

@@ -24,7 +24,7 @@ import pinocchio as pin
 import pytest
 import umsgpack
 from conftest import run_harpy
-from processes import descendants
+from processes import descendants, sigint_default
 
 from harpy_control import HarpyModel
 from harpy_control.record import Record
@@ -40,6 +40,7 @@ class Harpy:
     def __init__(self, *args: str, cwd: Path) -> None:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "sim.cli", *args],
+            preexec_fn=sigint_default,
             cwd=cwd,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT, run_harpy
-from processes import descendants
+from processes import descendants, sigint_default
 
 from harpy_control import HarpyModel
 from harpy_control.record import Record
@@ -204,6 +204,7 @@ def test_ctrl_c_keeps_finished_rows_and_a_rerun_completes_the_same_table(local) 
     args = ["sweep", "tiny.toml", "--samples", SAMPLES, "--seed", "3", *VARY, "--out", "cut"]
     proc = subprocess.Popen(
         [sys.executable, "-m", "sim.cli", *args, "--workers", "1"],
+        preexec_fn=sigint_default,
         cwd=tmp,
         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
         stdout=subprocess.PIPE,

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 import umsgpack
 from conftest import run_harpy
-from processes import descendants
+from processes import descendants, sigint_default
 
 from harpy_control import HarpyError, HarpyModel
 from harpy_control.record import SIGNAL_PREFIX, Record
@@ -480,6 +480,7 @@ def _children(pid: int) -> list[int]:
 def test_view_serves_on_localhost_and_stops_on_ctrl_c(tmp_path) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "sim.cli", "run", "stand", "--duration", "0.05", "--view"],
+        preexec_fn=sigint_default,
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
