@@ -5,16 +5,23 @@
 All in one run, on the paper's first jump (a = 0.9, b = 0.8, 1.5 s) flown in closed loop
 on the nonlinear two-body model (RK4, 0.5 ms; MPC at 100 Hz, horizon 10):
 
-* the MPC tick (linearisation, condensing, ProxQP update and solve) with p50 and p99, and
-  its parts, on both ticks: the compiled one (``kernel/mpc_kernel.cpp``, where built; the
-  default) and the Python one (``HARPY_MPC=python``, its reference); the same ticks replayed
-  back to back on the flight's recorded states (warm caches: the loop's RK4 in between is
-  what makes the first figure larger);
+* the MPC tick (linearisation, condensing, the hot start, else ProxQP's update and solve)
+  with p50 and p99, the ticks the hot start solved, and its parts, on both ticks: the
+  compiled one (``kernel/mpc_kernel.cpp``, where built; the default) and the Python one
+  (``HARPY_MPC=python``, its reference); the same ticks replayed back to back on the
+  flight's recorded states (warm caches: the loop's RK4 in between is what makes the first
+  figure larger);
+* the default tick again with every QP given to ProxQP (``hot_start=False``), and on a box
+  tight enough that the flight takes and releases bounds (the hot start misses wherever
+  the active set changes);
+* the tick inside ``paper`` itself (its flights, every controller on, the step kernel in
+  between), from the record's signals;
 * the solver table: the QP sequence of one such flight recorded (every tick's ``H``, ``g``
   and warm start) and solved again by each selectable solver (``FlightMPC(solver=...)``:
   ProxQP's dense update, the others through ``qpsolvers``), per solve p50 / p99 and the
   largest difference of the solution from ProxQP's; and each solver flying the jump itself,
-  its tick p50 / p99, all on the Python tick (the same glue around every solver);
+  its tick p50 / p99, all on the Python tick (the same glue around every solver) without
+  the hot start;
 * the nonlinear MPC the paper solved (same cost, the two-body dynamics by RK4 multiple
   shooting, input bounds) by IPOPT through CasADi, warm-started from the previous
   solution, if ``casadi`` is installed (``pip install -e '.[bench]'``);
@@ -35,15 +42,18 @@ from typing import Any
 
 import numpy as np
 
-from bench.report import add_quick, emit
+from bench.report import add_quick, emit, require_ok
 from harpy_control import HarpyModel
 from harpy_control.compiled_mpc import compiled_mpc_error
 from harpy_control.exceptions import ScenarioError
 from harpy_control.flight_mpc import BallisticReference, FlightMPC
 from harpy_control.mpc_solvers import available_qp_solvers, make_qp_solver
 from harpy_control.two_body_model import TwoBodyModel
+from sim.scenario import load_scenario
+from sim.simulator import Simulator
 
 KNEE = 0.38  # the jump controller's flight posture
+TIGHT = (6.0, 45.0, 3.0)  # a box the flight takes and leaves bounds of (the weight: 40 N)
 A, B = 0.9, 0.8
 SOLVERS = ("proxqp", "daqp", "quadprog", "osqp", "clarabel")
 
@@ -63,7 +73,7 @@ def fly(mpc: FlightMPC, ticks: int, on_tick=None) -> dict[str, Any]:
     x = take_off(mpc)
     ref = BallisticReference(tuple(tb.com(x[:4])), A, B)
     u = np.array([0.0, tb.gravity * (tb.m1 + tb.m2), 0.0])
-    ticks_us, solves_us, errors, statuses, inputs = [], [], [], [], []
+    ticks_us, solves_us, errors, statuses, inputs, hot = [], [], [], [], [], []
     for i in range(ticks):
         t = i * mpc.dt
 
@@ -80,6 +90,7 @@ def fly(mpc: FlightMPC, ticks: int, on_tick=None) -> dict[str, Any]:
         ticks_us.append(res.tick_us)
         solves_us.append(res.solve_us)
         statuses.append(res.status)
+        hot.append(res.hot)
         for _ in range(round(mpc.dt / 5e-4)):
             x = tb.rk4_step(x, u, 5e-4)
         errors.append(float(np.linalg.norm(tb.com(x[:4]) - ref.position(t + mpc.dt))))
@@ -88,6 +99,7 @@ def fly(mpc: FlightMPC, ticks: int, on_tick=None) -> dict[str, Any]:
         "solve_us": solves_us,
         "rms_m": float(np.sqrt(np.mean(np.square(errors)))),
         "failures": sum(s != "solved" for s in statuses),
+        "hot": sum(hot),
         "inputs": inputs,
     }
 
@@ -98,8 +110,9 @@ def _pct(values: list[float], q: float) -> float:
 
 def record_qps(tb: TwoBodyModel, ticks: int) -> list[tuple[np.ndarray, ...]]:
     """Every tick's QP of one closed-loop flight with the default solver: ``(H, g, guess,
-    ProxQP's solution)``, on the Python tick (the compiled one does not call ``solver``)."""
-    mpc = FlightMPC(tb, implementation="python")
+    ProxQP's solution)``, on the Python tick (the compiled one does not call ``solver``),
+    without the hot start (which would solve most of them before the solver)."""
+    mpc = FlightMPC(tb, implementation="python", hot_start=False)
     solver = mpc.solver
     recorded = []
 
@@ -143,7 +156,8 @@ def solver_table(
         ticks_us: list[float] = []
         rms = []
         for _ in range(repeats):
-            flown = fly(FlightMPC(tb, solver=name, implementation="python"), ticks)
+            mpc = FlightMPC(tb, solver=name, implementation="python", hot_start=False)
+            flown = fly(mpc, ticks)
             ticks_us += flown["tick_us"]
             rms.append(flown["rms_m"])
         table[name] = {
@@ -158,23 +172,28 @@ def solver_table(
     return table
 
 
-def tick_figures(tb: TwoBodyModel, path: str, repeats: int, flight: int) -> dict[str, Any]:
-    """The tick on ``path`` (``"compiled"`` or ``"python"``): over ``repeats`` closed-loop
-    flights of ``flight`` ticks, p50 / p99 of the tick and of its solve; the same ticks back
-    to back on the last flight's states; the tick's parts; the RMS CoM error and failures."""
-    ticks, solves, rms, fails = [], [], [], 0
+def tick_figures(
+    tb: TwoBodyModel, path: str, repeats: int, flight: int, **options: Any
+) -> dict[str, Any]:
+    """The tick on ``path`` (``"compiled"`` or ``"python"``; ``options`` to
+    :class:`FlightMPC`, e.g. ``hot_start=False``): over ``repeats`` closed-loop flights of
+    ``flight`` ticks, p50 / p99 of the tick and of its solve and the ticks the hot start
+    solved; the same ticks back to back on the last flight's states; the tick's parts; the
+    RMS CoM error and failures."""
+    ticks, solves, rms, fails, hot = [], [], [], 0, 0
     for _ in range(repeats):
-        out = fly(FlightMPC(tb, implementation=path), flight)
+        out = fly(FlightMPC(tb, implementation=path, **options), flight)
         ticks += out["tick_us"]
         solves += out["solve_us"]
         rms.append(out["rms_m"])
         fails += out["failures"]
+        hot += out["hot"]
     # the same ticks back to back, on the last flight's states (the same QPs: the MPC's
     # only memory is its plan, which follows the same states the same way)
     replayed: list[float] = []
     parts: list[tuple[float, float, float]] = []
     for _ in range(repeats):
-        mpc = FlightMPC(tb, implementation=path)
+        mpc = FlightMPC(tb, implementation=path, **options)
         for x, u, horizon in out["inputs"]:
             replayed.append(mpc.step(x, u, horizon).tick_us)
             if mpc.kernel is not None:
@@ -195,6 +214,8 @@ def tick_figures(tb: TwoBodyModel, path: str, repeats: int, flight: int) -> dict
         "tick_replayed_us_p99": _pct(replayed, 99),
         "flight_rms_m": statistics.median(rms),
         "failures": fails,
+        "hot_ticks": hot,
+        "ticks": len(ticks),
         "python_targets_us": targets_us,
     }
     if parts:  # measured inside the compiled tick, back to back
@@ -206,6 +227,29 @@ def tick_figures(tb: TwoBodyModel, path: str, repeats: int, flight: int) -> dict
             mpc._affine_model(x, u)
         figures["linearise_us"] = (time.perf_counter() - t0) / 200 * 1e6
     return figures
+
+
+def paper_ticks() -> dict[str, Any]:
+    """The MPC's ticks inside ``paper`` (every controller, on the step kernel the package
+    loads): p50 / p99 of the tick and the ticks the hot start solved, from the record's
+    signals (each flight tick's value once)."""
+    scenario = load_scenario("paper")
+    robot = HarpyModel.load()
+    controllers = scenario.build_controllers()
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    record = sim.run(q0, v0, scenario.duration, scenario=scenario.raw)
+    require_ok(record, "'paper'")
+    flight = record["mode"] == record.mode_names.index("flight")
+    tick = record.signals["mpc_tick_us"][flight]
+    first = np.r_[True, tick[1:] != tick[:-1]]  # a tick's value is held until the next
+    hot = record.signals["mpc_hot"][flight][first]
+    return {
+        "tick_us_p50": _pct(tick[first], 50),
+        "tick_us_p99": _pct(tick[first], 99),
+        "hot_ticks": int(hot.sum()),
+        "ticks": int(first.sum()),
+    }
 
 
 def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
@@ -298,10 +342,17 @@ def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None)
     # on those other jobs leave: the load says which the figures met
     res: dict[str, Any] = {"horizon": 10, "knee_rad": KNEE, "load_1min": [os.getloadavg()[0]]}
 
-    # -- the MPC tick over the flight, p50/p99 over every tick of every repeat, on each tick
+    # -- the MPC tick over the flight, p50/p99 over every tick of every repeat, on each tick:
+    # as FlightMPC runs by default (with the hot start), with every QP given to ProxQP, and
+    # on a box tight enough that bounds are taken and released along the flight
     paths = ["python"] if compiled_mpc_error() is not None else ["compiled", "python"]
     res["mpc_compiled_error"] = compiled_mpc_error()
     res["mpc_paths"] = {path: tick_figures(tb, path, repeats, flight) for path in paths}
+    res["mpc_variants"] = {
+        "no_hot_start": tick_figures(tb, paths[0], repeats, flight, hot_start=False),
+        "tight_box": tick_figures(tb, paths[0], repeats, flight, u_max=TIGHT),
+    }
+    res["mpc_in_paper"] = None if quick else paper_ticks()
     default = res["mpc_paths"][paths[0]]  # what FlightMPC runs by default here
     res.update({f"mpc_{key}": default[key] for key in ("tick_us_p50", "tick_us_p99",
                 "solve_us_p50", "solve_us_p99", "tick_replayed_us_p50",
@@ -420,7 +471,8 @@ def main(argv: list[str] | None = None) -> None:
         rows += [
             (f"MPC tick p50 / p99, {names[path]} (horizon 10, closed loop)",
              f"{f['tick_us_p50']:.0f} / {f['tick_us_p99']:.0f} us"),
-            ("  ProxQP update+solve p50 / p99",
+            ("  ticks the hot start solved (no solver call)", f"{f['hot_ticks']} of {f['ticks']}"),
+            ("  hot start or ProxQP update+solve p50 / p99",
              f"{f['solve_us_p50']:.0f} / {f['solve_us_p99']:.0f} us"),
             ("  the same ticks back to back: p50 / p99",
              f"{f['tick_replayed_us_p50']:.0f} / {f['tick_replayed_us_p99']:.0f} us"),
@@ -435,6 +487,26 @@ def main(argv: list[str] | None = None) -> None:
             ("  flight RMS CoM error (two-body model)", f"{f['flight_rms_m'] * 1e3:.4f} mm"),
             ("  solver failures (iteration budget spent or not solved)", f"{f['failures']}"),
         ]
+    default = names[next(iter(res["mpc_paths"]))]
+    labels = {
+        "no_hot_start": f"{default}, every QP to ProxQP (hot_start=False)",
+        "tight_box": f"{default}, box u_max = {TIGHT}: bounds taken and released",
+    }
+    for key, f in res["mpc_variants"].items():
+        rows += [
+            (f"MPC tick p50 / p99, {labels[key]}",
+             f"{f['tick_us_p50']:.0f} / {f['tick_us_p99']:.0f} us"),
+            ("  ticks the hot start solved", f"{f['hot_ticks']} of {f['ticks']}"),
+            ("  the same ticks back to back: p50 / p99",
+             f"{f['tick_replayed_us_p50']:.0f} / {f['tick_replayed_us_p99']:.0f} us"),
+        ]  # fmt: skip
+    if res["mpc_in_paper"] is not None:
+        f = res["mpc_in_paper"]
+        rows += [
+            ("MPC tick p50 / p99 inside `paper` (its flights, every controller)",
+             f"{f['tick_us_p50']:.0f} / {f['tick_us_p99']:.0f} us"),
+            ("  ticks the hot start solved", f"{f['hot_ticks']} of {f['ticks']}"),
+        ]  # fmt: skip
     rows += [
         ("solver table: same recorded QPs (solve p50 / p99, max diff from ProxQP, fails);", ""),
         ("  each solver flying the jump (tick p50 / p99, RMS)", ""),

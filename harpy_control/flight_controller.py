@@ -182,6 +182,7 @@ class FlightStack:
                 "mpc_solve_us": res.solve_us,
                 "mpc_tick_us": res.tick_us,
                 "mpc_ok": float(res.status == "solved"),
+                "mpc_hot": float(res.hot),  # the hot start solved it: no solver call
                 "mpc_fallbacks": float(self.fallbacks),
                 "mpc_late": float(self.late_solves),
                 "flight_com": com,

@@ -40,7 +40,11 @@ condensing into arrays allocated once (:class:`~harpy_control.mpc_condensing.Con
 the solve. The QP's solver is chosen by its ``qpsolvers`` name (``solver``; in a scenario
 ``jump.mpc.solver``): ``"proxqp"`` (default) keeps one dense ProxQP problem and only updates
 it each tick, warm-started from the shifted previous plan; DAQP, quadprog, OSQP, Clarabel,
-... where installed, through ``qpsolvers`` (:mod:`harpy_control.mpc_solvers`). A failed solve
+... where installed, through ``qpsolvers`` (:mod:`harpy_control.mpc_solvers`). Before the
+solver, the *hot start* (``hot_start``, on by default) tries the warm start's active set: the
+bounds the shifted plan sits on held, the rest from the stationarity, and where that point
+meets the KKT conditions it is the minimiser and the solver is not called (a tick whose
+active set is the last one's needs one linear solve). A failed solve
 (the solver's status, or its iteration budget spent) applies the shifted previous plan and
 says so in the result. The budget is a count of iterations, not a time, so a run's plans do
 not depend on how busy the machine is; a solve slower than its deadline is applied all the
@@ -69,7 +73,7 @@ import scipy.linalg
 from harpy_control.compiled_mpc import load_mpc_kernel
 from harpy_control.flight_references import BallisticReference, JumpReference
 from harpy_control.mpc_condensing import Condensing
-from harpy_control.mpc_solvers import DEFAULT_SOLVER, make_qp_solver
+from harpy_control.mpc_solvers import DEFAULT_SOLVER, QPSolution, make_qp_solver, polish_box_qp
 from harpy_control.two_body_model import TwoBodyModel
 
 __all__ = [
@@ -125,6 +129,8 @@ class MPCResult:
         solve_us: Time of the QP update and solve [us].
         tick_us: Time of the whole tick (linearisation, condensing, solve) [us].
         late: The solve took longer than the deadline (its plan is applied all the same).
+        hot: The hot start solved it: the warm start's active set gave the minimiser, and
+            the solver was not called (:class:`FlightMPC`'s ``hot_start``).
     """
 
     u: np.ndarray
@@ -133,6 +139,7 @@ class MPCResult:
     solve_us: float
     tick_us: float
     late: bool = False
+    hot: bool = False
 
 
 class FlightMPC:
@@ -157,6 +164,13 @@ class FlightMPC:
         implementation: The tick with ``"proxqp"``: ``"python"``, ``"compiled"`` (C++,
             :mod:`harpy_control.compiled_mpc`) or ``"auto"`` (compiled where built); ``None``
             reads ``$HARPY_MPC``. Other solvers always run the Python tick.
+        hot_start: Before calling the solver, hold the bounds the warm start (the shifted
+            previous plan) sits on and solve for the rest
+            (:func:`~harpy_control.mpc_solvers.polish_box_qp`); where that point meets the
+            KKT conditions it is the QP's minimiser (``H`` is positive definite: the only
+            one), and the solver is not called. The solver runs when the active set changes
+            (and at a flight's first tick, from a plan of zeros, unless that is already
+            right). Off: the solver solves every QP.
 
     Attributes:
         compiled: The ticks run in compiled code.
@@ -183,6 +197,7 @@ class FlightMPC:
         max_iter: int = 200,
         solver: str = DEFAULT_SOLVER,
         implementation: str | None = None,
+        hot_start: bool = True,
     ) -> None:
         if horizon < 1 or dt <= 0.0:
             raise ValueError(f"the MPC needs horizon >= 1 and dt > 0, got {horizon}, {dt}")
@@ -199,6 +214,7 @@ class FlightMPC:
         self.theta_h = self.hover_pitch(self.q_c)
         self.terminal = bool(terminal)
         self.deadline_us = float(deadline_us)
+        self.hot_start = bool(hot_start)
         N, n = self.N, 3 * self.N
         self._lower = np.tile(-self.u_max, N)
         self._upper = np.tile(self.u_max, N)
@@ -245,6 +261,8 @@ class FlightMPC:
             module = None  # the compiled tick is ProxQP's
         self._kernel_module = module
         self._kernel = None if module is None else self._compiled(module)
+        if self._kernel is not None:
+            self._kernel.set_hot_start(self.hot_start)
         self._kernel_ticked = False
         self.compiled = self._kernel is not None
         self.reset()
@@ -463,7 +481,11 @@ class FlightMPC:
         guess[:-3] = plan.ravel()[3:]
         guess[-3:] = plan[-1]
         t_solve = time.perf_counter()
-        solution = self.solver.solve(H, g, guess)
+        exact = None
+        if self.hot_start:
+            exact = polish_box_qp(H, g, self._lower, self._upper, guess)
+        hot = exact is not None
+        solution = QPSolution(exact, "solved") if hot else self.solver.solve(H, g, guess)
         solve_us = (time.perf_counter() - t_solve) * 1e6
         if solution.x is not None:
             plan = solution.x.reshape(self.N, 3)
@@ -473,7 +495,7 @@ class FlightMPC:
         self._plan = plan
         tick_us = (time.perf_counter() - start) * 1e6
         late = solve_us > self.deadline_us
-        return MPCResult(plan[0].copy(), plan, solution.status, solve_us, tick_us, late)
+        return MPCResult(plan[0].copy(), plan, solution.status, solve_us, tick_us, late, hot)
 
     def _compiled_step(
         self, start: float, x: np.ndarray, u_prev: np.ndarray, reference: tuple[Any, ...]
@@ -483,22 +505,20 @@ class FlightMPC:
         next tick's warm start, and reports the solver's status and the update + solve time.
         The tick's few Python operations are what it costs beyond the C++ (each is slow on
         the cold caches that the simulation between two ticks leaves)."""
-        plan = np.empty((self.N, 3))
         try:
-            ok, code, solve_us = self._kernel.step(x, u_prev, plan, *reference)  # type: ignore[union-attr]
+            plan, u, ok, code, solve_us, hot = self._kernel.step(x, u_prev, *reference)  # type: ignore[union-attr]
         except TypeError:  # not float arrays (lists, tuples, integers): as arrays, once more
             f = np.ascontiguousarray
             arrays = [None if r is None else f(r, dtype=float) for r in reference]
-            ok, code, solve_us = self._kernel.step(  # type: ignore[union-attr]
-                f(x, dtype=float), f(u_prev, dtype=float), plan, *arrays
+            plan, u, ok, code, solve_us, hot = self._kernel.step(  # type: ignore[union-attr]
+                f(x, dtype=float), f(u_prev, dtype=float), *arrays
             )
-        plan.setflags(write=False)
-        self._plan = plan
+        self._plan = plan  # read-only, as the Python tick's
         self._kernel_ticked = True
         status = "solved" if ok else f"failed ({self._kernel_module.status_name(code)})"  # type: ignore[union-attr]
         tick_us = (time.perf_counter() - start) * 1e6
         late = solve_us > self.deadline_us
-        return MPCResult(plan[0].copy(), plan, status, solve_us, tick_us, late)
+        return MPCResult(u, plan, status, solve_us, tick_us, late, hot)
 
     def qp_matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """The last QP's ``H`` and ``g`` (for checks against other solvers); the MPC's work

@@ -33,6 +33,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <vector>
 
 namespace nb = nanobind;
@@ -93,47 +94,72 @@ nb::ndarray<nb::numpy, double> to_numpy(const M& m) {  // a row-major copy
   return nb::ndarray<nb::numpy, double>(data, {rows, cols}, owner);
 }
 
-// mpc_solvers.polish_box_qp: the exact minimiser of 1/2 u^T H u + g^T u in the box on the
+// mpc_solvers.polish_box_qp, as a functor with its work arrays: the exact minimiser of 1/2 u^T H u + g^T u in the box on the
 // active set of ProxQP's converged one x (the bounds x sits on within 1e-7 of the box's size
 // held, the free entries from H_ff u_f = -(g_f + H_fa u_a)); false unless that point meets
 // the KKT conditions. It makes the plan a function of H, g and the active set alone
 // (ProxQP's minimisers differ by ~1e-13 between solver objects); a wrong x is not repaired.
-bool polish_box_qp(const MatrixXd& H, const VectorXd& g, const VectorXd& lower,
-                   const VectorXd& upper, const VectorXd& x, VectorXd& u) {
-  const int n = static_cast<int>(g.size());
-  std::vector<char> at_lower(n), at_upper(n);
-  std::vector<int> free, held;
-  u.resize(n);
-  for (int i = 0; i < n; ++i) {
-    const double tol = 1e-7 * std::max(upper(i) - lower(i), 1.0);
-    at_lower[i] = x(i) <= lower(i) + tol;
-    at_upper[i] = !at_lower[i] && x(i) >= upper(i) - tol;
-    u(i) = at_lower[i] ? lower(i) : (at_upper[i] ? upper(i) : 0.0);
-    (at_lower[i] || at_upper[i] ? held : free).push_back(i);
-  }
-  const int nf = static_cast<int>(free.size());
-  if (nf > 0) {
-    MatrixXd Hff(nf, nf);
-    VectorXd rhs(nf);
-    for (int a = 0; a < nf; ++a) {
-      double r = g(free[a]);
-      for (int h : held) r += H(free[a], h) * u(h);
-      rhs(a) = -r;
-      for (int b = 0; b < nf; ++b) Hff(a, b) = H(free[a], free[b]);
+class BoxPolish {
+ public:
+  explicit BoxPolish(int n) : n_(n), at_lower_(n), at_upper_(n), free_(n), held_(n),
+                              Hff_(n, n), rhs_(n), gradient_(n), llt_(n) {}
+
+  // the exact minimiser of 1/2 u^T H u + g^T u in [lower, upper] on x's active set, into u;
+  // false unless it meets the KKT conditions. Work arrays allocated once (the tick runs on
+  // caches the simulation between two ticks has emptied: no allocation, few passes).
+  bool operator()(const MatrixXd& H, const VectorXd& g, const VectorXd& lower,
+                  const VectorXd& upper, const VectorXd& x, VectorXd& u) {
+    const int n = n_;
+    int nf = 0, nh = 0;
+    u.resize(n);
+    for (int i = 0; i < n; ++i) {
+      const double tol = 1e-7 * std::max(upper(i) - lower(i), 1.0);
+      at_lower_[i] = x(i) <= lower(i) + tol;
+      at_upper_[i] = !at_lower_[i] && x(i) >= upper(i) - tol;
+      u(i) = at_lower_[i] ? lower(i) : (at_upper_[i] ? upper(i) : 0.0);
+      if (at_lower_[i] || at_upper_[i])
+        held_[nh++] = i;
+      else
+        free_[nf++] = i;
     }
-    const Eigen::LLT<MatrixXd> llt(Hff);
-    if (llt.info() != Eigen::Success) return false;
-    const VectorXd uf = llt.solve(rhs);
-    for (int a = 0; a < nf; ++a) u(free[a]) = uf(a);
+    if (nf == n) {  // nothing held: H u = -g
+      llt_.compute(H);
+      if (llt_.info() != Eigen::Success) return false;
+      u = -g;
+      llt_.solveInPlace(u);
+    } else if (nf > 0) {
+      auto Hff = Hff_.topLeftCorner(nf, nf);
+      auto rhs = rhs_.head(nf);
+      for (int a = 0; a < nf; ++a) {
+        double r = g(free_[a]);
+        for (int b = 0; b < nh; ++b) r += H(free_[a], held_[b]) * u(held_[b]);
+        rhs(a) = -r;
+        for (int b = 0; b < nf; ++b) Hff(a, b) = H(free_[a], free_[b]);
+      }
+      Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Hff);  // in place, in Hff_'s storage
+      if (llt.info() != Eigen::Success) return false;
+      llt.solveInPlace(rhs);
+      for (int a = 0; a < nf; ++a) u(free_[a]) = rhs(a);
+    }
+    gradient_.noalias() = H * u;
+    gradient_ += g;
+    for (int i = 0; i < n; ++i) {  // written so that a NaN fails each test, as in numpy
+      if (!(at_lower_[i] ? gradient_(i) >= 0.0
+                         : (at_upper_[i] ? gradient_(i) <= 0.0
+                                         : lower(i) <= u(i) && u(i) <= upper(i))))
+        return false;
+    }
+    return true;
   }
-  const VectorXd gradient = H * u + g;
-  for (int i = 0; i < n; ++i) {
-    if (at_lower[i] ? gradient(i) < 0.0
-                    : (at_upper[i] ? gradient(i) > 0.0 : (u(i) < lower(i) || u(i) > upper(i))))
-      return false;
-  }
-  return true;
-}
+
+ private:
+  int n_;
+  std::vector<char> at_lower_, at_upper_;
+  std::vector<int> free_, held_;
+  MatrixXd Hff_;
+  VectorXd rhs_, gradient_;
+  Eigen::LLT<MatrixXd> llt_;
+};
 
 std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolverOutput
   switch (static_cast<pq::QPSolverOutput>(code)) {
@@ -155,17 +181,14 @@ std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolv
 // on the cold caches a simulation leaves between two ticks, this costs a third of
 // nanobind's ndarray import (measured: 8 against 22 us for the tick's five arrays). A
 // strided input (a column slice of a reference's table) is copied into C order; anything
-// else (a list, another dtype, another size, an output that is not C-contiguous and
-// writable) is a TypeError, which the Python side answers by converting once.
+// else (a list, another dtype, another size) is a TypeError, which the Python side answers
+// by converting once.
 class Buffer {
  public:
-  Buffer(nb::handle obj, size_t n, bool writable, const char* what) {
-    const int flags = writable ? (PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE)
-                               : (PyBUF_STRIDES | PyBUF_FORMAT);
-    if (PyObject_GetBuffer(obj.ptr(), &view_, flags) != 0) {
+  Buffer(nb::handle obj, size_t n, const char* what) {
+    if (PyObject_GetBuffer(obj.ptr(), &view_, PyBUF_STRIDES | PyBUF_FORMAT) != 0) {
       PyErr_Clear();
-      throw nb::type_error((std::string("MPCKernel: ") + what + " is not a float64 array" +
-                            (writable ? " that is C-contiguous and writable" : ""))
+      throw nb::type_error((std::string("MPCKernel: ") + what + " is not a float64 array")
                                .c_str());
     }
     if (view_.itemsize != sizeof(double) || view_.format == nullptr ||
@@ -176,7 +199,7 @@ class Buffer {
                                .c_str());
     }
     data_ = static_cast<double*>(view_.buf);
-    if (!writable && !PyBuffer_IsContiguous(&view_, 'C')) {
+    if (!PyBuffer_IsContiguous(&view_, 'C')) {
       copy_.resize(n);
       if (PyBuffer_ToContiguous(copy_.data(), &view_, view_.len, 'C') != 0) {
         PyErr_Clear();
@@ -208,7 +231,8 @@ class MPCKernel {
             In error_basis, In sqrt_w, In LT, In input_hessian, In input_gradient, In lower,
             In upper, double eps_abs, double eps_rel, double default_rho, int max_iter)
       : N_(N), n_(NU * N), dt_(dt), q_c_(q_c), theta_h_(theta_h), gravity_(gravity),
-        qp_(NU * N, 0, 0, true) {
+        qp_(NU * N, 0, 0, true),
+        polish_(NU * N) {
     if (N < 1 || !(dt > 0.0)) throw std::invalid_argument("MPCKernel: N >= 1 and dt > 0");
     basis_ = matrix_of(basis, 7, 4 * 7, "basis");
     check_size(lever, 8, "lever");
@@ -241,6 +265,9 @@ class MPCKernel {
   }
 
   void reset() { initialised_ = false; }
+
+  // FlightMPC(hot_start=...): try the warm start's active set before ProxQP
+  void set_hot_start(bool on) { hot_start_ = on; }
 
   // FlightMPC._affine_model: F (9, 9) and Bd (8, 3)
   nb::tuple linearise(In x, In u) {
@@ -279,44 +306,30 @@ class MPCKernel {
     std::memcpy(plan_.data(), plan.data(), sizeof(double) * size_t(n_));
   }
 
-  // The whole tick: the plan (N, 3) written into plan_out and kept; returns (ok, status
-  // code, update + solve time [us]). A failed solve (not PROXQP_SOLVED, or a non-finite x)
-  // writes the shifted previous plan.
-  nb::tuple step(nb::handle x, nb::handle u_prev, nb::handle plan_out, nb::handle c_ref,
-                 nb::handle v_ref, nb::handle a_ref) {
-    const Buffer bx(x, NX, false, "x"), bu(u_prev, NU, false, "u_prev");
-    const Buffer out(plan_out, size_t(n_), true, "plan_out");
-    const Buffer bc(c_ref, size_t(2 * N_), false, "c_ref");
-    const Buffer bv(v_ref, size_t(2 * N_), false, "v_ref");
-    std::optional<Buffer> ba;
-    if (!a_ref.is_none()) ba.emplace(a_ref, size_t(2 * N_), false, "a_ref");
-    build(bx.data(), bu.data(), bc.data(), bv.data(), ba ? ba->data() : nullptr);
-    for (int i = 0; i < n_ - NU; ++i) guess_(i) = plan_(i + NU);  // the shifted previous plan
-    for (int i = n_ - NU; i < n_; ++i) guess_(i) = plan_(i);
-    // the calls of mpc_solvers._ProxQP.solve: init with the box at the first tick (and
-    // after a reset), then update(H, g) keeping the preconditioner, solve from the guess
-    const auto none = proxsuite::nullopt;
-    const auto t_solve = Clock::now();
-    if (initialised_) {
-      qp_.update(H_, g_, none, none, none, none, none, false);
-    } else {
-      qp_.init(H_, g_, none, none, none, none, none, lower_, upper_, true);
-      initialised_ = true;
+  // The whole tick: returns (plan (N, 3), read-only, and kept for the next tick; u, its
+  // first row, a writable copy; ok; status code; hot start or update + solve time [us];
+  // hot: ProxQP not called). A failed solve (not PROXQP_SOLVED, or a non-finite x) plans
+  // the shifted previous plan.
+  nb::tuple step(nb::handle x, nb::handle u_prev, nb::handle c_ref, nb::handle v_ref,
+                 nb::handle a_ref) {
+    {
+      const Buffer bx(x, NX, "x"), bu(u_prev, NU, "u_prev");
+      const Buffer bc(c_ref, size_t(2 * N_), "c_ref");
+      const Buffer bv(v_ref, size_t(2 * N_), "v_ref");
+      std::optional<Buffer> ba;
+      if (!a_ref.is_none()) ba.emplace(a_ref, size_t(2 * N_), "a_ref");
+      build(bx.data(), bu.data(), bc.data(), bv.data(), ba ? ba->data() : nullptr);
     }
-    qp_.solve(guess_, none, none);
-    const double solve_us = us_since(t_solve);
-    solve_us_ = solve_us;
-    const int code = static_cast<int>(qp_.results.info.status);
-    const VectorXd& sol = qp_.results.x;
-    const bool ok = qp_.results.info.status == pq::QPSolverOutput::PROXQP_SOLVED &&
-                    std::isfinite(sol.squaredNorm());
-    if (!ok) {
-      plan_ = guess_;
-    } else if (!polish_box_qp(H_, g_, lower_, upper_, sol, plan_)) {
-      plan_ = sol;
-    }
-    std::memcpy(out.data(), plan_.data(), sizeof(double) * size_t(n_));
-    return nb::make_tuple(ok, code, solve_us);
+    const auto [ok, code, hot] = solve();
+    double* plan = new double[size_t(n_)];
+    std::memcpy(plan, plan_.data(), sizeof(double) * size_t(n_));
+    nb::capsule plan_owner(plan, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    double* u = new double[NU];
+    std::memcpy(u, plan, sizeof(double) * NU);
+    nb::capsule u_owner(u, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    return nb::make_tuple(
+        nb::ndarray<nb::numpy, const double>(plan, {size_t(N_), size_t(NU)}, plan_owner),
+        nb::ndarray<nb::numpy, double>(u, {size_t(NU)}, u_owner), ok, code, solve_us_, hot);
   }
 
   nb::tuple qp_matrices() const { return nb::make_tuple(to_numpy(H_), to_numpy(g_)); }
@@ -327,6 +340,38 @@ class MPCKernel {
   int iterations() const { return int(qp_.results.info.iter); }
 
  private:
+  // The tick's solve on the built H_, g_, into plan_: (ok, status code, hot)
+  std::tuple<bool, int, bool> solve() {
+    for (int i = 0; i < n_ - NU; ++i) guess_(i) = plan_(i + NU);  // the shifted previous plan
+    for (int i = n_ - NU; i < n_; ++i) guess_(i) = plan_(i);
+    const auto t_solve = Clock::now();
+    // FlightMPC's hot start: the guess's active set, if it certifies, is the minimiser
+    if (hot_start_ && polish_(H_, g_, lower_, upper_, guess_, plan_)) {
+      solve_us_ = us_since(t_solve);
+      return {true, static_cast<int>(pq::QPSolverOutput::PROXQP_SOLVED), true};
+    }
+    // the calls of mpc_solvers._ProxQP.solve: init with the box at the first tick (and
+    // after a reset), then update(H, g) keeping the preconditioner, solve from the guess
+    const auto none = proxsuite::nullopt;
+    if (initialised_) {
+      qp_.update(H_, g_, none, none, none, none, none, false);
+    } else {
+      qp_.init(H_, g_, none, none, none, none, none, lower_, upper_, true);
+      initialised_ = true;
+    }
+    qp_.solve(guess_, none, none);
+    solve_us_ = us_since(t_solve);
+    const VectorXd& sol = qp_.results.x;
+    const bool ok = qp_.results.info.status == pq::QPSolverOutput::PROXQP_SOLVED &&
+                    std::isfinite(sol.squaredNorm());
+    if (!ok) {
+      plan_ = guess_;
+    } else if (!polish_(H_, g_, lower_, upper_, sol, plan_)) {
+      plan_ = sol;
+    }
+    return {ok, static_cast<int>(qp_.results.info.status), false};
+  }
+
   // ---------------------------------------------------------------- the linearisation
   // FlightMPC._affine_model, operation by operation
   void affine_model(const double* x, const double* u) {
@@ -566,7 +611,9 @@ class MPCKernel {
   MatrixXd H_;
   VectorXd g_, guess_, plan_;
   pq::dense::QP<double> qp_;
+  BoxPolish polish_;
   bool initialised_ = false;
+  bool hot_start_ = true;
   double linearise_us_ = 0.0, condense_us_ = 0.0, solve_us_ = 0.0;
 };
 
@@ -585,6 +632,7 @@ NB_MODULE(_harpy_mpc, m) {
            nb::arg("lower"), nb::arg("upper"), nb::arg("eps_abs"), nb::arg("eps_rel"),
            nb::arg("default_rho"), nb::arg("max_iter"))
       .def("reset", &MPCKernel::reset)
+      .def("set_hot_start", &MPCKernel::set_hot_start, nb::arg("on"))
       .def("linearise", &MPCKernel::linearise, nb::arg("x"), nb::arg("u"))
       .def("error_map", &MPCKernel::error_map, nb::arg("x"))
       .def("targets", &MPCKernel::targets, nb::arg("c_ref"), nb::arg("v_ref"),
@@ -592,8 +640,8 @@ NB_MODULE(_harpy_mpc, m) {
       .def("condense", &MPCKernel::condense, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
            nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
       .def("set_plan", &MPCKernel::set_plan, nb::arg("plan"))
-      .def("step", &MPCKernel::step, nb::arg("x"), nb::arg("u_prev"), nb::arg("plan_out"),
-           nb::arg("c_ref"), nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
+      .def("step", &MPCKernel::step, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
+           nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
       .def("qp_matrices", &MPCKernel::qp_matrices)
       .def("parts_us", &MPCKernel::parts_us)
       .def("iterations", &MPCKernel::iterations);

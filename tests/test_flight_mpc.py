@@ -142,7 +142,7 @@ def test_error_map_is_the_com_and_leg_lean_to_first_order(model, tilt: float) ->
 
 
 def test_a_spent_iteration_budget_applies_the_shifted_previous_plan(model) -> None:
-    mpc = FlightMPC(model, max_iter=1)
+    mpc = FlightMPC(model, max_iter=1, hot_start=False)
     x = hover_state(mpc)
     ref = BallisticReference((0.0, 0.7), 0.9, 0.8)
     mpc.plan = np.tile([1.0, 40.0, 0.0], (mpc.N, 1)) + np.arange(mpc.N)[:, None]
@@ -420,17 +420,20 @@ def test_the_mpc_solver_is_chosen_by_name_and_plans_the_same(model, solver: str)
     solver of the same QP), and over a whole closed-loop flight the same track."""
     if solver not in qpsolvers.available_solvers:
         pytest.skip(f"qpsolvers backend '{solver}' is not installed")
-    ours = _one_tick(FlightMPC(model), model)
-    other_mpc = FlightMPC(model, solver=solver)
+    # no hot start: every QP goes to the solver
+    ours = _one_tick(FlightMPC(model, hot_start=False), model)
+    other_mpc = FlightMPC(model, solver=solver, hot_start=False)
     assert other_mpc.solver.name == solver
     other = _one_tick(other_mpc, model)
-    assert ours.status == other.status == "solved"
+    assert ours.status == other.status == "solved" and not ours.hot and not other.hot
     np.testing.assert_allclose(other.plan, ours.plan, atol=1e-5)
     assert np.abs(ours.plan).max() > 1.0  # a plan that does something
-    errors, _, statuses = fly(FlightMPC(model, solver=solver, deadline_us=math.inf),
-                              hover_state(other_mpc), 0.9, 0.8, duration=0.3)  # fmt: skip
-    base, _, _ = fly(FlightMPC(model, deadline_us=math.inf), hover_state(other_mpc), 0.9, 0.8,
-                     duration=0.3)  # fmt: skip
+    errors, _, statuses = fly(
+        FlightMPC(model, solver=solver, deadline_us=math.inf, hot_start=False),
+        hover_state(other_mpc), 0.9, 0.8, duration=0.3,
+    )  # fmt: skip
+    base, _, _ = fly(FlightMPC(model, deadline_us=math.inf, hot_start=False),
+                     hover_state(other_mpc), 0.9, 0.8, duration=0.3)  # fmt: skip
     assert set(statuses) == {"solved"}
     np.testing.assert_allclose(errors, base, atol=1e-6)
 
@@ -457,7 +460,7 @@ def test_a_qpsolvers_solver_that_spends_its_budget_applies_the_shifted_plan(mode
     and applies what was planned for it, as for ProxQP's spent budget."""
     if "clarabel" not in qpsolvers.available_solvers:
         pytest.skip("qpsolvers backend 'clarabel' is not installed")
-    mpc = FlightMPC(model, solver="clarabel", max_iter=1)
+    mpc = FlightMPC(model, solver="clarabel", max_iter=1, hot_start=False)
     mpc.plan = np.tile([1.0, 40.0, 0.0], (mpc.N, 1)) + np.arange(mpc.N)[:, None]
     res = _one_tick(mpc, model)
     assert res.status.startswith("failed")

@@ -98,16 +98,20 @@ def test_condensed_qp_equals_the_python_one(model, horizon: int) -> None:
 
 
 @needs_kernel
-def test_the_compiled_tick_plans_what_the_python_tick_plans(model) -> None:
+@pytest.mark.parametrize("hot_start", [False, True])
+def test_the_compiled_tick_plans_what_the_python_tick_plans(model, hot_start: bool) -> None:
     """Tick after tick on the same MPC (each warm-started from its shifted plan): the same
-    status, the plan to the solver's accuracy, the QP of the tick's state as the Python's."""
-    python, compiled = pair(model)
+    status, the plan to the solver's accuracy, the QP of the tick's state as the Python's;
+    with the hot start, the same ticks solved by it."""
+    python, compiled = pair(model, hot_start=hot_start)
     for x, u, reference in random_ticks(python, model, 30, seed=4):
         ours, theirs = compiled.step(x, u, reference), python.step(x, u, reference)
         assert ours.status == theirs.status == "solved"
+        assert ours.hot == theirs.hot and (hot_start or not ours.hot)
         np.testing.assert_allclose(ours.plan, theirs.plan, rtol=0, atol=1e-8)
         np.testing.assert_array_equal(ours.u, ours.plan[0])
         assert not ours.plan.flags.writeable and ours.solve_us > 0.0
+        assert ours.u.flags.writeable and not np.shares_memory(ours.u, ours.plan)
         assert relative(compiled.qp_matrices()[0], python.qp_matrices()[0]) < 1e-12
     assert np.abs(ours.plan).max() > 1.0  # plans that do something
 
@@ -116,7 +120,7 @@ def test_the_compiled_tick_plans_what_the_python_tick_plans(model) -> None:
 def test_a_spent_budget_takes_the_same_fallback(model) -> None:
     """One iteration: both ticks fail alike and apply the shifted previous plan (set by
     hand, as the Python test does), with the same status."""
-    python, compiled = pair(model, max_iter=1)
+    python, compiled = pair(model, max_iter=1, hot_start=False)
     previous = np.tile([1.0, 40.0, 0.0], (python.N, 1)) + np.arange(python.N)[:, None]
     results = []
     for mpc in (python, compiled):
