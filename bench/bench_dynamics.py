@@ -6,26 +6,57 @@ One evaluation is what RK4 calls four times per step, :meth:`Dynamics.evaluate` 
 Python reference): forward kinematics, foot positions and velocities, terrain query and
 ground forces, the thruster and ground forces as joint wrenches, ABA; its parts are
 :meth:`Dynamics.contacts` and :meth:`Dynamics.acceleration`. One RK4 step is timed on the
-Python reference (:func:`sim.integrator.rk4_step`) and on the compiled step kernel (one
-bounded step, called from Python: the call's cost included), where it is built. Figures
-are medians over repeats.
+Python reference (:func:`sim.integrator.rk4_step`) and on the compiled step kernel, where
+it is built: one bounded step called from Python (the call's cost included), and one step
+of the loop as the simulation takes it (``advance``: many steps in one call, each with the
+servo law, the first stage, the logged row and the checks). Figures are medians over
+repeats.
 """
 
 from __future__ import annotations
 
 import statistics
+import time
 from typing import Any
 
 import numpy as np
 
 from bench.report import emit, parse_args, per_call_us, require_ok
 from harpy_control import HarpyModel
+from harpy_control.controller import Observation
+from harpy_control.standing_controller import StandingController
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel
 from sim.integrator import rk4_step
 from sim.scenario import load_scenario
 from sim.simulator import Simulator
-from sim.step_kernel import StepChecks, compiled_kernel_error
+from sim.step_kernel import StepChecks, StepLog, compiled_kernel_error
+
+
+def _loop_step_us(kernel, robot: HarpyModel, scenario, steps: int, repeats: int) -> float:
+    """One kernel step as the simulation loop takes it: ``advance`` over ``steps`` steps in
+    one call (the servo's law, the first stage, the row written to the log, the bounded
+    RK4 step, the checks), standing on both feet under the stand posture's PD from ``stand``'s
+    initial state; the median over repeats of the wall time per step."""
+    q0, v0 = scenario.initial.state(robot, scenario.ground)
+    q0[2] -= scenario.initial.drop_height  # on the ground
+    stand = StandingController()
+    nf = len(robot.foot_ids)
+    feet = np.zeros((nf, 3))
+    stand.reset(robot, Observation(0.0, q0, v0, feet, feet, feet, np.ones(nf, dtype=bool)))
+    n = robot.nv - 6
+    log = StepLog(steps, robot.nq, robot.nv, len(robot.foot_ids), 0)
+    times = []
+    for _ in range(max(1, repeats)):
+        kernel.reset(q0, v0)
+        kernel.servo(stand.tau_ff + stand.kp_vec * stand.q_ref, np.zeros(n), stand.kp_vec,
+                     stand.kd_vec, 0.0)  # fmt: skip
+        t0 = time.perf_counter()
+        done, stopped = kernel.advance(0, steps, log)
+        times.append((time.perf_counter() - t0) / max(done, 1) * 1e6)
+        if stopped:
+            raise RuntimeError(f"bench_dynamics: the standing robot stopped at step {done}")
+    return statistics.median(times)
 
 
 def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
@@ -74,6 +105,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
             lambda: kernel.step(q, v, z, tau, scenario.dt), calls, repeats
         )
         out["kernel_eval_us"] = per_call_us(lambda: kernel.evaluate(q, v, z, tau), calls, repeats)
+        out["kernel_loop_step_us"] = _loop_step_us(kernel, robot, scenario, calls, repeats)
     rtfs, walls = [], []
     duration = 0.05 if quick else 2.0
     for _ in range(max(1, repeats // 2)):
@@ -108,7 +140,9 @@ def main(argv: list[str] | None = None) -> None:
         rows += [
             ("one evaluation, compiled kernel (from Python)", f"{res['kernel_eval_us']:.2f} us"),
             ("one RK4 step, compiled kernel (from Python)", f"{res['kernel_rk4_step_us']:.2f} us"),
-        ]
+            ("one step of the loop, compiled kernel (advance)",
+             f"{res['kernel_loop_step_us']:.2f} us"),
+        ]  # fmt: skip
     emit(rows, res, args.json)
 
 

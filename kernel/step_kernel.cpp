@@ -218,7 +218,7 @@ Contact terrain_contact(const std::vector<Box>& boxes, double r, double px, doub
 
 // ---------------------------------------------------------------- Lie algebra (integrator)
 // integrator._dexpinv: scale * w with its free-flyer block mapped by dexp^{-1}_{-theta}
-VectorXd dexpinv(const VectorXd& theta, const VectorXd& w, double scale) {
+void dexpinv(const VectorXd& theta, const VectorXd& w, double scale, VectorXd& out) {
   const double v1x = theta[0], v1y = theta[1], v1z = theta[2], o1x = theta[3], o1y = theta[4],
                o1z = theta[5];
   const double v2x = w[0], v2y = w[1], v2z = w[2], o2x = w[3], o2y = w[4], o2z = w[5];
@@ -234,7 +234,7 @@ VectorXd dexpinv(const VectorXd& theta, const VectorXd& w, double scale) {
   const double cox = o1y * boz - o1z * boy;
   const double coy = o1z * box - o1x * boz;
   const double coz = o1x * boy - o1y * box;
-  VectorXd out(w.size());
+  out.resize(w.size());
   for (Eigen::Index i = 0; i < w.size(); ++i) out[i] = scale * w[i];
   out[0] = scale * (v2x + 0.5 * bvx + cvx / 12.0);
   out[1] = scale * (v2y + 0.5 * bvy + cvy / 12.0);
@@ -242,19 +242,25 @@ VectorXd dexpinv(const VectorXd& theta, const VectorXd& w, double scale) {
   out[3] = scale * (o2x + 0.5 * box + cox / 12.0);
   out[4] = scale * (o2y + 0.5 * boy + coy / 12.0);
   out[5] = scale * (o2z + 0.5 * boz + coz / 12.0);
-  return out;
 }
 
-// elementwise helpers, each one rounding per operation as numpy does
-VectorXd axpy(const VectorXd& x, double a, const VectorXd& y) {  // x + a * y
-  VectorXd out(x.size());
+// elementwise helpers, each one rounding per operation as numpy does, into out (sized
+// once: the step allocates nothing)
+void axpy(const VectorXd& x, double a, const VectorXd& y, VectorXd& out) {  // x + a * y
+  out.resize(x.size());
   for (Eigen::Index i = 0; i < x.size(); ++i) out[i] = x[i] + a * y[i];
-  return out;
 }
-VectorXd scaled(double a, const VectorXd& x) {
-  VectorXd out(x.size());
+void scaled(double a, const VectorXd& x, VectorXd& out) {
+  out.resize(x.size());
   for (Eigen::Index i = 0; i < x.size(); ++i) out[i] = a * x[i];
-  return out;
+}
+double dist2(const VectorXd& x, const VectorXd& y) {  // |x - y|^2
+  double s = 0.0;
+  for (Eigen::Index i = 0; i < x.size(); ++i) {
+    const double d = x[i] - y[i];
+    s += d * d;
+  }
+  return s;
 }
 double dot(const VectorXd& x) {
   double s = 0.0;
@@ -269,6 +275,11 @@ bool all_finite(const VectorXd& x) {
 
 struct Derivative {
   VectorXd a, zdot;
+};
+
+struct StageWork {  // one RK4 step's intermediate values, allocated once per kernel
+  Derivative d[4];
+  VectorXd qs, th2, v2, zs, th3, v3, th4, v4, last, dq;
 };
 
 template <class T>
@@ -392,25 +403,25 @@ class StepKernel {
   }
 
   nb::tuple observe() {
-    first_stage();
+    first_stage();  // the contacts at the state, as the loop's next step sees them
     return contacts_tuple();
   }
 
   // Dynamics.evaluate with joint torques (for the tests and the bench)
   nb::tuple evaluate(In q, In v, In z, In joint_tau) {
     tau_.tail(model_.nv - 6) = vec(joint_tau);
-    Derivative d = rhs(vec(q), vec(v), vec(z));
+    Derivative d;
+    rhs(vec(q), vec(v), vec(z), d);
     return nb::make_tuple(to_numpy(d.a), to_numpy(d.zdot), contacts_tuple());
   }
 
   // one bounded RK4 step from (q, v, z) with the held inputs and these joint torques
   nb::tuple step(In q, In v, In z, In joint_tau, double dt) {
     tau_.tail(model_.nv - 6) = vec(joint_tau);
-    VectorXd q0 = vec(q), v0 = vec(v), z0 = vec(z);
-    Derivative first = rhs(q0, v0, z0);
-    VectorXd q1, v1, z1;
-    int n = bounded_step(q0, v0, z0, dt, first, q1, v1, z1);
-    return nb::make_tuple(to_numpy(q1), to_numpy(v1), to_numpy(z1), n);
+    const VectorXd q0 = vec(q), v0 = vec(v), z0 = vec(z);
+    rhs(q0, v0, z0, first_);
+    const int n = bounded_step(q0, v0, z0, dt, first_, q1_, v1_, z1_);
+    return nb::make_tuple(to_numpy(q1_), to_numpy(v1_), to_numpy(z1_), n);
   }
 
   std::tuple<int, bool> advance(int i0, int i1, Out q_log, Out v_log, Out tau_log, Out grf_log,
@@ -423,7 +434,7 @@ class StepKernel {
     VectorXd asked(nj);
     for (int i = i0; i < i1; ++i) {
       joint_torques(i * dt_, asked);
-      Derivative first = first_stage();
+      first_stage();  // into first_
       std::copy(q_.data(), q_.data() + nq, q_log.data() + size_t(i) * nq);
       std::copy(v_.data(), v_.data() + nv, v_log.data() + size_t(i) * nv);
       std::copy(asked.data(), asked.data() + nj, tau_log.data() + size_t(i) * nj);
@@ -441,11 +452,10 @@ class StepKernel {
         const Eigen::Vector3d w = data_.oMi[push_joint_[k]].act(p);
         for (int a = 0; a < 3; ++a) push_log.data()[(size_t(i) * np + k) * 3 + a] = w[a];
       }
-      VectorXd q1, v1, z1;
-      bounded_step(q_, v_, z_, dt_, first, q1, v1, z1);
-      q_ = q1;
-      v_ = v1;
-      z_ = z1;
+      bounded_step(q_, v_, z_, dt_, first_, q1_, v1_, z1_);
+      q_.swap(q1_);
+      v_.swap(v1_);
+      z_.swap(z1_);
       if (!(dot(v_) <= max_speed2 && std::isfinite(dot(z_))) ||
           (q_[2] < fall_height_ || std::abs(q_[3]) + std::abs(q_[4]) > tilt_quick_))
         return {i + 1, true};
@@ -515,8 +525,9 @@ class StepKernel {
     for (int i = 0; i < 6; ++i) s[i] += w[i];
   }
 
-  // Dynamics.acceleration with the held thrust and pushes; tau_ holds the joint torques
-  VectorXd acceleration(const VectorXd& q, const VectorXd& v) {
+  // Dynamics.acceleration with the held thrust and pushes, into a; tau_ holds the joint
+  // torques
+  void acceleration(const VectorXd& q, const VectorXd& v, VectorXd& a) {
     const int nj = model_.njoints;
     std::fill(used_.begin(), used_.end(), 0);
     for (size_t k = 0; k < foot_frame_.size(); ++k)
@@ -535,15 +546,13 @@ class StepKernel {
     // as Eigen::Ref and std::vector: the instance libpinocchio exports (the one pin's
     // bindings call), declared extern by its headers, not compiled again here
     using RefC = Eigen::Ref<const VectorXd>;
-    return pin::aba(model_, data_, RefC(q), RefC(v), RefC(tau_), fext_, pin::Convention::LOCAL);
+    a = pin::aba(model_, data_, RefC(q), RefC(v), RefC(tau_), fext_, pin::Convention::LOCAL);
   }
 
-  Derivative rhs(const VectorXd& q, const VectorXd& v, const VectorXd& z) {
-    Derivative d;
+  void rhs(const VectorXd& q, const VectorXd& v, const VectorXd& z, Derivative& d) {
     d.zdot.resize(z.size());
     contacts(q, v, z, d.zdot);
-    d.a = acceleration(q, v);
-    return d;
+    acceleration(q, v, d.a);
   }
 
   // PythonStepKernel._joint_torques
@@ -560,9 +569,9 @@ class StepKernel {
     }
   }
 
-  // PythonStepKernel._first_stage
-  Derivative first_stage() {
-    Derivative first = rhs(q_, v_, z_);
+  // PythonStepKernel._first_stage, into first_
+  void first_stage() {
+    rhs(q_, v_, z_, first_);
     bool moved = false;
     for (size_t k = 0; k < surface_.size(); ++k) {
       if (surface_[k] >= 0 && surface_[k] != surface_mem_[k]) {
@@ -571,36 +580,41 @@ class StepKernel {
         moved = true;
       }
     }
-    if (moved) first = rhs(q_, v_, z_);
+    if (moved) rhs(q_, v_, z_, first_);
     surface_mem_ = surface_;
-    return first;
   }
 
-  // integrator.rk4_step
+  // integrator.rk4_step, on the kernel's work arrays (first: the first stage, or nullptr)
   void rk4(const VectorXd& q, const VectorXd& v, const VectorXd& z, double dt,
            const Derivative* first, VectorXd& q_next, VectorXd& v_next, VectorXd& z_next) {
-    const Derivative d1 = first ? *first : rhs(q, v, z);
+    StageWork& w = work_;
+    if (!first) rhs(q, v, z, w.d[0]);
+    const Derivative& d1 = first ? *first : w.d[0];
+    Derivative &d2 = w.d[1], &d3 = w.d[2], &d4 = w.d[3];
     const double h = 0.5 * dt;
-    VectorXd qs(model_.nq);
-    const VectorXd th2 = scaled(h, v);
-    const VectorXd v2 = axpy(v, h, d1.a);
-    pin::integrate(model_, q, th2, qs);
-    const Derivative d2 = rhs(qs, v2, axpy(z, h, d1.zdot));
-    const VectorXd th3 = dexpinv(th2, v2, h);
-    const VectorXd v3 = axpy(v, h, d2.a);
-    pin::integrate(model_, q, th3, qs);
-    const Derivative d3 = rhs(qs, v3, axpy(z, h, d2.zdot));
-    const VectorXd th4 = dexpinv(th3, v3, dt);
-    const VectorXd v4 = axpy(v, dt, d3.a);
-    pin::integrate(model_, q, th4, qs);
-    const Derivative d4 = rhs(qs, v4, axpy(z, dt, d3.zdot));
+    w.qs.resize(model_.nq);
+    scaled(h, v, w.th2);
+    axpy(v, h, d1.a, w.v2);
+    pin::integrate(model_, q, w.th2, w.qs);
+    axpy(z, h, d1.zdot, w.zs);
+    rhs(w.qs, w.v2, w.zs, d2);
+    dexpinv(w.th2, w.v2, h, w.th3);
+    axpy(v, h, d2.a, w.v3);
+    pin::integrate(model_, q, w.th3, w.qs);
+    axpy(z, h, d2.zdot, w.zs);
+    rhs(w.qs, w.v3, w.zs, d3);
+    dexpinv(w.th3, w.v3, dt, w.th4);
+    axpy(v, dt, d3.a, w.v4);
+    pin::integrate(model_, q, w.th4, w.qs);
+    axpy(z, dt, d3.zdot, w.zs);
+    rhs(w.qs, w.v4, w.zs, d4);
     const double s = dt / 6.0;
-    const VectorXd last = dexpinv(th4, v4, s);
-    VectorXd dq(model_.nv);
-    for (Eigen::Index i = 0; i < dq.size(); ++i)
-      dq[i] = (th2[i] + 2.0 * th3[i] + th4[i]) / 3.0 + last[i];
+    dexpinv(w.th4, w.v4, s, w.last);
+    w.dq.resize(model_.nv);
+    for (Eigen::Index i = 0; i < w.dq.size(); ++i)
+      w.dq[i] = (w.th2[i] + 2.0 * w.th3[i] + w.th4[i]) / 3.0 + w.last[i];
     q_next.resize(model_.nq);
-    pin::integrate(model_, q, dq, q_next);
+    pin::integrate(model_, q, w.dq, q_next);
     v_next.resize(v.size());
     for (Eigen::Index i = 0; i < v.size(); ++i)
       v_next[i] = v[i] + s * (d1.a[i] + 2.0 * (d2.a[i] + d3.a[i]) + d4.a[i]);
@@ -612,14 +626,9 @@ class StepKernel {
   // stiff_step.bounded_step
   int bounded_step(const VectorXd& q, const VectorXd& v, const VectorXd& z, double dt,
                    const Derivative& first, VectorXd& q_out, VectorXd& v_out, VectorXd& z_out) {
-    VectorXd q1, v1, z1;
-    rk4(q, v, z, dt, &first, q1, v1, z1);
-    if (dot(v1 - v) <= max_step_dv_ * max_step_dv_) {
-      q_out = q1;
-      v_out = v1;
-      z_out = z1;
-      return 1;
-    }
+    rk4(q, v, z, dt, &first, q_out, v_out, z_out);  // the single step, kept unless too big
+    if (dist2(v_out, v) <= max_step_dv_ * max_step_dv_) return 1;
+    const VectorXd q1 = q_out, v1 = v_out, z1 = z_out;
     for (int n : {substeps_, substeps_ * substeps_}) {
       const double h = dt / n;
       VectorXd qs = q, vs = v, zs = z, qn, vn, zn;
@@ -636,7 +645,7 @@ class StepKernel {
       }
       if (ok) {
         const double big = max_step_dv_ * 4.0;
-        if (dot(vs - v) <= big * big || n == substeps_ * substeps_) {
+        if (dist2(vs, v) <= big * big || n == substeps_ * substeps_) {
           q_out = qs;
           v_out = vs;
           z_out = zs;
@@ -681,6 +690,9 @@ class StepKernel {
   std::vector<Vec3> pos_, vel_, force_;
   std::vector<double> fn_;
   std::vector<pin::Force> fext_;
+  Derivative first_;                    // the step's first stage (the contacts it logs)
+  StageWork work_;                      // rk4's stages
+  VectorXd q1_, v1_, z1_;               // a step's result
   std::vector<std::array<double, 6>> sums_;  // acceleration()'s per-joint sums
   std::vector<char> used_;
 };
