@@ -83,14 +83,8 @@ class FlightStack:
         self.knee = float(knee)
         self.hip_frontal = tuple(float(a) for a in hip_frontal)
         self.kp, self.kd = float(kp), float(kd)
-        self.reference: Any = None
-        self.t0 = 0.0
-        self.u = np.zeros(3)
         self.n_joints = robot.nv - 6
-        self._next_mpc = -np.inf
-        self._last: Any = None
-        self.fallbacks = 0
-        self.late_solves = 0  # solves over the MPC's deadline (applied all the same)
+        self.reset()
         # the loop's servo holds the hip frontal and knee joints (the hips are the MPC's)
         held = self.posture(0.0)
         kp_vec, kd_vec = np.zeros(self.n_joints), np.zeros(self.n_joints)
@@ -98,6 +92,18 @@ class FlightStack:
             for i in (leg.v_index[0] - 6, leg.v_index[2] - 6):
                 kp_vec[i], kd_vec[i] = self.kp, self.kd
         self._targets = JointTargets(held, np.zeros(self.n_joints), kp_vec, kd_vec)
+
+    def reset(self) -> None:
+        """Forget the flights flown: no reference, no plan, the counters at zero (the
+        state of a new stack; its models and MPC, derived from the robot, are kept)."""
+        self.reference: Any = None
+        self.t0 = 0.0
+        self.u = np.zeros(3)
+        self._next_mpc = -np.inf
+        self._last: Any = None
+        self.fallbacks = 0
+        self.late_solves = 0  # solves over the MPC's deadline (applied all the same)
+        self.mpc.reset()
 
     def posture(self, hip_sagittal: float) -> np.ndarray:
         """Joint angles of the flight posture with both hips at ``hip_sagittal`` [rad]."""

@@ -217,6 +217,27 @@ class JumpController(Controller):
         return {**self.reference, "sink": scale * self.reference["sink"]}, planner
 
     def reset(self, robot: HarpyModel, observation: Observation) -> None:
+        """A new jump from ``observation``. What derives from the robot and this
+        controller's parameters alone (the flight stack and its MPC, the planner and its
+        envelope, the postures and gains) is built at the first reset on ``robot`` and kept
+        for the later ones (the supervisor resets this controller at every jump); the
+        flight stack is reset to a new one's state."""
+        if getattr(self, "robot", None) is not robot:
+            self._build(robot)
+        else:
+            self.flight.reset()
+        self.phase = "stand"
+        self.t_phase = observation.t
+        self.blend_from = np.array(observation.q[7:])
+        self.blend_to = np.array(observation.q[7:])
+        self.blend_time = 1e-9
+        self.foot_ahead = math.nan  # at touchdown: rearmost foot ahead of the CoM [m]
+        self.done = False
+        self.terrain: TerrainView = observation.terrain
+        self.plan: JumpPlan | None = None
+
+    def _build(self, robot: HarpyModel) -> None:
+        """Everything :meth:`reset` derives from ``robot`` and the parameters."""
         self.robot = robot
         self.data = robot.model.createData()
         self.fixed_reference, planner_params = self._scaled(robot)
@@ -233,15 +254,7 @@ class JumpController(Controller):
             for kind, vi in zip(_KINDS, leg.v_index, strict=True):
                 self.kp_vec[vi - 6] = self.kp[kind]
                 self.kd_vec[vi - 6] = self.kd[kind]
-        self.phase = "stand"
-        self.t_phase = observation.t
-        self.blend_from = np.array(observation.q[7:])
-        self.blend_to = np.array(observation.q[7:])
-        self.blend_time = 1e-9
         self.n_thrusters = len(robot.thruster_ids)
-        self.foot_ahead = math.nan  # at touchdown: rearmost foot ahead of the CoM [m]
-        self.done = False
-        self.terrain: TerrainView = observation.terrain
         self.planner = JumpPlanner(
             self._envelope(),
             robot.params.total_mass,
@@ -251,7 +264,6 @@ class JumpController(Controller):
             planner_params,
             hang_pitch=self.flight.mpc.theta_h,
         )
-        self.plan: JumpPlan | None = None
 
     # ------------------------------------------------------------------ planning
     def _envelope(self) -> RobotEnvelope:

@@ -123,3 +123,30 @@ def test_segments_count_cycles() -> None:
         {"mode": "walk", "steps": 3},
         {"mode": "stand", "cycles": 1},
     ]
+
+
+def test_a_later_jump_keeps_what_derives_from_the_robot_and_starts_afresh() -> None:
+    """The supervisor resets the jump controller at every jump: the flight stack, its MPC
+    and the planner built at the first reset on a robot are kept, with the flight's state
+    back to a new stack's; another robot gets its own."""
+    from harpy_control.controller import Observation
+
+    robot = HarpyModel.load()
+    jump = make_controller("jump")
+    q = robot.configuration(joints=jump.initial_posture(robot))
+    feet = np.zeros((len(robot.foot_ids), 3))
+    obs = Observation(0.0, q, np.zeros(robot.nv), feet, feet, feet, np.ones(2, dtype=bool))
+    jump.reset(robot, obs)
+    flight, planner, mpc = jump.flight, jump.planner, jump.flight.mpc
+    fresh = (jump.flight.u.copy(), jump.flight.reference, mpc.plan.copy())
+    flight.fallbacks, flight.late_solves, flight.u = 3, 2, np.ones(3)
+    mpc.plan = np.ones((mpc.N, 3))
+    jump.phase, jump.done = "flight", True
+    jump.reset(robot, obs)
+    assert jump.flight is flight and jump.planner is planner and jump.flight.mpc is mpc
+    assert (flight.fallbacks, flight.late_solves, jump.phase, jump.done) == (0, 0, "stand", False)
+    np.testing.assert_array_equal(flight.u, fresh[0])
+    assert flight.reference is fresh[1]
+    np.testing.assert_array_equal(mpc.plan, fresh[2])
+    jump.reset(HarpyModel.load(), obs)
+    assert jump.flight is not flight and jump.planner is not planner
