@@ -415,13 +415,23 @@ class StepKernel {
     return nb::make_tuple(to_numpy(d.a), to_numpy(d.zdot), contacts_tuple());
   }
 
-  // one bounded RK4 step from (q, v, z) with the held inputs and these joint torques
-  nb::tuple step(In q, In v, In z, In joint_tau, double dt) {
-    tau_.tail(model_.nv - 6) = vec(joint_tau);
-    const VectorXd q0 = vec(q), v0 = vec(v), z0 = vec(z);
-    rhs(q0, v0, z0, first_);
-    const int n = bounded_step(q0, v0, z0, dt, first_, q1_, v1_, z1_);
-    return nb::make_tuple(to_numpy(q1_), to_numpy(v1_), to_numpy(z1_), n);
+  // one bounded RK4 step from (q, v, z) with the held inputs and these joint torques, into
+  // the caller's (q_out, v_out, z_out); returns the substeps taken
+  int step(In q, In v, In z, In joint_tau, double dt, Out q_out, Out v_out, Out z_out) {
+    if (q.size() != size_t(model_.nq) || v.size() != size_t(model_.nv) ||
+        z.size() != size_t(z_.size()) || joint_tau.size() != size_t(model_.nv - 6) ||
+        q_out.size() != q.size() || v_out.size() != v.size() || z_out.size() != z.size())
+      throw std::invalid_argument("step: (nq,), (nv,), (2 n_feet,), (nv - 6,) and the same out");
+    tau_.tail(model_.nv - 6) = Eigen::Map<const VectorXd>(joint_tau.data(), model_.nv - 6);
+    q0_ = Eigen::Map<const VectorXd>(q.data(), model_.nq);  // work arrays: no allocation
+    v0_ = Eigen::Map<const VectorXd>(v.data(), model_.nv);
+    z0_ = Eigen::Map<const VectorXd>(z.data(), z_.size());
+    rhs(q0_, v0_, z0_, first_);
+    const int n = bounded_step(q0_, v0_, z0_, dt, first_, q1_, v1_, z1_);
+    std::copy(q1_.data(), q1_.data() + q1_.size(), q_out.data());
+    std::copy(v1_.data(), v1_.data() + v1_.size(), v_out.data());
+    std::copy(z1_.data(), z1_.data() + z1_.size(), z_out.data());
+    return n;
   }
 
   std::tuple<int, bool> advance(int i0, int i1, Out q_log, Out v_log, Out tau_log, Out grf_log,
@@ -693,6 +703,7 @@ class StepKernel {
   Derivative first_;                    // the step's first stage (the contacts it logs)
   StageWork work_;                      // rk4's stages
   VectorXd q1_, v1_, z1_;               // a step's result
+  VectorXd q0_, v0_, z0_;               // step()'s start, copied from the caller's
   std::vector<std::array<double, 6>> sums_;  // acceleration()'s per-joint sums
   std::vector<char> used_;
 };

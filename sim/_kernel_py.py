@@ -146,7 +146,9 @@ class CompiledStepKernel:
 
     def step(self, q, v, z, joint_tau, dt: float):
         """One bounded RK4 step with the held inputs: ``(q, v, z, substeps)``."""
-        return self._k.step(_c(q), _c(v), _c(z), _c(joint_tau), float(dt))
+        q1, v1, z1 = np.empty(self._k.nq), np.empty(self._k.nv), np.empty(2 * self.n_feet)
+        n = self._k.step(_c(q), _c(v), _c(z), _c(joint_tau), float(dt), q1, v1, z1)
+        return q1, v1, z1, n
 
 
 def _c(a) -> np.ndarray:
