@@ -138,6 +138,8 @@ def polish_box_qp(
     amplifies that into records that differ run to run. The polished point depends only on
     ``H``, ``g`` and the active set, so the same inputs give the same plan, bit for bit. It
     is one step, not a solver of its own: a wrong ``x`` is not repaired (``None``).
+    :class:`~harpy_control.flight_mpc.FlightMPC`'s hot start takes the same step on the
+    warm start before any solver: where it returns a point, that is the minimiser.
     """
     tol = 1e-7 * np.maximum(upper - lower, 1.0)
     at_lower = x <= lower + tol

@@ -94,11 +94,13 @@ nb::ndarray<nb::numpy, double> to_numpy(const M& m) {  // a row-major copy
   return nb::ndarray<nb::numpy, double>(data, {rows, cols}, owner);
 }
 
-// mpc_solvers.polish_box_qp, as a functor with its work arrays: the exact minimiser of 1/2 u^T H u + g^T u in the box on the
-// active set of ProxQP's converged one x (the bounds x sits on within 1e-7 of the box's size
-// held, the free entries from H_ff u_f = -(g_f + H_fa u_a)); false unless that point meets
-// the KKT conditions. It makes the plan a function of H, g and the active set alone
-// (ProxQP's minimisers differ by ~1e-13 between solver objects); a wrong x is not repaired.
+// mpc_solvers.polish_box_qp, as a functor with its work arrays: the exact minimiser of
+// 1/2 u^T H u + g^T u in the box on the active set of a point x (ProxQP's converged one, or
+// for the hot start the shifted previous plan): the bounds x sits on within 1e-7 of the
+// box's size held, the free entries from H_ff u_f = -(g_f + H_fa u_a); false unless that
+// point meets the KKT conditions. It makes the plan a function of H, g and the active set
+// alone (ProxQP's minimisers differ by ~1e-13 between solver objects); a wrong x is not
+// repaired.
 class BoxPolish {
  public:
   explicit BoxPolish(int n) : n_(n), at_lower_(n), at_upper_(n), free_(n), held_(n),
