@@ -75,9 +75,13 @@ def test_the_solver_is_called_exactly_where_the_hot_start_misses(model) -> None:
     """Each miss is one solve, a hot tick none; without the hot start every tick solves."""
     for hot_start in (True, False):
         mpc = FlightMPC(model, u_max=TIGHT, implementation="python", hot_start=hot_start)
-        calls = []
-        solve = mpc.solver.solve
-        mpc.solver.solve = lambda H, g, guess: calls.append(1) or solve(H, g, guess)  # type: ignore[method-assign]
+        calls: list[int] = []
+
+        def counted(H, g, guess, solve=mpc.solver.solve, calls=calls):
+            calls.append(1)
+            return solve(H, g, guess)
+
+        mpc.solver.solve = counted  # type: ignore[method-assign]
         ticks = flight(mpc)
         misses = sum(not res.hot for res, _, _ in ticks)
         assert len(calls) == misses
@@ -103,3 +107,27 @@ def test_a_hot_tick_is_the_minimiser_of_its_qp(model, implementation) -> None:
         assert np.all(gradient[at_lower] >= 0.0) and np.all(gradient[at_upper] <= 0.0)
         checked += int(at_lower.any() or at_upper.any())
     assert checked > 10  # hot ticks with bounds held
+
+
+@pytest.mark.skipif(compiled_mpc.compiled_mpc_error() is not None, reason="compiled MPC not built")
+def test_both_ticks_solve_the_same_ticks_hot_and_plan_alike(model) -> None:
+    """The compiled tick and the Python one on the same states (the Python flight's): the
+    same ticks solved by the hot start, the same plans to 1e-9."""
+    python = FlightMPC(model, u_max=TIGHT, implementation="python")
+    compiled = FlightMPC(model, u_max=TIGHT, implementation="compiled")
+    tb = model
+    x = hover_state(python, speed=0.9)
+    x[5], x[7] = 0.5, 1.0
+    ref = BallisticReference(tuple(tb.com(x[:4]) + [0.05, 0.0]), 0.9, 0.8)
+    u = np.array([0.0, tb.gravity * (tb.m1 + tb.m2), 0.0])
+    kinds = []
+    for i in range(150):
+        horizon = ref.horizon(i * python.dt, python.dt, python.N)
+        ours, theirs = compiled.step(x, u, horizon), python.step(x, u, horizon)
+        assert ours.hot == theirs.hot and ours.status == theirs.status == "solved"
+        np.testing.assert_allclose(ours.plan, theirs.plan, rtol=0, atol=1e-9)
+        kinds.append(ours.hot)
+        u = theirs.u
+        for _ in range(round(python.dt / 5e-4)):
+            x = tb.rk4_step(x, u, 5e-4)
+    assert 0 < sum(kinds) < len(kinds)

@@ -98,16 +98,15 @@ def test_condensed_qp_equals_the_python_one(model, horizon: int) -> None:
 
 
 @needs_kernel
-@pytest.mark.parametrize("hot_start", [False, True])
-def test_the_compiled_tick_plans_what_the_python_tick_plans(model, hot_start: bool) -> None:
-    """Tick after tick on the same MPC (each warm-started from its shifted plan): the same
-    status, the plan to the solver's accuracy, the QP of the tick's state as the Python's;
-    with the hot start, the same ticks solved by it."""
-    python, compiled = pair(model, hot_start=hot_start)
+def test_the_compiled_tick_plans_what_the_python_tick_plans(model) -> None:
+    """Tick after tick on the same MPC (each warm-started from its shifted plan), every QP
+    to ProxQP: the same status, the plan to the solver's accuracy, the QP of the tick's
+    state as the Python's (the hot start's agreement: tests/test_mpc_hot_start.py)."""
+    python, compiled = pair(model, hot_start=False)
     for x, u, reference in random_ticks(python, model, 30, seed=4):
         ours, theirs = compiled.step(x, u, reference), python.step(x, u, reference)
         assert ours.status == theirs.status == "solved"
-        assert ours.hot == theirs.hot and (hot_start or not ours.hot)
+        assert not ours.hot and not theirs.hot
         np.testing.assert_allclose(ours.plan, theirs.plan, rtol=0, atol=1e-8)
         np.testing.assert_array_equal(ours.u, ours.plan[0])
         assert not ours.plan.flags.writeable and ours.solve_us > 0.0
