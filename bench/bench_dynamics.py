@@ -23,13 +23,13 @@ import numpy as np
 
 from bench.report import emit, parse_args, per_call_us, require_ok
 from harpy_control import HarpyModel
-from harpy_control.controller import Observation
+from harpy_control.controller import JointTargets, Observation
 from harpy_control.standing_controller import StandingController
 from sim.dynamics import Dynamics
 from sim.ground import GroundModel
 from sim.integrator import rk4_step
 from sim.scenario import load_scenario
-from sim.simulator import Simulator
+from sim.simulator import Simulator, _servo_terms
 from sim.step_kernel import StepChecks, StepLog, compiled_kernel_error
 
 
@@ -45,12 +45,13 @@ def _loop_step_us(kernel, robot: HarpyModel, scenario, steps: int, repeats: int)
     feet = np.zeros((nf, 3))
     stand.reset(robot, Observation(0.0, q0, v0, feet, feet, feet, np.ones(nf, dtype=bool)))
     n = robot.nv - 6
+    hold = JointTargets(stand.q_ref, np.zeros(n), stand.kp_vec, stand.kd_vec)
+    servo = _servo_terms(stand.tau_ff, [(hold, 0.0)], 0.0)  # the loop's own servo law
     log = StepLog(steps, robot.nq, robot.nv, len(robot.foot_ids), 0)
     times = []
     for _ in range(max(1, repeats)):
         kernel.reset(q0, v0)
-        kernel.servo(stand.tau_ff + stand.kp_vec * stand.q_ref, np.zeros(n), stand.kp_vec,
-                     stand.kd_vec, 0.0)  # fmt: skip
+        kernel.servo(*servo, 0.0)
         t0 = time.perf_counter()
         done, stopped = kernel.advance(0, steps, log)
         times.append((time.perf_counter() - t0) / max(done, 1) * 1e6)

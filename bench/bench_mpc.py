@@ -460,6 +460,21 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
+def _tick_rows(label: str, f: dict[str, Any], solve: bool = False) -> list[tuple[str, str]]:
+    """The rows of one :func:`tick_figures` block: the closed-loop tick, the ticks the hot
+    start solved, the solve (with ``solve``) and the same ticks back to back."""
+    rows = [
+        (f"MPC tick p50 / p99, {label}", f"{f['tick_us_p50']:.0f} / {f['tick_us_p99']:.0f} us"),
+        ("  ticks the hot start solved (no solver call)", f"{f['hot_ticks']} of {f['ticks']}"),
+    ]
+    if solve:
+        rows.append(("  hot start or ProxQP update+solve p50 / p99",
+                     f"{f['solve_us_p50']:.0f} / {f['solve_us_p99']:.0f} us"))  # fmt: skip
+    replayed = f"{f['tick_replayed_us_p50']:.0f} / {f['tick_replayed_us_p99']:.0f} us"
+    rows.append(("  the same ticks back to back: p50 / p99", replayed))
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse(argv)
     res = run(args.repeats, args.quick, args.solvers)
@@ -468,15 +483,7 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(("compiled MPC tick", f"not built ({res['mpc_compiled_error']})"))
     names = {"compiled": "compiled tick", "python": "Python tick (HARPY_MPC=python)"}
     for path, f in res["mpc_paths"].items():
-        rows += [
-            (f"MPC tick p50 / p99, {names[path]} (horizon 10, closed loop)",
-             f"{f['tick_us_p50']:.0f} / {f['tick_us_p99']:.0f} us"),
-            ("  ticks the hot start solved (no solver call)", f"{f['hot_ticks']} of {f['ticks']}"),
-            ("  hot start or ProxQP update+solve p50 / p99",
-             f"{f['solve_us_p50']:.0f} / {f['solve_us_p99']:.0f} us"),
-            ("  the same ticks back to back: p50 / p99",
-             f"{f['tick_replayed_us_p50']:.0f} / {f['tick_replayed_us_p99']:.0f} us"),
-        ]  # fmt: skip
+        rows += _tick_rows(f"{names[path]} (horizon 10, closed loop)", f, solve=True)
         if path == "compiled":
             rows.append(("  back to back: linearisation / targets, error map, condensing",
                          f"{f['linearise_us']:.1f} / {f['condense_us']:.1f} us"))  # fmt: skip
@@ -493,13 +500,7 @@ def main(argv: list[str] | None = None) -> None:
         "tight_box": f"{default}, box u_max = {TIGHT}: bounds taken and released",
     }
     for key, f in res["mpc_variants"].items():
-        rows += [
-            (f"MPC tick p50 / p99, {labels[key]}",
-             f"{f['tick_us_p50']:.0f} / {f['tick_us_p99']:.0f} us"),
-            ("  ticks the hot start solved", f"{f['hot_ticks']} of {f['ticks']}"),
-            ("  the same ticks back to back: p50 / p99",
-             f"{f['tick_replayed_us_p50']:.0f} / {f['tick_replayed_us_p99']:.0f} us"),
-        ]  # fmt: skip
+        rows += _tick_rows(labels[key], f)
     if res["mpc_in_paper"] is not None:
         f = res["mpc_in_paper"]
         rows += [
