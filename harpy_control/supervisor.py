@@ -207,6 +207,17 @@ class ModeSupervisor(Controller):
             **params,
         )
 
+    def _take_jump(self, k: int, start: float) -> JumpController:
+        """Jump segment ``k``'s controller, starting at ``start``: the one built before the
+        run (:meth:`_check_jumps`; reset on the same robot, it keeps what it derived from
+        it), else a new one."""
+        jump = self.prepared.pop(k, None)
+        if jump is None:
+            seg = self.segments[k]
+            return self._jump(seg.params, start, seg.count)
+        jump.start_time = start
+        return jump
+
     def initial_posture(self, robot: HarpyModel) -> np.ndarray:
         first = self.segments[0]
         if first.mode == "walk":
@@ -223,13 +234,18 @@ class ModeSupervisor(Controller):
         self.finished = False
         self.pending: JumpController | None = None  # a jump crouching during a stand
         self.stride_scale = 1.0  # of the current (or last) walk
+        self.prepared: dict[int, JumpController] = {}  # jump segment -> its controller
         self._check_jumps(observation)
         self._next(observation)
 
     def _check_jumps(self, obs: Observation) -> None:
         """Refuse, before the run, a jump whose obstacle no lift-off clears. A jump without
         ``over`` goes over the next obstacle ahead: the k-th such jump over the k-th
-        obstacle ahead of the start not named by another jump."""
+        obstacle ahead of the start not named by another jump.
+
+        Each jump's controller is built here, before the run, and kept for its segment
+        (:meth:`_take_jump`): what it derives from the robot (its flight MPC, planner and
+        envelope; tens of milliseconds) is then not built inside a control tick."""
         named = {s.params["over"] for s in self.segments if "over" in s.params}
         x0 = float(self.robot.com(np.asarray(obs.q))[0][0])
         ahead = sorted(
@@ -239,10 +255,13 @@ class ModeSupervisor(Controller):
         unnamed = 0
         self.feet_goals: dict[int, float] = {}  # jump segment -> where its walk should end
         for k, seg in enumerate(self.segments):
-            if seg.mode != "jump" or "a" in seg.params:
+            if seg.mode != "jump":
                 continue
             probe = self._jump(seg.params, math.inf, seg.count)
             probe.reset(self.robot, obs)
+            self.prepared[k] = probe
+            if "a" in seg.params:
+                continue
             if "over" in seg.params:
                 target = probe.target(obs.terrain, x0)
             else:
@@ -272,7 +291,7 @@ class ModeSupervisor(Controller):
             if self.pending is not None:  # already crouching since the stand before
                 self.active, self.pending = self.pending, None
             else:
-                self.active = self._jump(seg.params, obs.t, seg.count)
+                self.active = self._take_jump(self.index, obs.t)
                 self.active.reset(self.robot, obs)
         elif self.active is None:  # a stand at the start: hold the initial posture
             self.active = self._jump({}, math.inf)
@@ -304,7 +323,7 @@ class ModeSupervisor(Controller):
         end = self.t0 + seg.count * self.cycle_period
         if obs.t < end - self._t_crouch - 1e-9:
             return
-        jump = self._jump(following.params, math.inf, following.count)
+        jump = self._take_jump(self.index + 1, math.inf)
         jump.reset(self.robot, obs)
         jump.start(obs)
         self.pending = self.active = jump

@@ -150,3 +150,42 @@ def test_a_later_jump_keeps_what_derives_from_the_robot_and_starts_afresh() -> N
     np.testing.assert_array_equal(mpc.plan, fresh[2])
     jump.reset(HarpyModel.load(), obs)
     assert jump.flight is not flight and jump.planner is not planner
+
+
+@pytest.mark.parametrize("fixed", [False, True], ids=["planned", "fixed_a_b"])
+def test_every_jump_is_built_before_the_run_not_in_a_tick(monkeypatch, fixed: bool) -> None:
+    """The supervisor builds each jump segment's controller (its flight MPC, planner and
+    envelope) at its reset, before the loop's first step: the crouch that starts during
+    the stand takes that controller, and no tick builds one."""
+    from harpy_control.jump_controller import JumpController
+    from sim.scenario import load_scenario
+    from sim.simulator import Simulator
+
+    scenario = load_scenario("jump")
+    robot = HarpyModel.load()
+    controllers = scenario.build_controllers()
+    sup = next(c for c in controllers if isinstance(c, ModeSupervisor))
+    if fixed:
+        sup.segments[1] = Segment("jump", 2, {"a": 0.9, "b": 0.8})
+    builds: list[bool] = []
+    running = {"now": False}
+    build, reset = JumpController._build, Simulator._reset_controllers
+
+    def counted(self, robot_):
+        builds.append(running["now"])
+        build(self, robot_)
+
+    def then_running(self, obs):
+        out = reset(self, obs)
+        running["now"] = True
+        return out
+
+    monkeypatch.setattr(JumpController, "_build", counted)
+    monkeypatch.setattr(Simulator, "_reset_controllers", then_running)
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    record = sim.run(q0, v0, 1.0)  # the stand, and the crouch from 0.15 s on
+    assert record.status == "ok"
+    assert "crouch" in {record.mode_names[int(m)] for m in record["mode"]}
+    assert builds and not any(builds)  # built, and only before the loop
+    assert sup.prepared == {} and sup.active.robot is robot
