@@ -1,18 +1,19 @@
-# scikit-build-core's entry (pyproject.toml): the package is pure Python plus two optional
+# scikit-build-core's entry (pyproject.toml): the package is pure Python plus three optional
 # compiled modules (kernel/, nanobind): the step kernel on the pin wheel's libpinocchio
-# (installed as sim/_harpy_kernel) and the flight MPC's tick on ProxQP's headers
-# (harpy_control/_harpy_mpc).
+# (installed as sim/_harpy_kernel), the legs' IK on the same (harpy_control/_harpy_ik) and
+# the flight MPC's tick on ProxQP's headers (harpy_control/_harpy_mpc).
 #
 # They are configured and built here as a project of their own, at configure time, so
 # that any failure (no compiler, no Pinocchio CMake config, a compile error) leaves an
 # install that succeeds and runs on the Python path (sim/step_kernel.py says so in one
-# line; the MPC falls back silently), and a failure of one leaves the other.
-# HARPY_KERNEL_BUILD=0 skips both.
+# line; the IK and the MPC fall back silently), and a failure of one leaves the others.
+# HARPY_KERNEL_BUILD=0 skips them all.
 cmake_minimum_required(VERSION 3.18)
 project(harpy_control LANGUAGES NONE)
 
 set(kernel_built FALSE)
 set(mpc_built FALSE)
+set(ik_built FALSE)
 if(DEFINED ENV{HARPY_KERNEL_BUILD} AND "$ENV{HARPY_KERNEL_BUILD}" STREQUAL "0")
   message(STATUS "harpy: HARPY_KERNEL_BUILD=0, the compiled modules are not built")
 else()
@@ -33,7 +34,7 @@ else()
     # each install has its own build environment (pip's isolation): the kernel is built
     # afresh against it, nothing kept from a previous one (its paths are gone)
     file(REMOVE_RECURSE "${kernel_build}")
-    message(STATUS "harpy: building the compiled step kernel and MPC tick (about a minute "
+    message(STATUS "harpy: building the compiled step kernel, leg IK and MPC tick (about a minute "
                    "on 2 idle cores)")
     # a Pinocchio CMake config whose own dependencies are missing stops the configure even
     # when asked quietly: then once more without it, for the MPC module alone
@@ -56,7 +57,7 @@ else()
       execute_process(
         COMMAND "${CMAKE_COMMAND}" --build "${kernel_build}" --parallel
         RESULT_VARIABLE rc_build)
-      foreach(module _harpy_kernel _harpy_mpc)
+      foreach(module _harpy_kernel _harpy_ik _harpy_mpc)
         if(NOT rc_build EQUAL 0)
           execute_process(
             COMMAND "${CMAKE_COMMAND}" --build "${kernel_build}" --target ${module}
@@ -75,12 +76,19 @@ else()
         install(FILES ${_harpy_mpc_so} DESTINATION harpy_control)
         set(mpc_built TRUE)
       endif()
+      if(_harpy_ik_so)
+        install(FILES ${_harpy_ik_so} DESTINATION harpy_control)
+        set(ik_built TRUE)
+      endif()
     endif()
   endif()
 endif()
 if(NOT kernel_built)
   message(WARNING "harpy: the compiled step kernel was not built; the package runs on the "
                   "Python path")
+endif()
+if(NOT ik_built)
+  message(WARNING "harpy: the compiled leg IK was not built; the legs' IK runs in Python")
 endif()
 if(NOT mpc_built)
   message(WARNING "harpy: the compiled MPC tick was not built; the flight MPC runs on the "

@@ -6,22 +6,38 @@ least squares on the foot frame's LOCAL_WORLD_ALIGNED Jacobian; a joint at a lim
 the step would push past is dropped from that step (an active set), and the result is
 projected on the limits. A target the leg cannot reach gives the closest posture it found
 (least-squares), ``reachable = False``, and never NaN.
+
+The iteration runs compiled where it is built (``kernel/leg_ik.cpp``, the same steps on the
+same Pinocchio, held to this module's Python by ``tests/test_ik_kernel.py``) unless
+``HARPY_IK=python`` (or ``LegIK(implementation="python")``; :mod:`harpy_control.compiled`).
+The Python (:meth:`LegIK.solve_python`) is the reference and the fallback.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.compiled import CompiledModule
+from harpy_control.exceptions import ScenarioError
 from harpy_control.linalg3 import damped_least_squares3
 from harpy_control.robot_model import HarpyModel
 
-__all__ = ["IKResult", "LegIK"]
+__all__ = ["IK", "IK_ENV", "IKResult", "LegIK"]
+
+logger = logging.getLogger(__name__)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+IK_ENV = "HARPY_IK"
+"""Environment variable: ``python`` forces the Python IK, ``compiled`` requires the compiled
+one; unset (or ``auto``): the compiled one where it loads."""
+
+IK = CompiledModule("_harpy_ik", IK_ENV, "the compiled leg IK")
 
 
 @dataclass(frozen=True)
@@ -52,6 +68,13 @@ class LegIK:
         damping: Levenberg damping of the least-squares step [m]. Steps are also capped
             at 5 cm of foot motion and halved whenever one makes the error grow.
         max_iterations: Iteration cap per solve.
+        implementation: ``"compiled"``, ``"python"`` or ``"auto"`` (the compiled IK where
+            it loads); ``None``: ``$HARPY_IK``, else ``auto``. Where the robot's model is
+            not the one its URDF text builds (changed after loading), the compiled IK
+            cannot stand for it: ``auto`` then runs the Python with a logged warning.
+
+    Attributes:
+        compiled: Whether :meth:`solve` runs the compiled iteration.
     """
 
     def __init__(
@@ -60,6 +83,7 @@ class LegIK:
         tolerance: float = 1e-9,
         damping: float = 1e-3,
         max_iterations: int = 50,
+        implementation: str | None = None,
     ) -> None:
         self.robot = robot
         self.model = robot.model
@@ -86,6 +110,41 @@ class LegIK:
             tuple((float(p.lower_limits[i - 6]), float(p.upper_limits[i - 6])) for i in leg.v_index)
             for leg in self.legs
         ]
+        self.kernel = self._compiled(IK.load(implementation), implementation == "compiled")
+        self.compiled = self.kernel is not None
+
+    def _compiled(self, module, required: bool):
+        """The compiled IK on the robot's URDF text, if it stands for ``robot.model``: the
+        feet and their Jacobians at a probe posture of each leg (its joints' mid-range)
+        as Pinocchio gives them on ``robot.model``."""
+        if module is None:
+            return None
+        robot = self.robot
+        kernel = module.LegIK(
+            robot.urdf_text,
+            [robot.model.frames[i].name for i in robot.foot_ids],
+            [leg.q_index[0] for leg in self.legs],
+            [leg.v_index[0] for leg in self.legs],
+            np.array(self._bounds, dtype=float).reshape(len(self.legs), 3, 2),
+        )
+        same = (kernel.nq, kernel.nv) == (robot.nq, robot.nv)
+        for k, bounds in enumerate(self._bounds):
+            if not same:
+                break
+            probe = np.array([0.5 * (lo + hi) for lo, hi in bounds])
+            foot, jac = kernel.foot(k, probe)
+            q = self.q.copy()
+            q[self._q_slices[k]] = probe
+            expected = pin.computeFrameJacobian(self.model, self.data, q, robot.foot_ids[k], _LWA)
+            same = np.allclose(foot, self.data.oMf[robot.foot_ids[k]].translation, atol=1e-12)
+            same = same and np.allclose(jac, expected[:3, self._v_slices[k]], atol=1e-12)
+        if same:
+            return kernel
+        message = "the robot's model is not the one its URDF text builds (changed since?)"
+        if required:
+            raise ScenarioError(f"{IK_ENV}=compiled: {message}")
+        logger.warning("compiled leg IK: %s; the IK runs in Python", message)
+        return None
 
     def foot_position(self, leg: int, joints: np.ndarray) -> np.ndarray:
         """Forward kinematics: foot position in the torso frame for the leg's joints [m]."""
@@ -97,13 +156,35 @@ class LegIK:
         )
 
     def solve(self, leg: int, target: np.ndarray, initial: np.ndarray) -> IKResult:
-        """Joint angles that put the foot of ``leg`` at ``target`` (torso frame) [m].
+        """Joint angles that put the foot of ``leg`` at ``target`` (torso frame) [m]:
+        :meth:`solve_python`'s iteration, compiled where :attr:`compiled`.
 
         Args:
             leg: 0 (left) or 1 (right).
             target: Foot position in the torso frame [m].
             initial: Starting joint angles (the previous solution, for warm starts).
+
+        Raises:
+            numpy.linalg.LinAlgError: A damped system was singular (``damping = 0`` at a
+                singular posture).
         """
+        if self.kernel is None:
+            return self.solve_python(leg, target, initial)
+        joints, error, it, jac, status, det = self.kernel.solve(
+            leg,
+            np.ascontiguousarray(target, dtype=float),
+            np.ascontiguousarray(initial, dtype=float),
+            self.tolerance,
+            self.damping,
+            self.max_iterations,
+            self.max_step,
+        )
+        if status:
+            raise np.linalg.LinAlgError(f"singular 3x3 matrix (determinant {det!r})")
+        return IKResult(joints, error < max(self.tolerance, 1e-6), error, it, jac)
+
+    def solve_python(self, leg: int, target: np.ndarray, initial: np.ndarray) -> IKResult:
+        """:meth:`solve` in Python: the reference the compiled iteration is held to."""
         model, data, q = self.model, self.data, self.q
         qs, vs = self._q_slices[leg], self._v_slices[leg]
         fid = self.robot.foot_ids[leg]

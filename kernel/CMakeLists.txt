@@ -3,6 +3,8 @@
 #
 # - _harpy_kernel (step_kernel.cpp), the simulation's steps on the pin wheel's own
 #   libpinocchio (sim/step_kernel.py falls back);
+# - _harpy_ik (leg_ik.cpp), the legs' IK on the same libpinocchio
+#   (harpy_control/inverse_kinematics.py falls back);
 # - _harpy_mpc (mpc_kernel.cpp), the flight MPC's tick on ProxQP's header-only dense solver
 #   and Eigen, no Pinocchio (harpy_control/flight_mpc.py falls back).
 #
@@ -29,9 +31,14 @@ if(pinocchio_FOUND)
   # rpath finds the wheel's copy beside site-packages/sim/ where nothing is loaded yet
   set_target_properties(_harpy_kernel PROPERTIES
     INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH ON)
+  nanobind_add_module(_harpy_ik NB_STATIC leg_ik.cpp)
+  target_link_libraries(_harpy_ik PRIVATE pinocchio::pinocchio)
+  target_compile_options(_harpy_ik PRIVATE -O2 -ffp-contract=off -fno-fast-math)
+  set_target_properties(_harpy_ik PROPERTIES
+    INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH ON)
 else()
   message(WARNING "harpy: Pinocchio's CMake config is missing or incomplete; the step kernel "
-                  "is not configured")
+                  "and the leg IK are not configured")
 endif()
 
 # the MPC: ProxQP's headers (the proxsuite wheel's cmeel prefix) and Eigen's (cmeel-eigen);

@@ -18,7 +18,7 @@ import pinocchio as pin
 import pytest
 
 from harpy_control import HarpyModel
-from harpy_control.inverse_kinematics import LegIK
+from harpy_control.inverse_kinematics import IK_ENV, LegIK
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _JACOBIAN = pin.computeFrameJacobian  # the library's, before any test wraps it
@@ -57,7 +57,9 @@ def _dls(jac: np.ndarray, err: np.ndarray, damping: float) -> np.ndarray:
 
 @pytest.fixture
 def postures(monkeypatch, robot: HarpyModel):
-    """Every leg posture the solver evaluates (one Jacobian each), in order."""
+    """Every leg posture the solver evaluates (one Jacobian each), in order: on the Python
+    IK, the reference (``tests/test_ik_kernel.py`` holds the compiled one to it)."""
+    monkeypatch.setenv(IK_ENV, "python")
     seen: list[np.ndarray] = []
 
     def recording(model, data, q, frame, ref):

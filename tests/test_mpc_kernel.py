@@ -216,8 +216,8 @@ def test_harpy_mpc_chooses_the_tick(model, monkeypatch) -> None:
 def test_without_the_module_the_python_tick_runs(model, monkeypatch) -> None:
     """Where the module is not built: ``auto`` runs the Python tick without a word, and
     ``compiled`` is a one-line error that says why."""
-    monkeypatch.setattr(compiled_mpc, "_load", lambda: None)
-    monkeypatch.setattr(compiled_mpc, "_error", "No module named 'harpy_control._harpy_mpc'")
+    monkeypatch.setattr(compiled_mpc.MPC, "_load", lambda: None)
+    monkeypatch.setattr(compiled_mpc.MPC, "_error", "No module named 'harpy_control._harpy_mpc'")
     mpc = FlightMPC(model, implementation="auto")
     assert not mpc.compiled and mpc.kernel is None
     with pytest.raises(ScenarioError, match="HARPY_MPC=compiled, but .*_harpy_mpc") as error:
