@@ -1,12 +1,13 @@
-# scikit-build-core's entry (pyproject.toml): the package is pure Python plus three optional
+# scikit-build-core's entry (pyproject.toml): the package is pure Python plus four optional
 # compiled modules (kernel/, nanobind): the step kernel on the pin wheel's libpinocchio
-# (installed as sim/_harpy_kernel), the legs' IK on the same (harpy_control/_harpy_ik) and
-# the flight MPC's tick on ProxQP's headers (harpy_control/_harpy_mpc).
+# (installed as sim/_harpy_kernel), the legs' IK on the same (harpy_control/_harpy_ik), the
+# flight MPC's tick on ProxQP's headers (harpy_control/_harpy_mpc) and the ERG's update on
+# Eigen (harpy_control/_harpy_erg).
 #
 # They are configured and built here as a project of their own, at configure time, so
 # that any failure (no compiler, no Pinocchio CMake config, a compile error) leaves an
 # install that succeeds and runs on the Python path (sim/step_kernel.py says so in one
-# line; the IK and the MPC fall back silently), and a failure of one leaves the others.
+# line; the IK, the MPC and the ERG fall back silently), and a failure of one leaves the others.
 # HARPY_KERNEL_BUILD=0 skips them all.
 cmake_minimum_required(VERSION 3.18)
 project(harpy_control LANGUAGES NONE)
@@ -14,6 +15,7 @@ project(harpy_control LANGUAGES NONE)
 set(kernel_built FALSE)
 set(mpc_built FALSE)
 set(ik_built FALSE)
+set(erg_built FALSE)
 if(DEFINED ENV{HARPY_KERNEL_BUILD} AND "$ENV{HARPY_KERNEL_BUILD}" STREQUAL "0")
   message(STATUS "harpy: HARPY_KERNEL_BUILD=0, the compiled modules are not built")
 else()
@@ -34,7 +36,7 @@ else()
     # each install has its own build environment (pip's isolation): the kernel is built
     # afresh against it, nothing kept from a previous one (its paths are gone)
     file(REMOVE_RECURSE "${kernel_build}")
-    message(STATUS "harpy: building the compiled step kernel, leg IK and MPC tick (about a minute "
+    message(STATUS "harpy: building the compiled step kernel, leg IK, MPC tick and ERG (about a minute "
                    "on 2 idle cores)")
     # a Pinocchio CMake config whose own dependencies are missing stops the configure even
     # when asked quietly: then once more without it, for the MPC module alone
@@ -57,7 +59,7 @@ else()
       execute_process(
         COMMAND "${CMAKE_COMMAND}" --build "${kernel_build}" --parallel
         RESULT_VARIABLE rc_build)
-      foreach(module _harpy_kernel _harpy_ik _harpy_mpc)
+      foreach(module _harpy_kernel _harpy_ik _harpy_mpc _harpy_erg)
         if(NOT rc_build EQUAL 0)
           execute_process(
             COMMAND "${CMAKE_COMMAND}" --build "${kernel_build}" --target ${module}
@@ -80,6 +82,10 @@ else()
         install(FILES ${_harpy_ik_so} DESTINATION harpy_control)
         set(ik_built TRUE)
       endif()
+      if(_harpy_erg_so)
+        install(FILES ${_harpy_erg_so} DESTINATION harpy_control)
+        set(erg_built TRUE)
+      endif()
     endif()
   endif()
 endif()
@@ -89,6 +95,9 @@ if(NOT kernel_built)
 endif()
 if(NOT ik_built)
   message(WARNING "harpy: the compiled leg IK was not built; the legs' IK runs in Python")
+endif()
+if(NOT erg_built)
+  message(WARNING "harpy: the compiled ERG update was not built; the ERG runs in Python")
 endif()
 if(NOT mpc_built)
   message(WARNING "harpy: the compiled MPC tick was not built; the flight MPC runs on the "

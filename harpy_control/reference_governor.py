@@ -12,6 +12,7 @@ metric of the Lyapunov function ``V = (x_r - x_w)^T P (x_r - x_w)``. The update 
                                                  (and, from a feasible x_w, that are
                                                  active at x_w: see _blocking)
     v_n  = a_n r_k r_k^T (x_r - x_w)             across the boundary, row k = argmin h_w
+                                                 (the first of rows tied within tol)
 
 with the switching gains of eq:erg_update_alpha. ``Pi_N`` is the P-orthogonal projector on
 ``N`` (``N N^T`` for ``P = I``, as in the paper), so that ``V`` never increases under
@@ -23,6 +24,11 @@ The problems are tiny (Harpy's: 10 rows on a 3-D reference), so an update's cost
 per-call overhead: the law's logic runs on Python floats (the constraint values as lists),
 the projector is applied to its one vector instead of being formed, and products are
 ``ndarray.dot`` (the same BLAS call and result as ``@``, at half the dispatch cost).
+
+The update runs compiled where it is built (``kernel/erg_kernel.cpp``: the same law, branch
+by branch, held to this module's Python by ``tests/test_erg_kernel.py`` to rounding) unless
+``HARPY_ERG=python`` (or ``implementation="python"``; :mod:`harpy_control.compiled`). The
+Python is the reference and the fallback.
 """
 
 from __future__ import annotations
@@ -32,7 +38,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ERGBranch", "ERGStep", "ExplicitReferenceGovernor"]
+from harpy_control.compiled import CompiledModule
+
+__all__ = ["ERG", "ERG_ENV", "ERGBranch", "ERGStep", "ExplicitReferenceGovernor"]
+
+ERG_ENV = "HARPY_ERG"
+"""Environment variable: ``python`` forces the Python update, ``compiled`` requires the
+compiled one; unset (or ``auto``): the compiled one where it loads."""
+
+ERG = CompiledModule("_harpy_erg", ERG_ENV, "the compiled ERG")
 
 
 @dataclass(frozen=True)
@@ -98,6 +112,13 @@ class ExplicitReferenceGovernor:
         P: Metric of ``V`` (positive definite), identity by default.
         alpha_r, alpha_t, alpha_n: Individual rates, ``alpha`` when ``None``.
         tol: Constraint values above ``-tol`` count as satisfied (round-off).
+        implementation: ``"compiled"``, ``"python"`` or ``"auto"`` (the compiled update
+            where it loads); ``None``: ``$HARPY_ERG``, else ``auto``.
+
+    Attributes:
+        compiled: Whether :meth:`update` runs compiled.
+        law_rate: With a deceleration limit: the speed of the last update's own motion
+            (beyond the carry along the desired reference's rate) [1/s].
     """
 
     def __init__(
@@ -110,6 +131,7 @@ class ExplicitReferenceGovernor:
         alpha_t: float | None = None,
         alpha_n: float | None = None,
         tol: float = 1e-9,
+        implementation: str | None = None,
     ) -> None:
         self.dim = dim
         self.dt = float(dt)
@@ -124,9 +146,27 @@ class ExplicitReferenceGovernor:
         # then copies, skipped
         identity = np.array_equal(self.P, np.eye(dim))
         self._P_inv: np.ndarray | None = None if identity else np.linalg.inv(self.P)
-        # with a deceleration limit: the speed of the last update's own motion (beyond
-        # the carry along the desired reference's rate) [1/s]
-        self.law_rate = np.zeros(dim)
+        self._law_rate = np.zeros(dim)
+        module = ERG.load(implementation)
+        self._kernel = None
+        if module is not None:
+            self._kernel = module.Governor(
+                dim, self.dt, self.alpha_r, self.alpha_t, self.alpha_n, self.tol,
+                np.zeros(0) if identity else np.ascontiguousarray(self.P),
+            )  # fmt: skip
+        self.compiled = self._kernel is not None
+
+    @property
+    def law_rate(self) -> np.ndarray:
+        return self._kernel.law_rate() if self._kernel is not None else self._law_rate
+
+    @law_rate.setter
+    def law_rate(self, value: np.ndarray) -> None:
+        value = np.array(value, dtype=float).reshape(self.dim)
+        if self._kernel is not None:
+            self._kernel.set_law_rate(value)
+        else:
+            self._law_rate = value
 
     def lyapunov(self, x_r: np.ndarray, x_w: np.ndarray) -> float:
         e = x_r - x_w
@@ -211,7 +251,10 @@ class ExplicitReferenceGovernor:
             blocking = self._blocking(violated, h_w) if w_feasible else violated
             v += self.alpha_t * self._tangent(J, blocking, e)
         if br.alpha_n:
-            k = h_w.index(min_w)  # argmin h_w
+            # argmin h_w; of rows tied with the least to within tol, the first (a tie by
+            # round-off, as a foot's friction rows mu f_z -+ f_x at f_x = 0, does not
+            # turn on the last bit)
+            k = next((j for j, h in enumerate(h_w) if h <= min_w + self.tol), 0)
             row = J[k] / max(math.sqrt(float(J[k].dot(J[k]))), 1e-300)
             v += br.alpha_n * self.alpha_n * row * float(row.dot(e))
         return v, br
@@ -229,13 +272,22 @@ class ExplicitReferenceGovernor:
 
     def _braked(self, J: np.ndarray, h: list[float], step: np.ndarray, decel: float) -> float:
         """Largest fraction in [0, 1] of ``step`` (made over one period) whose speed toward
-        each row's boundary is at most ``sqrt(2 decel dist)``, ``dist = h_k / |J_k|``."""
+        each row's boundary is at most ``sqrt(2 decel dist)``, ``dist = h_k / |J_k|``.
+
+        A row the step nears by less than ``tol`` (``J_k step >= -tol``: a slide along a
+        boundary the reference sits on, or a step that is itself round-off) does not brake
+        it; and a row within ``tol`` of its boundary counts as on it (``dist = 0``).
+        Without both, whether a slide along a boundary moves at all, and the fraction of
+        the reference's rate it carries, would turn on the last bits of ``J_k step`` and
+        ``h_k`` (the square root's infinite slope at zero; a clipped step ends on the
+        boundary by design)."""
         frac = 1.0
         for row, h_k in zip(J, h, strict=True):
-            norm = math.sqrt(float(row.dot(row)))
-            toward = -float(row.dot(step)) / (norm * self.dt) if norm > 0.0 else 0.0
-            if toward > 0.0:
-                allowed = math.sqrt(2.0 * decel * max(h_k, 0.0) / norm)
+            along = float(row.dot(step))
+            if along < -self.tol:  # nears the row's boundary
+                norm = math.sqrt(float(row.dot(row)))
+                toward = -along / (norm * self.dt)
+                allowed = math.sqrt(2.0 * decel * (h_k if h_k > self.tol else 0.0) / norm)
                 frac = min(frac, allowed / toward)
         return max(0.0, frac)
 
@@ -272,6 +324,29 @@ class ExplicitReferenceGovernor:
                 speed by at most ``a dt`` per update, so it catches up with ``x_r``
                 gently. ``None``: neither limit (the paper's law).
         """
+        if self._kernel is None:
+            return self._update_python(x_w, x_r, J, d, x_r_rate, deceleration)
+        new, h_r, h_new, V, (a_r, a_t, a_n), clipped, carried = self._kernel.update(
+            np.ascontiguousarray(x_w, dtype=float),
+            np.ascontiguousarray(x_r, dtype=float),
+            np.ascontiguousarray(J, dtype=float),
+            np.ascontiguousarray(d, dtype=float),
+            _NO_RATE if x_r_rate is None else np.ascontiguousarray(x_r_rate, dtype=float),
+            deceleration is not None,
+            0.0 if deceleration is None else float(deceleration),
+        )
+        return ERGStep(new, h_r, h_new, V, _BRANCHES[bool(a_r), bool(a_t), a_n], clipped, carried)
+
+    def _update_python(
+        self,
+        x_w: np.ndarray,
+        x_r: np.ndarray,
+        J: np.ndarray,
+        d: np.ndarray,
+        x_r_rate: np.ndarray | None,
+        deceleration: float | None,
+    ) -> ERGStep:
+        """:meth:`update` in Python: the reference the compiled update is held to."""
         x_w = np.asarray(x_w, dtype=float)
         x_r = np.asarray(x_r, dtype=float)
         x_start = x_w
@@ -293,10 +368,10 @@ class ExplicitReferenceGovernor:
         if deceleration is not None:
             # the law's own motion (beyond the carry along x_r's rate) changes its speed
             # by at most a dt per update: x_w catches up with x_r gently
-            change = step / self.dt - self.law_rate
+            change = step / self.dt - self._law_rate
             size = math.sqrt(float(change.dot(change)))
             if size > deceleration * self.dt:
-                step = self.dt * (self.law_rate + change * (deceleration * self.dt / size))
+                step = self.dt * (self._law_rate + change * (deceleration * self.dt / size))
         new = x_w + step
         if h_w_list and min(h_w_list) > -self.tol:
             h_w_list = _clamped(h_w_list)
@@ -319,9 +394,12 @@ class ExplicitReferenceGovernor:
                 frac = self._braked(J, _clamped(h_start), new - x_start, deceleration)
             new = x_start + frac * (new - x_start)
             carried *= frac
-            self.law_rate = (new - x_start - carried * self.dt * _rate(x_r_rate)) / self.dt
+            self._law_rate = (new - x_start - carried * self.dt * _rate(x_r_rate)) / self.dt
         h_new = J.dot(new) + d  # the applied reference's own constraint values
         return ERGStep(new, h_r, h_new, self.lyapunov(x_r, new), br, clipped, carried)
+
+
+_NO_RATE = np.zeros(0)
 
 
 def _rate(x_r_rate: np.ndarray | None) -> np.ndarray | float:

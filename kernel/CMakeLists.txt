@@ -6,7 +6,9 @@
 # - _harpy_ik (leg_ik.cpp), the legs' IK on the same libpinocchio
 #   (harpy_control/inverse_kinematics.py falls back);
 # - _harpy_mpc (mpc_kernel.cpp), the flight MPC's tick on ProxQP's header-only dense solver
-#   and Eigen, no Pinocchio (harpy_control/flight_mpc.py falls back).
+#   and Eigen, no Pinocchio (harpy_control/flight_mpc.py falls back);
+# - _harpy_erg (erg_kernel.cpp), the ERG's update on Eigen
+#   (harpy_control/reference_governor.py falls back).
 #
 # Each is configured only where what it needs is found, and built as its own target.
 cmake_minimum_required(VERSION 3.18)
@@ -55,4 +57,13 @@ if(Eigen3_FOUND AND PROXSUITE_INCLUDE_DIR)
 else()
   message(WARNING "harpy: Eigen3 (${Eigen3_FOUND}) or ProxQP's headers "
                   "(${PROXSUITE_INCLUDE_DIR}) not found; the MPC kernel is not configured")
+endif()
+
+# the ERG's update: Eigen alone, matched to the Python to rounding (tests/test_erg_kernel.py)
+if(Eigen3_FOUND)
+  nanobind_add_module(_harpy_erg NB_STATIC erg_kernel.cpp)
+  target_link_libraries(_harpy_erg PRIVATE Eigen3::Eigen)
+  target_compile_options(_harpy_erg PRIVATE -O2 -ffp-contract=off -fno-fast-math)
+else()
+  message(WARNING "harpy: Eigen3 not found; the ERG kernel is not configured")
 endif()

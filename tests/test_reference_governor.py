@@ -142,8 +142,9 @@ def plain_update(erg, x_w, x_r, J, d, x_r_rate=None):
         v += erg.alpha_r * e
     if br.alpha_t:
         v += erg.alpha_t * projector(h_r, h_w) @ e
-    if br.alpha_n:
-        row = J[np.argmin(h_w)] / np.linalg.norm(J[np.argmin(h_w)])
+    if br.alpha_n:  # the first row within tol of the least
+        k = int(np.flatnonzero(h_w <= h_w.min() + tol)[0])
+        row = J[k] / np.linalg.norm(J[k])
         v += br.alpha_n * erg.alpha_n * row * (row @ e)
     step = dt * v
     new, clipped = x_w + step, False

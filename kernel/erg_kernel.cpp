@@ -1,0 +1,303 @@
+// The compiled Explicit Reference Governor: harpy_control/reference_governor.py's
+// ExplicitReferenceGovernor.update in C++ (Eigen only).
+//
+// The same law (eq:erg_update, eq:erg_update_v, eq:erg_update_alpha), branch by branch and
+// in the same order: the carry along the desired reference's rate, the velocity with its
+// switching gains, the deceleration limit, the step cut at the boundary and the slide
+// along it, the brake; Python's min/max semantics (the first argument unless the second is
+// strictly smaller/larger), and the pseudo-inverse of the blocking rows' Gram matrix by its
+// eigen-decomposition with numpy's cut-off (pinv(..., rcond=1e-12, hermitian=True)).
+// Products are summed in index order, where numpy's BLAS may not be: the two agree to
+// rounding, not bit for bit (tests/test_erg_kernel.py).
+
+#include <Eigen/Dense>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+namespace nb = nanobind;
+
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using Array = nb::ndarray<double, nb::numpy, nb::c_contig, nb::device::cpu>;
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+inline double py_min(double a, double b) { return b < a ? b : a; }
+inline double py_max(double a, double b) { return b > a ? b : a; }
+
+// min(values, default=inf) as Python takes it, in order
+double list_min(const std::vector<double>& values) {
+  if (values.empty()) return std::numeric_limits<double>::infinity();
+  double m = values[0];
+  for (size_t k = 1; k < values.size(); ++k) m = py_min(m, values[k]);
+  return m;
+}
+
+Array to_numpy(const VectorXd& v) {
+  double* data = new double[v.size()];
+  std::copy(v.data(), v.data() + v.size(), data);
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  size_t shape[1] = {static_cast<size_t>(v.size())};
+  return Array(data, 1, shape, owner);
+}
+
+std::vector<double> clamped(const std::vector<double>& h) {
+  std::vector<double> out(h.size());
+  for (size_t k = 0; k < h.size(); ++k) out[k] = h[k] > 0.0 ? h[k] : 0.0;
+  return out;
+}
+
+class Governor {
+ public:
+  // P: the metric (dim x dim), or empty for the identity
+  Governor(int dim, double dt, double alpha_r, double alpha_t, double alpha_n, double tol,
+           In P)
+      : dim_(dim), dt_(dt), alpha_r_(alpha_r), alpha_t_(alpha_t), alpha_n_(alpha_n),
+        tol_(tol), law_rate_(VectorXd::Zero(dim)) {
+    if (dim < 1) throw std::invalid_argument("dim must be at least 1");
+    if (P.size() != 0) {
+      if (P.ndim() != 2 || P.shape(0) != size_t(dim) || P.shape(1) != size_t(dim))
+        throw std::invalid_argument("P must be (dim, dim)");
+      P_ = Eigen::Map<const RowMatrix>(P.data(), dim, dim);
+      P_inv_ = P_.inverse();
+      identity_ = false;
+    }
+  }
+
+  Array law_rate() const { return to_numpy(law_rate_); }
+  void set_law_rate(In rate) {
+    if (rate.size() != size_t(dim_)) throw std::invalid_argument("law_rate: dim entries");
+    law_rate_ = Eigen::Map<const VectorXd>(rate.data(), dim_);
+  }
+
+  // update(x_w, x_r, J, d, x_r_rate or empty, braking, deceleration) ->
+  // (x_w, h_r, h_w, V, (alpha_r, alpha_t, alpha_n), clipped, carried)
+  nb::tuple update(In x_w_in, In x_r_in, In J_in, In d_in, In rate_in, bool braking,
+                   double deceleration) {
+    const int m = static_cast<int>(d_in.size());
+    if (x_w_in.size() != size_t(dim_) || x_r_in.size() != size_t(dim_))
+      throw std::invalid_argument("x_w and x_r: dim entries each");
+    if (J_in.size() != size_t(m) * size_t(dim_))
+      throw std::invalid_argument("J: one row of dim entries per offset in d");
+    const bool has_rate = rate_in.size() != 0;
+    if (has_rate && rate_in.size() != size_t(dim_))
+      throw std::invalid_argument("x_r_rate: dim entries");
+    J_ = Eigen::Map<const RowMatrix>(J_in.data(), m, dim_);
+    d_ = Eigen::Map<const VectorXd>(d_in.data(), m);
+    VectorXd x_w = Eigen::Map<const VectorXd>(x_w_in.data(), dim_);
+    const VectorXd x_r = Eigen::Map<const VectorXd>(x_r_in.data(), dim_);
+    VectorXd rate = has_rate ? VectorXd(Eigen::Map<const VectorXd>(rate_in.data(), dim_))
+                             : VectorXd::Zero(dim_);
+
+    const VectorXd x_start = x_w;
+    double carried = 1.0;
+    bool moving = false;
+    for (int i = 0; i < dim_; ++i) moving = moving || rate[i] != 0.0;
+    if (has_rate && moving) {
+      VectorXd carry = dt_ * rate;
+      const std::vector<double> h_now = values(x_w);
+      if (!h_now.empty() && list_min(h_now) > -tol_) {
+        carried = fraction(clamped(h_now), products(carry), carry);
+        carry = carried * carry;
+      }
+      x_w = x_w + carry;
+    }
+    const std::vector<double> h_r = values(x_r);
+    std::vector<double> h_w = values(x_w);
+    std::vector<int> violated;
+    for (int k = 0; k < m; ++k)
+      if (h_r[k] < 0.0) violated.push_back(k);
+    int a_r, a_t, a_n;
+    const VectorXd v = velocity(x_r - x_w, h_r, h_w, violated, a_r, a_t, a_n);
+    VectorXd step = dt_ * v;
+    bool clipped = false;
+    if (braking) {
+      const VectorXd change = step / dt_ - law_rate_;
+      const double size = std::sqrt(dot(change, change));
+      if (size > deceleration * dt_)
+        step = dt_ * (law_rate_ + change * (deceleration * dt_ / size));
+    }
+    VectorXd next = x_w + step;
+    if (!h_w.empty() && list_min(h_w) > -tol_) {
+      h_w = clamped(h_w);
+      const std::vector<double> rates = products(step);
+      const double tau = fraction(h_w, rates, step);
+      if (tau < 1.0) {
+        clipped = true;
+        const VectorXd boundary = x_w + tau * step;
+        std::vector<double> h_b(m);
+        for (int k = 0; k < m; ++k) h_b[k] = h_w[k] + tau * rates[k];
+        h_b = clamped(h_b);
+        const VectorXd tangent = this->tangent(blocking(violated, h_b), x_r - boundary);
+        const VectorXd rest = ((1.0 - tau) * dt_) * (alpha_t_ * tangent);
+        next = boundary + fraction(h_b, products(rest), rest) * rest;
+      }
+    }
+    if (braking) {
+      const std::vector<double> h_start = values(x_start);
+      double frac = 1.0;
+      if (!h_start.empty() && list_min(h_start) > -tol_)
+        frac = braked(clamped(h_start), next - x_start, deceleration);
+      next = x_start + frac * (next - x_start);
+      carried *= frac;
+      law_rate_ = (next - x_start - (carried * dt_) * rate) / dt_;
+    }
+    const std::vector<double> h_new = values(next);
+    const VectorXd e = x_r - next;
+    const double V = identity_ ? dot(e, e) : dot(P_.transpose() * e, e);
+    return nb::make_tuple(to_numpy(next), to_numpy(as_vector(h_r)), to_numpy(as_vector(h_new)),
+                          V, nb::make_tuple(a_r, a_t, a_n), clipped, carried);
+  }
+
+ private:
+  static double dot(const VectorXd& a, const VectorXd& b) {
+    double s = 0.0;
+    for (Eigen::Index i = 0; i < a.size(); ++i) s += a[i] * b[i];
+    return s;
+  }
+  double row_dot(int k, const VectorXd& x) const {
+    double s = 0.0;
+    for (int i = 0; i < dim_; ++i) s += J_(k, i) * x[i];
+    return s;
+  }
+  static VectorXd as_vector(const std::vector<double>& h) {
+    return Eigen::Map<const VectorXd>(h.data(), static_cast<Eigen::Index>(h.size()));
+  }
+  std::vector<double> values(const VectorXd& x) const {  // J x + d
+    std::vector<double> h(d_.size());
+    for (Eigen::Index k = 0; k < d_.size(); ++k) h[k] = row_dot(int(k), x) + d_[k];
+    return h;
+  }
+  std::vector<double> products(const VectorXd& x) const {  // J x
+    std::vector<double> r(d_.size());
+    for (Eigen::Index k = 0; k < d_.size(); ++k) r[k] = row_dot(int(k), x);
+    return r;
+  }
+
+  // _branch: the switching gains from min h_r and min h_w
+  void branch(double min_r, double min_w, int& a_r, int& a_t, int& a_n) const {
+    if (min_w > -tol_) min_w = py_max(min_w, 0.0);
+    a_r = (min_w >= 0.0 || min_r >= 0.0);
+    a_t = (min_w >= 0.0 || min_r < 0.0);
+    if (min_w <= min_r && min_r < 0.0)
+      a_n = 1;
+    else if (min_r < min_w && min_w < 0.0)
+      a_n = -1;
+    else
+      a_n = 0;
+  }
+
+  std::vector<int> blocking(const std::vector<int>& violated, const std::vector<double>& h_w) const {
+    const double active = tol_ * 10.0;
+    std::vector<int> out;
+    for (int k : violated)
+      if (h_w[k] <= active) out.push_back(k);
+    return out;
+  }
+
+  // _tangent: e minus its P^-1-weighted projection on the blocking rows
+  VectorXd tangent(const std::vector<int>& rows, const VectorXd& e) const {
+    if (rows.empty()) return e;
+    if (rows.size() == 1) {
+      const VectorXd row = J_.row(rows[0]).transpose();
+      const VectorXd pa = identity_ ? row : VectorXd(P_inv_ * row);
+      const double g = dot(row, pa);
+      if (g <= 1e-24) return e;
+      return e - pa * (dot(row, e) / g);
+    }
+    const int k = static_cast<int>(rows.size());
+    MatrixXd A(k, dim_);
+    for (int i = 0; i < k; ++i) A.row(i) = J_.row(rows[i]);
+    const MatrixXd pa = identity_ ? MatrixXd(A.transpose()) : MatrixXd(P_inv_ * A.transpose());
+    const MatrixXd gram = A * pa;
+    // numpy's pinv(gram, rcond=1e-12, hermitian=True): eigenvalues by magnitude, those
+    // above rcond times the largest inverted
+    Eigen::SelfAdjointEigenSolver<MatrixXd> eig(gram);
+    const VectorXd lam = eig.eigenvalues();
+    const double cutoff = 1e-12 * lam.cwiseAbs().maxCoeff();
+    MatrixXd pinv = MatrixXd::Zero(k, k);
+    for (int i = 0; i < k; ++i)
+      if (std::abs(lam[i]) > cutoff)
+        pinv += eig.eigenvectors().col(i) * eig.eigenvectors().col(i).transpose() / lam[i];
+    return e - pa * (pinv * (A * e));
+  }
+
+  VectorXd velocity(const VectorXd& e, const std::vector<double>& h_r,
+                    const std::vector<double>& h_w, const std::vector<int>& violated, int& a_r,
+                    int& a_t, int& a_n) const {
+    const double min_w = list_min(h_w);
+    branch(list_min(h_r), min_w, a_r, a_t, a_n);
+    VectorXd v = a_r ? VectorXd(alpha_r_ * e) : VectorXd::Zero(dim_);
+    if (a_t) {
+      const bool w_feasible = !h_w.empty() && min_w > -tol_;
+      v += alpha_t_ * tangent(w_feasible ? blocking(violated, h_w) : violated, e);
+    }
+    if (a_n) {
+      size_t k = 0;  // argmin h_w: the first row within tol of the least
+      while (k < h_w.size() && !(h_w[k] <= min_w + tol_)) ++k;
+      if (k == h_w.size()) k = 0;  // NaN: Python's next() would fail there; never taken
+      VectorXd row = J_.row(int(k)).transpose();
+      row = row / py_max(std::sqrt(dot(row, row)), 1e-300);
+      const double along = dot(row, e);
+      v += ((double(a_n) * alpha_n_) * row) * along;
+    }
+    return v;
+  }
+
+  // _fraction: the largest tau in [0, 1] with h + tau rate >= 0
+  double fraction(const std::vector<double>& h, const std::vector<double>& rate,
+                  const VectorXd& step) const {
+    const double limit = -tol_ * std::sqrt(dot(step, step));
+    double tau = 1.0;
+    for (size_t k = 0; k < h.size(); ++k)
+      if (rate[k] < limit && -h[k] / rate[k] < tau) tau = -h[k] / rate[k];
+    return py_max(0.0, tau);
+  }
+
+  // _braked: the largest fraction of the step whose speed toward each boundary allows a
+  // stop at the deceleration; a row neared by less than tol does not brake, a row within
+  // tol of its boundary is on it
+  double braked(const std::vector<double>& h, const VectorXd& step, double decel) const {
+    double frac = 1.0;
+    for (Eigen::Index k = 0; k < d_.size(); ++k) {
+      const VectorXd row = J_.row(k).transpose();
+      const double along = dot(row, step);
+      if (along < -tol_) {
+        const double norm = std::sqrt(dot(row, row));
+        const double toward = -along / (norm * dt_);
+        const double allowed = std::sqrt(2.0 * decel * (h[k] > tol_ ? h[k] : 0.0) / norm);
+        frac = py_min(frac, allowed / toward);
+      }
+    }
+    return py_max(0.0, frac);
+  }
+
+  int dim_;
+  double dt_, alpha_r_, alpha_t_, alpha_n_, tol_;
+  bool identity_ = true;
+  MatrixXd P_, P_inv_;
+  VectorXd law_rate_;
+  RowMatrix J_;
+  VectorXd d_;
+};
+
+}  // namespace
+
+NB_MODULE(_harpy_erg, m) {
+  nb::class_<Governor>(m, "Governor")
+      .def(nb::init<int, double, double, double, double, double, In>())
+      .def("update", &Governor::update)
+      .def("law_rate", &Governor::law_rate)
+      .def("set_law_rate", &Governor::set_law_rate);
+}

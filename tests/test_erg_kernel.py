@@ -1,0 +1,134 @@
+"""The compiled ERG update (``kernel/erg_kernel.cpp``) against the Python update, its oracle
+(``ExplicitReferenceGovernor(implementation="python")``, whose law the closed-form and edge
+tests check): the same applied reference, constraint values, Lyapunov value, branch, cut and
+carried fraction, and the same law rate carried from update to update, to rounding, on
+random problems that take every branch (a feasible and an infeasible start, one and several
+blocking rows, the normal term either way, the cut at the boundary, the carry along a
+moving reference, the brake, a weighted metric); a walk's record to rounding; and the
+choice of update (``HARPY_ERG``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harpy_control import HarpyModel
+from harpy_control.exceptions import ScenarioError
+from harpy_control.reference_governor import ERG, ERG_ENV, ExplicitReferenceGovernor
+
+_ERROR = ERG.error()
+needs_kernel = pytest.mark.skipif(
+    _ERROR is not None, reason=f"the compiled ERG is not built here ({_ERROR})"
+)
+
+
+def _problem(rng: np.random.Generator, weighted: bool):
+    """A random governor pair (Python, compiled) and a problem for it: rows, offsets, a
+    start, a target, a rate (or none) and a deceleration (or none)."""
+    dim = int(rng.integers(1, 4))
+    m = int(rng.integers(0, 11))
+    P = None
+    if weighted:
+        a = rng.normal(size=(dim, dim))
+        P = a @ a.T + dim * np.eye(dim)
+    options = {"dim": dim, "alpha": float(rng.uniform(1.0, 10.0)), "dt": 0.01, "P": P}
+    if rng.random() < 0.3:
+        options["alpha_n"] = float(rng.uniform(0.5, 5.0))
+    python = ExplicitReferenceGovernor(**options, implementation="python")
+    compiled = ExplicitReferenceGovernor(**options, implementation="compiled")
+    J = rng.normal(size=(m, dim))
+    if m >= 2 and rng.random() < 0.3:  # a repeated row: a rank-deficient Gram matrix
+        J[1] = J[0]
+    x_w = rng.normal(size=dim) * 0.1
+    # offsets that make the start feasible (mostly) or not
+    d = -J @ x_w + rng.uniform(-0.05 if rng.random() < 0.3 else 0.0, 0.2, size=m)
+    x_r = rng.normal(size=dim)
+    rate = None if rng.random() < 0.4 else rng.normal(size=dim) * rng.choice([0.0, 1.0])
+    decel = None if rng.random() < 0.4 else float(rng.uniform(0.5, 20.0))
+    return python, compiled, (J, d, x_w, x_r, rate, decel)
+
+
+@needs_kernel
+@pytest.mark.parametrize("weighted", [False, True], ids=["identity", "weighted_P"])
+def test_the_compiled_update_is_the_python_update(weighted: bool) -> None:
+    rng = np.random.default_rng(11 + weighted)
+    seen = {"clipped": 0, "infeasible": 0, "normal+": 0, "normal-": 0, "carried<1": 0}
+    for _ in range(400):
+        python, compiled, (J, d, x_w, x_r, rate, decel) = _problem(rng, weighted)
+        xp = xc = x_w
+        for _ in range(15):  # the law rate carries over from update to update
+            a = python.update(xp, x_r, J, d, x_r_rate=rate, deceleration=decel)
+            b = compiled.update(xc, x_r, J, d, x_r_rate=rate, deceleration=decel)
+            assert a.branch == b.branch and a.clipped == b.clipped
+            for name in ("x_w", "h_r", "h_w"):
+                np.testing.assert_allclose(
+                    getattr(b, name), getattr(a, name), rtol=1e-11, atol=1e-12, err_msg=name
+                )
+            assert b.V == pytest.approx(a.V, rel=1e-11, abs=1e-12)
+            assert b.carried == pytest.approx(a.carried, rel=1e-11, abs=1e-12)
+            np.testing.assert_allclose(compiled.law_rate, python.law_rate, rtol=1e-10, atol=1e-10)
+            seen["clipped"] += a.clipped
+            seen["infeasible"] += bool(len(d)) and float(np.min(J @ xp + d)) < -1e-9
+            seen["normal+"] += a.branch.alpha_n == 1
+            seen["normal-"] += a.branch.alpha_n == -1
+            seen["carried<1"] += a.carried < 1.0
+            xp, xc = a.x_w, b.x_w
+    assert min(seen.values()) > 0, seen  # every branch was taken
+
+
+@needs_kernel
+def test_the_law_rate_reads_and_sets_through_the_compiled_update() -> None:
+    erg = ExplicitReferenceGovernor(2, implementation="compiled")
+    assert erg.compiled
+    np.testing.assert_array_equal(erg.law_rate, [0.0, 0.0])
+    erg.law_rate = np.array([0.5, -1.0])
+    np.testing.assert_array_equal(erg.law_rate, [0.5, -1.0])
+
+
+@needs_kernel
+def test_a_walk_with_the_erg_records_the_same_to_rounding(monkeypatch) -> None:
+    """The first 2 s of ``erg_stress`` (the walking stack with the governor on, through
+    its stand and first steps) on either update: the applied reference and the state agree
+    to rounding's growth over the run."""
+    from sim.scenario import load_scenario
+    from sim.simulator import Simulator
+
+    records = []
+    for choice in ("python", "compiled"):
+        monkeypatch.setenv(ERG_ENV, choice)
+        scenario = load_scenario("erg_stress")
+        robot = HarpyModel.load()
+        controllers = scenario.build_controllers()
+        sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+        q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+        records.append(sim.run(q0, v0, 2.0))
+    python, compiled = records
+    assert python.status == compiled.status == "ok"
+    assert np.isfinite(python.signals["x_w"]).all()
+    np.testing.assert_allclose(compiled.signals["x_w"], python.signals["x_w"], atol=1e-9)
+    np.testing.assert_allclose(compiled["q"], python["q"], atol=1e-8)
+    np.testing.assert_array_equal(compiled.signals["erg_branch"], python.signals["erg_branch"])
+
+
+@needs_kernel
+def test_harpy_erg_chooses_the_update(monkeypatch) -> None:
+    monkeypatch.delenv(ERG_ENV, raising=False)
+    assert ExplicitReferenceGovernor(3).compiled
+    monkeypatch.setenv(ERG_ENV, "python")
+    assert not ExplicitReferenceGovernor(3).compiled
+    assert ExplicitReferenceGovernor(3, implementation="compiled").compiled
+    monkeypatch.setenv(ERG_ENV, "cuda")
+    with pytest.raises(ScenarioError, match="HARPY_ERG.*'cuda'.*expected 'python'"):
+        ExplicitReferenceGovernor(3)
+
+
+def test_without_the_module_the_python_update_runs(monkeypatch) -> None:
+    monkeypatch.setattr(ERG, "_load", lambda: None)
+    monkeypatch.setattr(ERG, "_error", "No module named 'harpy_control._harpy_erg'")
+    erg = ExplicitReferenceGovernor(1, implementation="auto")
+    assert not erg.compiled
+    step = erg.update(np.zeros(1), np.ones(1), np.array([[-1.0]]), np.array([0.5]))
+    np.testing.assert_allclose(step.x_w, [0.1])  # (5 + 5) /s over 10 ms toward 1: not cut
+    with pytest.raises(ScenarioError, match="HARPY_ERG=compiled, but .*_harpy_erg") as error:
+        ExplicitReferenceGovernor(1, implementation="compiled")
+    assert "\n" not in str(error.value)
