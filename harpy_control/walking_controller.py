@@ -61,7 +61,7 @@ from harpy_control.inverse_kinematics import LegIK
 from harpy_control.lean_constraints import lean_rows
 from harpy_control.linalg3 import inv3, solve3
 from harpy_control.profiles import smoothstep
-from harpy_control.reference_governor import ExplicitReferenceGovernor
+from harpy_control.reference_governor import ERG, ExplicitReferenceGovernor
 from harpy_control.registry import register_controller
 from harpy_control.robot_model import HarpyModel
 from harpy_control.standing_controller import standing_posture
@@ -74,6 +74,7 @@ __all__ = ["WalkingController", "gait_posture"]
 
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
 _H_ROWS = 10  # constraint rows recorded: friction pyramid and minimum load, per foot
+_NO_JACOBIAN = np.zeros(0)  # a leg without a Jacobian yet, to the compiled rows
 
 
 def _foot_targets_torso(robot: HarpyModel, rel: np.ndarray) -> np.ndarray:
@@ -366,6 +367,13 @@ class WalkingController(Controller):
         self.ik_joints = [observation.q[7:][s].copy() for s in self.leg_slices]
         self.ik_rates = [np.zeros(3) for _ in self.leg_slices]  # the last joint-rate refs
         self.leg_jacobians: list[np.ndarray | None] = [None, None]
+        self._rows_kernel = None  # the constraint rows compiled, beside the compiled update
+        if self.erg.compiled:
+            v = self.vlip
+            self._rows_kernel = ERG.load().FootRows(
+                v.mass, v.mask, v.kp, v.kd, v.g, v.thrust_budget, v.thrust_from == "demand",
+                np.array([self.kp_vec[sl] for sl in self.leg_slices]), self.min_normal_force,
+            )  # fmt: skip
         self.leg_rotation = np.eye(3)  # torso to world, at the last tick
         # the latest tick's view, for the ERG's model
         self.feet_now = observation.foot_position
@@ -488,6 +496,65 @@ class WalkingController(Controller):
             if split is not None:
                 jacobians[:, 2] = split @ jacobians.sum(axis=0)
         return self.feet_force_now, jacobians
+
+    def _constraint_rows(
+        self,
+        p_b: np.ndarray,
+        v_b: np.ndarray,
+        pivot: np.ndarray,
+        x_w: np.ndarray,
+        v_r: np.ndarray,
+        a_r: np.ndarray,
+        share: np.ndarray,
+        support: np.ndarray,
+        carrying: np.ndarray,
+        mus: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The governor's rows ``J x_w + d >= 0`` on the feet's forces: each support foot's
+        friction pyramid, and ``u_z,min`` on those ``carrying``
+        (:meth:`GRFConstraints.from_affine_feet` on :meth:`_foot_force_model`). Compiled
+        beside the compiled governor (``kernel/erg_kernel.cpp``, ``FootRows``; held to
+        :meth:`_constraint_rows_python` by ``tests/test_erg_kernel.py``)."""
+        if self._rows_kernel is None:
+            return self._constraint_rows_python(
+                p_b, v_b, pivot, x_w, v_r, a_r, share, support, carrying, mus
+            )
+        jacobians = [
+            _NO_JACOBIAN if j is None else np.ascontiguousarray(j) for j in self.leg_jacobians
+        ]
+        return self._rows_kernel.rows(
+            *(
+                np.ascontiguousarray(a, dtype=float)
+                for a in (p_b, v_b, pivot, x_w, v_r, a_r, share)
+            ),
+            np.ascontiguousarray(support, dtype=bool),
+            np.ascontiguousarray(carrying, dtype=bool),
+            *jacobians,
+            np.ascontiguousarray(self.leg_rotation, dtype=float),
+            np.ascontiguousarray(self.feet_now, dtype=float),
+            np.ascontiguousarray(self.feet_force_now, dtype=float),
+            np.ascontiguousarray(mus, dtype=float),
+        )
+
+    def _constraint_rows_python(
+        self,
+        p_b: np.ndarray,
+        v_b: np.ndarray,
+        pivot: np.ndarray,
+        x_w: np.ndarray,
+        v_r: np.ndarray,
+        a_r: np.ndarray,
+        share: np.ndarray,
+        support: np.ndarray,
+        carrying: np.ndarray,
+        mus: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_constraint_rows` in Python, the reference."""
+        feet, jacobians = self._foot_force_model(p_b, v_b, pivot, x_w, v_r, a_r, share, support)
+        rows = GRFConstraints.from_affine_feet(
+            feet, jacobians, x_w, mus, self.min_normal_force, support, normal_rows=carrying
+        )
+        return rows.J, rows.d
 
     # ------------------------------------------------------------------ references
     def _stance_reference(
@@ -630,11 +697,7 @@ class WalkingController(Controller):
         carrying = np.ones(2, bool) if mode == "stand" else np.arange(2) == stance
         support = loaded | carrying
         mus = self._assumed_friction(observation)
-        feet, jacobians = self._foot_force_model(p_b, v_b, pivot, x_w, v_r, a_r, share, support)
-        rows = GRFConstraints.from_affine_feet(
-            feet, jacobians, x_w, mus, self.min_normal_force, support, normal_rows=carrying
-        )
-        J, d0 = rows.J, rows.d
+        J, d0 = self._constraint_rows(p_b, v_b, pivot, x_w, v_r, a_r, share, support, carrying, mus)
         if self.erg_lean and mode == "walk" and int(support.sum()) == 1:
             # one point foot: its force leans as the whole-body CoM over it, whatever the
             # thrust; its fore-aft rows on the lean of the CoM that x_w puts over its

@@ -9,6 +9,11 @@
 // eigen-decomposition with numpy's cut-off (pinv(..., rcond=1e-12, hermitian=True)).
 // Products are summed in index order, where numpy's BLAS may not be: the two agree to
 // rounding, not bit for bit (tests/test_erg_kernel.py).
+//
+// FootRows: the walking controller's constraint rows for the governor, its
+// _foot_force_model (the VLIP's leg-force Jacobian in x_w, vlip.py; each leg's joint-PD
+// stiffness; the double-support load transfer, grf_constraints.py
+// double_support_split_matrix) and GRFConstraints.from_affine_feet, in the same way.
 
 #include <Eigen/Dense>
 
@@ -292,6 +297,194 @@ class Governor {
   VectorXd d_;
 };
 
+
+using Mat3 = Eigen::Matrix3d;
+using Vec3 = Eigen::Vector3d;
+using Bools = nb::ndarray<const bool, nb::c_contig, nb::device::cpu>;
+
+Vec3 vec3(const In& a) {
+  if (a.size() != 3) throw std::invalid_argument("a 3-vector expected");
+  return Vec3(a.data()[0], a.data()[1], a.data()[2]);
+}
+
+Mat3 mat3(const double* a) {  // row-major
+  Mat3 m;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) m(i, j) = a[3 * i + j];
+  return m;
+}
+
+// sum_l a(i, l) b(l, j), in order
+Mat3 product(const Mat3& a, const Mat3& b) {
+  Mat3 out;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) out(i, j) = a(i, 0) * b(0, j) + a(i, 1) * b(1, j) + a(i, 2) * b(2, j);
+  return out;
+}
+
+// linalg3.py inv3 (the adjugate); false where the determinant is zero or not finite
+bool inv3(const Mat3& a, Mat3& out) {
+  const double c00 = a(1, 1) * a(2, 2) - a(1, 2) * a(2, 1);
+  const double c01 = a(1, 2) * a(2, 0) - a(1, 0) * a(2, 2);
+  const double c02 = a(1, 0) * a(2, 1) - a(1, 1) * a(2, 0);
+  const double det = a(0, 0) * c00 + a(0, 1) * c01 + a(0, 2) * c02;
+  if (det == 0.0 || !std::isfinite(det)) return false;
+  const double r = 1.0 / det;
+  out << c00 * r, (a(0, 2) * a(2, 1) - a(0, 1) * a(2, 2)) * r, (a(0, 1) * a(1, 2) - a(0, 2) * a(1, 1)) * r,
+      c01 * r, (a(0, 0) * a(2, 2) - a(0, 2) * a(2, 0)) * r, (a(0, 2) * a(1, 0) - a(0, 0) * a(1, 2)) * r,
+      c02 * r, (a(0, 1) * a(2, 0) - a(0, 0) * a(2, 1)) * r, (a(0, 0) * a(1, 1) - a(0, 1) * a(1, 0)) * r;
+  return true;
+}
+
+class FootRows {
+ public:
+  // the VLIP's constants (vlip.py: mass, mask, kp, kd, g, thrust budget, thrust from the
+  // whole demand or the feed-forward), each leg's joint stiffness (2, 3) and u_z,min
+  FootRows(double mass, In mask, In kp, In kd, In g, double thrust_budget, bool from_demand,
+           In leg_kp, double min_normal_force)
+      : mass_(mass), mask_(vec3(mask)), kp_(vec3(kp)), kd_(vec3(kd)), g_(vec3(g)),
+        budget_(thrust_budget), from_demand_(from_demand), min_normal_(min_normal_force) {
+    if (leg_kp.size() != 6) throw std::invalid_argument("leg_kp: (2, 3)");
+    for (int k = 0; k < 2; ++k)
+      leg_kp_[k] = Vec3(leg_kp.data()[3 * k], leg_kp.data()[3 * k + 1], leg_kp.data()[3 * k + 2]);
+  }
+
+  // rows(p_b, v_b, pivot, x_w, v_r, a_r, share, support, carrying, jac0, jac1, rot, feet,
+  // forces, mus) -> (J, d); a leg's Jacobian of size 0 is a leg without one (no stiffness)
+  nb::tuple rows(In p_in, In v_in, In c_in, In xw_in, In vr_in, In ar_in, In share, Bools support,
+                 Bools carrying, In jac0, In jac1, In rot_in, In feet, In forces, In mus) {
+    if (share.size() != 2 || support.size() != 2 || carrying.size() != 2 || mus.size() != 2 ||
+        feet.size() != 6 || forces.size() != 6 || rot_in.size() != 9)
+      throw std::invalid_argument("two feet: share, support, carrying, mus (2,), feet, forces (2, 3)");
+    const Vec3 x_w = vec3(xw_in);
+    const Mat3 d_leg = leg_force_jacobian(vec3(p_in), vec3(v_in), vec3(c_in), x_w, vec3(vr_in),
+                                          vec3(ar_in));
+    const bool on[2] = {support.data()[0], support.data()[1]};
+    double loads[2], weights[2];
+    for (int k = 0; k < 2; ++k) loads[k] = on[k] ? share.data()[k] : 0.0;
+    const double total = (0.0 + loads[0]) + loads[1];  // Python's sum
+    const int n_on = int(on[0]) + int(on[1]);
+    for (int k = 0; k < 2; ++k)
+      weights[k] = total > 0.0 ? loads[k] / total : double(on[k]) / double(std::max(n_on, 1));
+    const Mat3 rot = mat3(rot_in.data());
+    Mat3 jac[2];
+    const In* legs[2] = {&jac0, &jac1};
+    for (int k = 0; k < 2; ++k) {
+      Mat3 stiff = Mat3::Zero();
+      if (legs[k]->size() == 9) stiff = stiffness(mat3(legs[k]->data()), leg_kp_[k], rot);
+      else if (legs[k]->size() != 0) throw std::invalid_argument("a leg's Jacobian: (3, 3)");
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          jac[k](i, j) = weights[k] * d_leg(i, j) + stiff(i, j) * (mask_[i] * mask_[j]);
+    }
+    const double* f = feet.data();
+    if (on[0] && on[1]) {  // double support: normal forces by statics (load transfer)
+      const double dx0 = f[0] - p_in.data()[0], dx1 = f[3] - p_in.data()[0];
+      const double h = p_in.data()[2] - (f[2] + f[5]) / 2.0;
+      if (!(std::abs(dx0 - dx1) < 1e-3)) {
+        const double den = dx0 - dx1;
+        const Vec3 front(-h / den, 0.0 / den, -dx1 / den);
+        const Vec3 rear = Vec3(0.0, 0.0, 1.0) - front;
+        Mat3 sum;
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) sum(i, j) = jac[0](i, j) + jac[1](i, j);
+        for (int j = 0; j < 3; ++j) {
+          jac[0](2, j) = front[0] * sum(0, j) + front[1] * sum(1, j) + front[2] * sum(2, j);
+          jac[1](2, j) = rear[0] * sum(0, j) + rear[1] * sum(1, j) + rear[2] * sum(2, j);
+        }
+      }
+    }
+    // GRFConstraints.from_affine_feet: per support foot four friction rows, then its load row
+    std::vector<double> J, d;
+    for (int k = 0; k < 2; ++k) {
+      if (!on[k]) continue;
+      const double mu = mus.data()[k];
+      double fk[3];
+      for (int i = 0; i < 3; ++i)
+        fk[i] = forces.data()[3 * k + i] -
+                (jac[k](i, 0) * x_w[0] + jac[k](i, 1) * x_w[1] + jac[k](i, 2) * x_w[2]);
+      double m2[3];
+      for (int j = 0; j < 3; ++j) m2[j] = mu * jac[k](2, j);
+      for (int axis = 0; axis < 2; ++axis)
+        for (int sign = -1; sign <= 1; sign += 2) {
+          for (int j = 0; j < 3; ++j) J.push_back(sign < 0 ? m2[j] - jac[k](axis, j) : m2[j] + jac[k](axis, j));
+          d.push_back(sign < 0 ? mu * fk[2] - fk[axis] : mu * fk[2] + fk[axis]);
+        }
+      if (carrying.data()[k]) {
+        for (int j = 0; j < 3; ++j) J.push_back(jac[k](2, j));
+        d.push_back(fk[2] - min_normal_);
+      }
+    }
+    const size_t m = d.size();
+    double* Jd = new double[J.size()];
+    std::copy(J.begin(), J.end(), Jd);
+    nb::capsule owner(Jd, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    size_t shape[2] = {m, 3};
+    return nb::make_tuple(Array(Jd, 2, shape, owner), to_numpy(as_vector(d)));
+  }
+
+ private:
+  static VectorXd as_vector(const std::vector<double>& h) {
+    return Eigen::Map<const VectorXd>(h.data(), static_cast<Eigen::Index>(h.size()));
+  }
+
+  // the leg's joint PD as a body stiffness in world axes: R J^-T K_p J^-1 R^T (the
+  // pseudo-inverse at a singular leg)
+  static Mat3 stiffness(const Mat3& jac, const Vec3& kp, const Mat3& rot) {
+    Mat3 jinv;
+    if (!inv3(jac, jinv)) jinv = jac.completeOrthogonalDecomposition().pseudoInverse();
+    Mat3 left;  // jinv^T scaled by kp along its columns
+    for (int i = 0; i < 3; ++i)
+      for (int l = 0; l < 3; ++l) left(i, l) = jinv(l, i) * kp[l];
+    const Mat3 stiff = product(left, jinv);
+    return product(product(rot, stiff), rot.transpose());
+  }
+
+  // vlip.py VLIP.leg_force_jacobian's Jacobian, from its _law's terms
+  Mat3 leg_force_jacobian(const Vec3& p, const Vec3& v, const Vec3& c, const Vec3& xr,
+                          const Vec3& vr, const Vec3& ar) const {
+    double a[3], force[3], r[3], basis[3], thrust[3], dd[3];
+    for (int i = 0; i < 3; ++i) {
+      a[i] = mask_[i] * (ar[i] + kp_[i] * (xr[i] - p[i]) + kd_[i] * (vr[i] - v[i]));
+      force[i] = mask_[i] * (mass_ * (a[i] - g_[i]));
+      r[i] = mask_[i] * (p[i] - c[i]);
+    }
+    const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+    for (int i = 0; i < 3; ++i)
+      basis[i] = from_demand_ ? force[i] : mask_[i] * (mass_ * (ar[i] - g_[i]));
+    const double lam =
+        r2 > 1e-12 ? (basis[0] * r[0] + basis[1] * r[1] + basis[2] * r[2]) / r2 : 0.0;
+    for (int i = 0; i < 3; ++i) thrust[i] = basis[i] - lam * r[i];
+    const double size =
+        std::sqrt(thrust[0] * thrust[0] + thrust[1] * thrust[1] + thrust[2] * thrust[2]);
+    const double scale = size > budget_ ? budget_ / size : 1.0;
+    for (int i = 0; i < 3; ++i) dd[i] = mass_ * mask_[i] * kp_[i];
+    Mat3 d_force = Mat3::Zero();
+    for (int i = 0; i < 3; ++i) d_force(i, i) = dd[i];
+    if (!from_demand_) return d_force;  // the thrust does not depend on x_ref
+    Mat3 d_raw = d_force;
+    if (r2 > 1e-12)
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) d_raw(i, j) = d_force(i, j) - r[i] * r[j] * dd[j] / r2;
+    if (scale < 1.0) {
+      const double t[3] = {thrust[0] / size, thrust[1] / size, thrust[2] / size};
+      double td[3];
+      for (int j = 0; j < 3; ++j)
+        td[j] = t[0] * d_raw(0, j) + t[1] * d_raw(1, j) + t[2] * d_raw(2, j);
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) d_raw(i, j) = scale * (d_raw(i, j) - t[i] * td[j]);
+    }
+    return d_force - d_raw;
+  }
+
+  double mass_;
+  Vec3 mask_, kp_, kd_, g_;
+  double budget_;
+  bool from_demand_;
+  double min_normal_;
+  Vec3 leg_kp_[2];
+};
+
 }  // namespace
 
 NB_MODULE(_harpy_erg, m) {
@@ -300,4 +493,7 @@ NB_MODULE(_harpy_erg, m) {
       .def("update", &Governor::update)
       .def("law_rate", &Governor::law_rate)
       .def("set_law_rate", &Governor::set_law_rate);
+  nb::class_<FootRows>(m, "FootRows")
+      .def(nb::init<double, In, In, In, In, double, bool, In, double>())
+      .def("rows", &FootRows::rows);
 }

@@ -13,6 +13,7 @@ from harpy_control.grf_constraints import (
     double_support_split,
     double_support_split_matrix,
 )
+from harpy_control.reference_governor import ERG_ENV
 from harpy_control.vlip import VLIP
 from harpy_control.walking_controller import WalkingController
 from sim.scenario import load_scenario
@@ -165,9 +166,11 @@ class CheckedWalking(WalkingController):
         self.cases.add((int(support.sum()), split))
 
 
-def test_walking_controller_closed_form_rows_equal_finite_differences() -> None:
+def test_walking_controller_closed_form_rows_equal_finite_differences(monkeypatch) -> None:
     """Standing (double support, with the split and without it) and walking (single
-    support) in the walk scenario with the ERG on."""
+    support) in the walk scenario with the ERG on; on the Python rows, which
+    ``tests/test_erg_kernel.py`` holds the compiled ones to."""
+    monkeypatch.setenv(ERG_ENV, "python")
     scenario = load_scenario("walk")
     robot = HarpyModel.load()
     walking = CheckedWalking(**dict(scenario.controllers[0].params, erg=True))

@@ -10,11 +10,13 @@ choice of update (``HARPY_ERG``)."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from harpy_control import HarpyModel
 from harpy_control.exceptions import ScenarioError
 from harpy_control.reference_governor import ERG, ERG_ENV, ExplicitReferenceGovernor
+from harpy_control.walking_controller import WalkingController
 
 _ERROR = ERG.error()
 needs_kernel = pytest.mark.skipif(
@@ -74,6 +76,67 @@ def test_the_compiled_update_is_the_python_update(weighted: bool) -> None:
             seen["carried<1"] += a.carried < 1.0
             xp, xc = a.x_w, b.x_w
     assert min(seen.values()) > 0, seen  # every branch was taken
+
+
+def _walker(**options):
+    """A walking controller with the ERG, reset on ``walk``'s first state."""
+    from sim.scenario import load_scenario
+    from sim.simulator import Simulator
+
+    scenario = load_scenario("walk")
+    robot = HarpyModel.load()
+    walking = WalkingController(**dict(scenario.controllers[0].params, erg=True, **options))
+    sim = Simulator(robot, [walking], scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, [walking])
+    assert sim.run(q0, v0, 0.01).status == "ok"
+    return walking
+
+
+@needs_kernel
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"thrust_budget": 8.0}, {"thrust_from": "feedforward"}],
+    ids=["defaults", "thrust_budget", "feedforward"],
+)
+def test_the_compiled_constraint_rows_are_the_python_rows(options) -> None:
+    """The walking controller's rows for the governor (its foot-force model: the VLIP's
+    leg-force Jacobian, each leg's joint-PD stiffness, the double-support load transfer;
+    then each support foot's friction pyramid and minimum load) from random states, both
+    feet in support or one, with and without their load rows, a leg with no Jacobian yet
+    and a singular one (the pseudo-inverse), and the thrust budget binding or not."""
+    walking = _walker(**options)
+    assert walking._rows_kernel is not None
+    rng = np.random.default_rng(5)
+    kinds = set()
+    for n in range(300):
+        p_b = np.array([0.0, 0.0, 0.55]) + rng.normal(scale=0.05, size=3)
+        v_b, v_r, a_r = (rng.normal(scale=0.5, size=3) for _ in range(3))
+        x_w = p_b + rng.normal(scale=0.05, size=3)
+        pivot = np.array([rng.normal(scale=0.1), rng.normal(scale=0.05), 0.0])
+        share = rng.dirichlet([1.0, 1.0])
+        support = rng.random(2) < 0.7
+        carrying = support & (rng.random(2) < 0.7)
+        mus = rng.uniform(0.3, 1.0, size=2)
+        walking.leg_rotation = (
+            pin.Quaternion(*rng.normal(scale=[0.1, 0.1, 0.1, 1.0])).normalized().toRotationMatrix()
+        )
+        walking.feet_now = np.array(
+            [[rng.normal(scale=0.1), 0.08, 0.0], [rng.normal(scale=0.1), -0.08, 0.0]]
+        )
+        walking.feet_force_now = rng.normal(scale=[3.0, 3.0, 20.0], size=(2, 3))
+        walking.leg_jacobians = [rng.normal(scale=0.3, size=(3, 3)) for _ in range(2)]
+        if n % 7 == 0:
+            walking.leg_jacobians[n % 2] = None
+        if n % 11 == 0 and walking.leg_jacobians[1] is not None:  # singular: pseudo-inverse
+            walking.leg_jacobians[1][2] = 0.0
+        args = (p_b, v_b, pivot, x_w, v_r, a_r, share, support, carrying, mus)
+        J, d = walking._constraint_rows(*args)
+        J_py, d_py = walking._constraint_rows_python(*args)
+        scale = max(1.0, float(np.abs(J_py).max(initial=0.0)))
+        np.testing.assert_allclose(J, J_py, rtol=1e-10, atol=1e-10 * scale)
+        np.testing.assert_allclose(d, d_py, rtol=1e-10, atol=1e-10 * scale)
+        kinds.add((int(support.sum()), int(carrying.sum())))
+    assert {(2, 2), (2, 1), (1, 1), (1, 0), (0, 0)} <= kinds
 
 
 @needs_kernel
