@@ -8,7 +8,8 @@ its end, N times (default 5) on the step kernel the package loads (the compiled 
 it is built): the median real-time factor and its spread. For scale, in the same run:
 
 - the loop alone: the same run with one trivial 100 Hz controller instead (standing, its
-  PD in the servo), on that kernel and on the Python path (``HARPY_KERNEL=python``,
+  PD in the servo), on that kernel and on the Python path (``HARPY_KERNEL=python``, with
+  the MPC's tick, the IK and the ERG in Python too,
   :class:`sim.step_kernel.PythonStepKernel`);
 - two plain Python RK4 loops over Pinocchio on the same URDF, with no controllers and no
   record, from ``paper``'s initial state for as long as ``paper``, each
@@ -19,7 +20,8 @@ it is built): the median real-time factor and its spread. For scale, in the same
   speed before the kernel); and ``pin.aba`` *alone* (no ground: the least a step costs in
   Python). The *plain-Python-loop ratio* is ``paper``'s median real-time factor over each
   loop's;
-- the Python path's figure: ``paper`` with every controller on ``HARPY_KERNEL=python``
+- the Python path's figure: ``paper`` with every controller on the Python path
+  (``HARPY_KERNEL``, ``HARPY_MPC``, ``HARPY_IK`` and ``HARPY_ERG`` all ``python``)
   (one run).
 
 Then wall time against simulated time (the first 2, 4 and 8 s of ``paper``) and against the
@@ -40,7 +42,10 @@ import pinocchio as pin
 
 from bench.report import emit, parse_args, require_ok
 from harpy_control import HarpyModel
+from harpy_control.compiled_mpc import MPC_ENV
 from harpy_control.controller import Command, Controller, JointTargets, Observation
+from harpy_control.inverse_kinematics import IK_ENV
+from harpy_control.reference_governor import ERG_ENV
 from harpy_control.standing_controller import StandingController
 from sim.ground import GroundModel
 from sim.integrator import rk4_step
@@ -69,19 +74,24 @@ class _Hold(Controller):
         return Command(self.stand.tau_ff, balance, joint_targets=self.targets)
 
 
+_PYTHON_PATH = (KERNEL_ENV, MPC_ENV, IK_ENV, ERG_ENV)
+
+
 @contextmanager
-def _kernel(path: str | None) -> Iterator[None]:
-    """Runs inside use this step kernel (``None``: the one the package loads)."""
-    before = os.environ.get(KERNEL_ENV)
-    if path is not None:
-        os.environ[KERNEL_ENV] = path
+def _python_path() -> Iterator[None]:
+    """Runs inside take the Python path throughout: the step kernel, the MPC's tick, the
+    legs' IK and the ERG (``HARPY_KERNEL``, ``HARPY_MPC``, ``HARPY_IK``, ``HARPY_ERG`` =
+    ``python``)."""
+    before = {name: os.environ.get(name) for name in _PYTHON_PATH}
+    os.environ.update({name: "python" for name in _PYTHON_PATH})
     try:
         yield
     finally:
-        if before is None:
-            os.environ.pop(KERNEL_ENV, None)
-        else:
-            os.environ[KERNEL_ENV] = before
+        for name, value in before.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def _run(
@@ -157,7 +167,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
     alone = [_run("paper", duration=full, trivial=True) for _ in range(max(1, repeats // 2))]
     res["loop_alone_rtf"] = statistics.median(r["rtf"] for r in alone)
     res["loop_alone_status"] = alone[0]["status"]
-    with _kernel("python"):
+    with _python_path():
         plain = [_run("paper", duration=full, trivial=True) for _ in range(max(1, repeats // 2))]
         res["python_loop_alone_rtf"] = statistics.median(r["rtf"] for r in plain)
         res["python_paper_rtf"] = _run("paper", duration=full)["rtf"]

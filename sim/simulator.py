@@ -63,8 +63,12 @@ class _Signals:
         self.updates: dict[str, tuple[list[int], list[np.ndarray | float]]] = {}
 
     def update(self, row: int, signals: dict[str, Any]) -> None:
+        updates = self.updates
         for key, value in signals.items():
-            rows, values = self.updates.setdefault(key, ([], []))
+            entry = updates.get(key)
+            if entry is None:
+                entry = updates[key] = ([], [])
+            rows, values = entry
             # a copy (the controller may reuse its array); a float is kept as it is
             held = value if type(value) is float else np.array(value, dtype=float)
             if rows and rows[-1] == row:  # two controllers set it in one step: the last wins
@@ -103,7 +107,7 @@ def _servo_terms(
     for set-points ``p_i``, rates ``r_i`` and gains held since ``t_i``: the sum of
     ``kp_i (p_i + r_i (t - t_i) - q_j) + kd_i (r_i - v_j)``, regrouped."""
     c0 = np.array(tau_cmd, dtype=float)
-    c1, K, D = np.zeros_like(c0), np.zeros_like(c0), np.zeros_like(c0)
+    c1, K, D = np.zeros((3, len(c0)))
     for targets, t_cmd in servo:
         c0 += targets.kp * (targets.position + targets.velocity * (t_tick - t_cmd))
         c0 += targets.kd * targets.velocity
@@ -116,7 +120,7 @@ def _servo_terms(
 def _limit_thrust(thrust: np.ndarray, thrust_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each thruster's force scaled back onto its magnitude limit [N] where it exceeds it;
     and where it did."""
-    norms = np.linalg.norm(thrust, axis=1)
+    norms = np.sqrt((thrust * thrust).sum(axis=1))  # np.linalg.norm(thrust, axis=1)'s sums
     thrust_sat = norms > thrust_max
     if thrust_sat.any():
         scale = np.where(thrust_sat, thrust_max / np.maximum(norms, 1e-300), 1.0)
@@ -207,12 +211,15 @@ class Simulator:
         targets = cmd.joint_targets
         if targets is not None:
             fields = (targets.position, targets.velocity, targets.kp, targets.kd)
-            if any(np.shape(a) != (self.n_joints,) for a in fields):
+            try:  # one copy: the controller may reuse them
+                arrays = np.array(fields, dtype=float)
+            except (TypeError, ValueError):  # not four arrays of one shape
+                arrays = None
+            if arrays is None or arrays.shape != (4, self.n_joints):
                 raise ScenarioError(
                     f"controller '{controller.name}' returned joint_targets whose arrays are "
                     f"not all of shape ({self.n_joints},)"
                 )
-            arrays = np.array(fields, dtype=float)  # one copy: the controller may reuse them
             if not np.isfinite(arrays).all() or (arrays[2:] < 0.0).any():
                 raise ScenarioError(
                     f"controller '{controller.name}' returned joint_targets with non-finite "
@@ -454,7 +461,7 @@ class _Commands:
         bad = [
             field_name
             for field_name, val in (("joint_torques", cmd.joint_torques), ("thrust", cmd.thrust))
-            if val is not None and not np.all(np.isfinite(val))
+            if val is not None and not np.isfinite(val).all()
         ]
         if bad:
             count = self.replaced.setdefault(name, [0, t, bad])
