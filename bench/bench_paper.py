@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from bench.report import emit, parse_args, require_ok
+from bench.report import emit, machine_speed_ms, parse_args, require_ok
 from harpy_control import HarpyModel
 from harpy_control.compiled_mpc import MPC_ENV
 from harpy_control.controller import Command, Controller, JointTargets, Observation
@@ -152,6 +152,7 @@ def _plain_python_loop(duration: float | None = None, ground: bool = True) -> fl
 
 def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
     full = 0.2 if quick else None  # --quick: 0.2 s of each run instead of all of it
+    speed = machine_speed_ms()
     paper = [_run("paper", duration=full) for _ in range(max(1, repeats))]
     rtfs = [r["rtf"] for r in paper]
     res: dict[str, Any] = {
@@ -162,6 +163,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
         "paper_wall_s": statistics.median(r["wall_s"] for r in paper),
         "paper_status": paper[0]["status"],
         "paper_sim_s": paper[0]["sim_s"],
+        "machine_speed_ms_start": speed,
     }
     res["kernel"] = kernel_class().name
     alone = [_run("paper", duration=full, trivial=True) for _ in range(max(1, repeats // 2))]
@@ -193,6 +195,10 @@ def main(argv: list[str] | None = None) -> None:
         (
             f"  lowest / highest of {res['paper_runs']} runs",
             f"{res['paper_rtf_min']:.2f} / {res['paper_rtf_max']:.2f} x",
+        ),
+        (
+            "  machine before them: sum(range(10**6)), best of 5",
+            f"{res['machine_speed_ms_start']:.1f} ms",
         ),
         ("step kernel", res["kernel"]),
         ("the loop alone (one trivial 100 Hz controller)", f"{res['loop_alone_rtf']:.2f} x"),

@@ -10,9 +10,24 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["MACHINE", "per_call_samples", "per_call_us", "parse_args", "emit", "require_ok"]
+__all__ = [
+    "MACHINE", "machine_speed_ms", "per_call_samples", "per_call_us", "parse_args", "emit",
+    "require_ok",
+]  # fmt: skip
 
 MACHINE = f"{platform.machine()} {platform.processor() or ''} python {platform.python_version()}"
+
+
+def machine_speed_ms() -> float:
+    """The machine's speed now, for reading the figures beside it: ``sum(range(10**6))`` in
+    Python, best of five [ms] (about 13 ms on this project's 2-core VM in a quiet hour; the
+    same VM gives 20 or more in a busy one, and every figure moves with it)."""
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        sum(range(10**6))
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e3
 
 
 def per_call_samples(fn: Callable[[], object], calls: int, repeats: int) -> list[float]:
@@ -65,9 +80,10 @@ def require_ok(record: Any, what: str) -> None:
 
 def emit(rows: Sequence[tuple[str, str]], res: dict[str, Any], json_path: str | None) -> None:
     """Print ``(label, value)`` rows and the machine; write ``res`` as JSON if asked."""
+    speed = machine_speed_ms()
     for name, value in rows:
         print(f"{name:<42} {value:>14}")
-    print(f"machine: {MACHINE}")
+    print(f"machine: {MACHINE}; sum(range(10**6)) in {speed:.1f} ms now (best of 5)")
     if json_path:
         with open(json_path, "w", encoding="utf-8") as fh:
-            json.dump({**res, "machine": MACHINE}, fh, indent=2)
+            json.dump({**res, "machine": MACHINE, "machine_speed_ms": speed}, fh, indent=2)
