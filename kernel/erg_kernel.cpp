@@ -63,6 +63,61 @@ std::vector<double> clamped(const std::vector<double>& h) {
   return out;
 }
 
+// The eigen-decomposition of a small symmetric matrix by cyclic Jacobi rotations (to
+// rounding: sweeps until the off-diagonal part is negligible): eigenvalues in `lam`, unit
+// eigenvectors in the columns of `V`. A few lines instead of Eigen's solvers, which would
+// double this module's compile time for matrices of at most ten rows.
+void symmetric_eigen(MatrixXd A, VectorXd& lam, MatrixXd& V) {
+  const Eigen::Index n = A.rows();
+  V = MatrixXd::Identity(n, n);
+  for (int sweep = 0; sweep < 100; ++sweep) {
+    double off = 0.0, all = 0.0;
+    for (Eigen::Index i = 0; i < n; ++i)
+      for (Eigen::Index j = 0; j < n; ++j) {
+        all += A(i, j) * A(i, j);
+        if (i != j) off += A(i, j) * A(i, j);
+      }
+    if (!(off > 1e-34 * all)) break;  // also all == 0, and NaN
+    for (Eigen::Index p = 0; p < n; ++p)
+      for (Eigen::Index q = p + 1; q < n; ++q) {
+        if (A(p, q) == 0.0) continue;
+        const double theta = (A(q, q) - A(p, p)) / (2.0 * A(p, q));
+        const double t = (theta >= 0.0 ? 1.0 : -1.0) /
+                         (std::abs(theta) + std::sqrt(theta * theta + 1.0));
+        const double c = 1.0 / std::sqrt(t * t + 1.0), s = t * c;
+        for (Eigen::Index k = 0; k < n; ++k) {  // A <- A G (columns p, q)
+          const double akp = A(k, p), akq = A(k, q);
+          A(k, p) = c * akp - s * akq;
+          A(k, q) = s * akp + c * akq;
+        }
+        for (Eigen::Index k = 0; k < n; ++k) {  // A <- G^T A (rows p, q)
+          const double apk = A(p, k), aqk = A(q, k);
+          A(p, k) = c * apk - s * aqk;
+          A(q, k) = s * apk + c * aqk;
+        }
+        for (Eigen::Index k = 0; k < n; ++k) {  // V <- V G
+          const double vkp = V(k, p), vkq = V(k, q);
+          V(k, p) = c * vkp - s * vkq;
+          V(k, q) = s * vkp + c * vkq;
+        }
+      }
+  }
+  lam = A.diagonal();
+}
+
+// The pseudo-inverse of a symmetric matrix as numpy's pinv(a, rcond, hermitian=True) forms
+// it: the eigenvalues above rcond times the largest magnitude inverted, the rest dropped
+MatrixXd symmetric_pinv(const MatrixXd& a, double rcond) {
+  VectorXd lam;
+  MatrixXd V;
+  symmetric_eigen(a, lam, V);
+  const double cutoff = rcond * lam.cwiseAbs().maxCoeff();
+  MatrixXd out = MatrixXd::Zero(a.rows(), a.cols());
+  for (Eigen::Index i = 0; i < lam.size(); ++i)
+    if (std::abs(lam[i]) > cutoff) out += V.col(i) * V.col(i).transpose() / lam[i];
+  return out;
+}
+
 class Governor {
  public:
   // P: the metric (dim x dim), or empty for the identity
@@ -226,15 +281,7 @@ class Governor {
     for (int i = 0; i < k; ++i) A.row(i) = J_.row(rows[i]);
     const MatrixXd pa = identity_ ? MatrixXd(A.transpose()) : MatrixXd(P_inv_ * A.transpose());
     const MatrixXd gram = A * pa;
-    // numpy's pinv(gram, rcond=1e-12, hermitian=True): eigenvalues by magnitude, those
-    // above rcond times the largest inverted
-    Eigen::SelfAdjointEigenSolver<MatrixXd> eig(gram);
-    const VectorXd lam = eig.eigenvalues();
-    const double cutoff = 1e-12 * lam.cwiseAbs().maxCoeff();
-    MatrixXd pinv = MatrixXd::Zero(k, k);
-    for (int i = 0; i < k; ++i)
-      if (std::abs(lam[i]) > cutoff)
-        pinv += eig.eigenvectors().col(i) * eig.eigenvectors().col(i).transpose() / lam[i];
+    const MatrixXd pinv = symmetric_pinv(gram, 1e-12);  // numpy's pinv(..., hermitian=True)
     return e - pa * (pinv * (A * e));
   }
 
@@ -432,7 +479,12 @@ class FootRows {
   // pseudo-inverse at a singular leg)
   static Mat3 stiffness(const Mat3& jac, const Vec3& kp, const Mat3& rot) {
     Mat3 jinv;
-    if (!inv3(jac, jinv)) jinv = jac.completeOrthogonalDecomposition().pseudoInverse();
+    if (!inv3(jac, jinv)) {
+      // numpy's pinv(jac) where the determinant is exactly zero: (J^T J)^+ J^T, which drops
+      // the singular values below 1e-6 of the largest (J^T J's round-off is 1e-16 of it)
+      const MatrixXd jtj = MatrixXd(jac.transpose() * jac);
+      jinv = symmetric_pinv(jtj, 1e-12) * jac.transpose();
+    }
     Mat3 left;  // jinv^T scaled by kp along its columns
     for (int i = 0; i < 3; ++i)
       for (int l = 0; l < 3; ++l) left(i, l) = jinv(l, i) * kp[l];

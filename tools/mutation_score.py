@@ -125,12 +125,13 @@ pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-x", "-W", "ignore"]
 
 
 def mutmut(workdir: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:
-    """Run the mutmut beside this interpreter in ``workdir``, the physics and the MPC's tick
-    on the Python path (``HARPY_KERNEL=python``, ``HARPY_MPC=python``: the mutants are in
-    the Python references; the compiled kernels, built from the unmutated sources, would
-    hide them)."""
+    """Run the mutmut beside this interpreter in ``workdir``, the physics, the MPC's tick,
+    the IK and the ERG on the Python path (``HARPY_KERNEL``, ``HARPY_MPC``, ``HARPY_IK``,
+    ``HARPY_ERG`` = ``python``: the mutants are in the Python references; the compiled
+    twins, built from the unmutated sources, would hide them)."""
     exe = Path(sys.executable).with_name("mutmut")
-    env = {**os.environ, "HARPY_KERNEL": "python", "HARPY_MPC": "python"}
+    python_path = ("HARPY_KERNEL", "HARPY_MPC", "HARPY_IK", "HARPY_ERG")
+    env = {**os.environ, **{name: "python" for name in python_path}}
     return subprocess.run([str(exe), *args], cwd=workdir, text=True, env=env, **kwargs)
 
 
