@@ -148,8 +148,9 @@ class Governor {
     const int m = static_cast<int>(d_in.size());
     if (x_w_in.size() != size_t(dim_) || x_r_in.size() != size_t(dim_))
       throw std::invalid_argument("x_w and x_r: dim entries each");
-    if (J_in.size() != size_t(m) * size_t(dim_))
-      throw std::invalid_argument("J: one row of dim entries per offset in d");
+    if (J_in.size() != size_t(m) * size_t(dim_) ||
+        (m > 0 && (J_in.ndim() != 2 || J_in.shape(1) != size_t(dim_))))
+      throw std::invalid_argument("J: (m, dim), one row per offset in d");
     const bool has_rate = rate_in.size() != 0;
     if (has_rate && rate_in.size() != size_t(dim_))
       throw std::invalid_argument("x_r_rate: dim entries");

@@ -195,3 +195,14 @@ def test_without_the_module_the_python_update_runs(monkeypatch) -> None:
     with pytest.raises(ScenarioError, match="HARPY_ERG=compiled, but .*_harpy_erg") as error:
         ExplicitReferenceGovernor(1, implementation="compiled")
     assert "\n" not in str(error.value)
+
+
+@needs_kernel
+def test_rows_of_the_wrong_shape_are_refused_as_in_python() -> None:
+    """``J`` given transposed (the same number of entries) is an error on both updates,
+    not rows read the wrong way round."""
+    J, d = np.ones((3, 2)), np.zeros(2)  # two offsets, rows of 3 for a 2-D reference
+    for implementation in ("python", "compiled"):
+        erg = ExplicitReferenceGovernor(3, implementation=implementation)
+        with pytest.raises(ValueError):
+            erg.update(np.zeros(3), np.ones(3), J, d)
