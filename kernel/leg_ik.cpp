@@ -134,6 +134,7 @@ class LegIK {
 
   nb::tuple foot(size_t leg, In joints) {
     check_leg(leg);
+    if (joints.size() != 3) throw std::invalid_argument("joints: three entries");
     Vec3 p;
     Mat3 jac;
     evaluate(leg, {joints.data()[0], joints.data()[1], joints.data()[2]}, p, jac);

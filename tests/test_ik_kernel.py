@@ -179,3 +179,15 @@ def test_without_the_module_the_python_ik_runs(robot: HarpyModel, monkeypatch) -
     with pytest.raises(ScenarioError, match="HARPY_IK=compiled, but .*_harpy_ik") as error:
         LegIK(robot, implementation="compiled")
     assert "\n" not in str(error.value)
+
+
+@needs_kernel
+def test_the_compiled_ik_refuses_arrays_of_the_wrong_size(robot: HarpyModel) -> None:
+    """Two joints, or a leg the robot does not have: an error, not a read past the array."""
+    ik = LegIK(robot, implementation="compiled")
+    with pytest.raises(ValueError, match="three entries"):
+        ik.kernel.foot(0, np.zeros(2))
+    with pytest.raises(ValueError, match="three entries"):
+        ik.solve(0, np.zeros(2), np.zeros(3))
+    with pytest.raises(IndexError, match="no such leg"):
+        ik.solve(2, np.zeros(3), np.zeros(3))
