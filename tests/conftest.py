@@ -39,6 +39,7 @@ _import_this_tree()
 from harpy_control import HarpyModel  # noqa: E402
 from harpy_control.controller import Command, Controller, Observation  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
+from sim.simulator import Simulator  # noqa: E402
 
 URDF = ROOT / "urdf" / "harpy.urdf"
 VIEWER_PATTERNS = ("viz.live", "meshcat.servers")
@@ -104,6 +105,18 @@ def urdf_text() -> str:
 @pytest.fixture
 def robot() -> HarpyModel:
     return HarpyModel.load()
+
+
+def run_scenario(name: str, duration: float, controllers: Sequence[Controller] | None = None):
+    """The first ``duration`` s of scenario ``name`` in this process, on Harpy, its terrain
+    and ground, from its initial state: ``(record, robot, controllers)``. ``controllers``
+    replace the scenario's own (built from it by default)."""
+    scenario = load_scenario(name)
+    robot = HarpyModel.load()
+    controllers = scenario.build_controllers() if controllers is None else list(controllers)
+    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
+    return sim.run(q0, v0, duration), robot, controllers
 
 
 @pytest.fixture(scope="session")

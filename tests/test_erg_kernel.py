@@ -12,11 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import run_scenario
 
-from harpy_control import HarpyModel
 from harpy_control.exceptions import ScenarioError
 from harpy_control.reference_governor import ERG, ERG_ENV, ExplicitReferenceGovernor
 from harpy_control.walking_controller import WalkingController
+from sim.scenario import load_scenario
 
 _ERROR = ERG.error()
 needs_kernel = pytest.mark.skipif(
@@ -80,15 +81,9 @@ def test_the_compiled_update_is_the_python_update(weighted: bool) -> None:
 
 def _walker(**options):
     """A walking controller with the ERG, reset on ``walk``'s first state."""
-    from sim.scenario import load_scenario
-    from sim.simulator import Simulator
-
-    scenario = load_scenario("walk")
-    robot = HarpyModel.load()
-    walking = WalkingController(**dict(scenario.controllers[0].params, erg=True, **options))
-    sim = Simulator(robot, [walking], scenario.terrain, scenario.ground, dt=scenario.dt)
-    q0, v0 = scenario.initial.state(robot, scenario.ground, [walking])
-    assert sim.run(q0, v0, 0.01).status == "ok"
+    params = load_scenario("walk").controllers[0].params
+    walking = WalkingController(**dict(params, erg=True, **options))
+    assert run_scenario("walk", 0.01, [walking])[0].status == "ok"
     return walking
 
 
@@ -153,18 +148,10 @@ def test_a_walk_with_the_erg_records_the_same_to_rounding(monkeypatch) -> None:
     """The first 2 s of ``erg_stress`` (the walking stack with the governor on, through
     its stand and first steps) on either update: the applied reference and the state agree
     to rounding's growth over the run."""
-    from sim.scenario import load_scenario
-    from sim.simulator import Simulator
-
     records = []
     for choice in ("python", "compiled"):
         monkeypatch.setenv(ERG_ENV, choice)
-        scenario = load_scenario("erg_stress")
-        robot = HarpyModel.load()
-        controllers = scenario.build_controllers()
-        sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
-        q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
-        records.append(sim.run(q0, v0, 2.0))
+        records.append(run_scenario("erg_stress", 2.0)[0])
     python, compiled = records
     assert python.status == compiled.status == "ok"
     assert np.isfinite(python.signals["x_w"]).all()

@@ -11,6 +11,7 @@ import logging
 
 import numpy as np
 import pytest
+from conftest import run_scenario
 
 from harpy_control import HarpyModel
 from harpy_control import inverse_kinematics as ik_module
@@ -113,18 +114,10 @@ def test_on_other_urdfs_too(source: str) -> None:
 def test_a_walk_records_the_same_on_either_ik(monkeypatch) -> None:
     """The first 2 s of ``walk`` (its stand and three steps; the walking controller solves
     both legs at every tick) give the same record, bit for bit, on either IK."""
-    from sim.scenario import load_scenario
-    from sim.simulator import Simulator
-
     records = []
     for choice in ("python", "compiled"):
         monkeypatch.setenv(IK_ENV, choice)
-        scenario = load_scenario("walk")
-        robot = HarpyModel.load()
-        controllers = scenario.build_controllers()
-        sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
-        q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
-        records.append(sim.run(q0, v0, 2.0))
+        records.append(run_scenario("walk", 2.0)[0])
     python, compiled = records
     assert python.status == compiled.status == "ok"
     assert float(np.max(python.signals["cycle"])) >= 2.0

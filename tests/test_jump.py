@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_harpy
+from conftest import run_harpy, run_scenario
 
 from harpy_control import HarpyModel
 from harpy_control.record import Record
@@ -161,9 +161,7 @@ def test_every_jump_is_built_before_the_run_not_in_a_tick(monkeypatch, fixed: bo
     from sim.scenario import load_scenario
     from sim.simulator import Simulator
 
-    scenario = load_scenario("jump")
-    robot = HarpyModel.load()
-    controllers = scenario.build_controllers()
+    controllers = load_scenario("jump").build_controllers()
     sup = next(c for c in controllers if isinstance(c, ModeSupervisor))
     if fixed:
         sup.segments[1] = Segment("jump", 2, {"a": 0.9, "b": 0.8})
@@ -182,9 +180,7 @@ def test_every_jump_is_built_before_the_run_not_in_a_tick(monkeypatch, fixed: bo
 
     monkeypatch.setattr(JumpController, "_build", counted)
     monkeypatch.setattr(Simulator, "_reset_controllers", then_running)
-    sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
-    q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
-    record = sim.run(q0, v0, 1.0)  # the stand, and the crouch from 0.15 s on
+    record, robot, _ = run_scenario("jump", 1.0, controllers)  # the stand; crouch from 0.15 s
     assert record.status == "ok"
     assert "crouch" in {record.mode_names[int(m)] for m in record["mode"]}
     assert builds and not any(builds)  # built, and only before the loop
