@@ -216,6 +216,52 @@ Contact terrain_contact(const std::vector<Box>& boxes, double r, double px, doub
   return best;
 }
 
+// ---------------------------------------------------------------- ABA on the contacts' kinematics
+// Pinocchio's ABA in the LOCAL convention (its aba.hxx, abaLocalConvention with fext), run
+// on the kinematics the contacts have just computed at the same (q, v): its first pass
+// repeats forwardKinematics' joint transforms (jmodel.calc, liMi) and velocities (v), the
+// same expressions on the same inputs, so it is entered after them. This pass is the rest
+// of ABA's first: the bias acceleration, the articulated inertia (the link's, a constant
+// matrix computed once), the momentum and the bias force less the external force; then
+// ABA's own backward pass, and its second forward pass up to the accelerations (the
+// outputs the step does not read are left out: the links' accelerations with gravity
+// data.a, and data.f made the joints' total forces in that pass and abaLocalConvention's
+// last loop).
+struct AbaFirstPassAfterKinematics
+    : pin::fusion::JointUnaryVisitorBase<AbaFirstPassAfterKinematics> {
+  using ArgsType =
+      boost::fusion::vector<const pin::Model&, pin::Data&, const std::vector<pin::Inertia::Matrix6>&>;
+
+  template <typename JointModel>
+  static void algo(const pin::JointModelBase<JointModel>& jmodel,
+                   pin::JointDataBase<typename JointModel::JointDataDerived>& jdata,
+                   const pin::Model& model, pin::Data& data,
+                   const std::vector<pin::Inertia::Matrix6>& link_inertia) {
+    const pin::JointIndex i = jmodel.id();
+    data.a_gf[i] = jdata.c() + (data.v[i] ^ jdata.v());
+    data.Yaba[i] = link_inertia[i];
+    data.h[i] = model.inertias[i] * data.v[i];
+    data.f[i] = data.v[i].cross(data.h[i]);
+  }
+};
+
+// ABA's second forward pass (AbaLocalConventionForwardStep2) to the joint accelerations
+struct AbaSecondForwardPass : pin::fusion::JointUnaryVisitorBase<AbaSecondForwardPass> {
+  using ArgsType = boost::fusion::vector<const pin::Model&, pin::Data&>;
+
+  template <typename JointModel>
+  static void algo(const pin::JointModelBase<JointModel>& jmodel,
+                   pin::JointDataBase<typename JointModel::JointDataDerived>& jdata,
+                   const pin::Model& model, pin::Data& data) {
+    const pin::JointIndex i = jmodel.id();
+    data.a_gf[i] += data.liMi[i].actInv(data.a_gf[model.parents[i]]);
+    jmodel.jointVelocitySelector(data.ddq).noalias() =
+        jdata.Dinv() * jmodel.jointVelocitySelector(data.u) -
+        jdata.UDinv().transpose() * data.a_gf[i].toVector();
+    data.a_gf[i] += jdata.S() * jmodel.jointVelocitySelector(data.ddq);
+  }
+};
+
 // ---------------------------------------------------------------- Lie algebra (integrator)
 // integrator._dexpinv: scale * w with its free-flyer block mapped by dexp^{-1}_{-theta}
 void dexpinv(const VectorXd& theta, const VectorXd& w, double scale, VectorXd& out) {
@@ -362,7 +408,7 @@ class StepKernel {
     vel_ = force_ = pos_;
     fn_.assign(nf, 0.0);
     surface_.assign(nf, NO_CONTACT);
-    fext_.assign(model_.njoints, pin::Force::Zero());
+    for (const auto& inertia : model_.inertias) link_inertia_.push_back(inertia.matrix());
     sums_.resize(model_.njoints);
     used_.assign(model_.njoints, 0);
   }
@@ -535,9 +581,9 @@ class StepKernel {
     for (int i = 0; i < 6; ++i) s[i] += w[i];
   }
 
-  // Dynamics.acceleration with the held thrust and pushes, into a; tau_ holds the joint
-  // torques
-  void acceleration(const VectorXd& q, const VectorXd& v, VectorXd& a) {
+  // Dynamics.acceleration with the held thrust and pushes, into a, at the (q, v) whose
+  // kinematics contacts() has just computed; tau_ holds the joint torques
+  void acceleration(VectorXd& a) {
     const int nj = model_.njoints;
     std::fill(used_.begin(), used_.end(), 0);
     for (size_t k = 0; k < foot_frame_.size(); ++k)
@@ -545,24 +591,31 @@ class StepKernel {
     for (size_t k = 0; k < thr_joint_.size(); ++k)
       add_wrench(thr_joint_[k], thr_offset_[k], thrust_[k]);
     for (const auto& [idx, f] : active_) add_wrench(push_joint_[idx], push_point_[idx], f);
-    for (int j = 0; j < nj; ++j) {
-      if (used_[j]) {
-        for (int i = 0; i < 6; ++i) fext_[j].toVector()[i] = sums_[j][i];
-      } else {
-        fext_[j].setZero();
-      }
-    }
     tau_.head(6).setZero();
-    // as Eigen::Ref and std::vector: the instance libpinocchio exports (the one pin's
-    // bindings call), declared extern by its headers, not compiled again here
-    using RefC = Eigen::Ref<const VectorXd>;
-    a = pin::aba(model_, data_, RefC(q), RefC(v), RefC(tau_), fext_, pin::Convention::LOCAL);
+    // abaLocalConvention(model, data, q, v, tau, fext) from its first pass's end on, the
+    // kinematics at (q, v) being data's (contacts() computed them)
+    data_.a_gf[0] = -model_.gravity;
+    data_.u = tau_;
+    using Pass1 = AbaFirstPassAfterKinematics;
+    for (int j = 1; j < nj; ++j) {
+      Pass1::run(model_.joints[j], data_.joints[j],
+                 Pass1::ArgsType(model_, data_, link_inertia_));
+      if (used_[j])  // data.f[i] -= fext[i]; fext is zero on the other joints
+        data_.f[j].toVector() -= Eigen::Map<const Eigen::Matrix<double, 6, 1>>(sums_[j].data());
+    }
+    using Pass2 = pin::impl::AbaLocalConventionBackwardStep<double, 0, pin::JointCollectionDefaultTpl>;
+    for (int j = nj - 1; j > 0; --j)
+      Pass2::run(model_.joints[j], data_.joints[j], Pass2::ArgsType(model_, data_));
+    using Pass3 = AbaSecondForwardPass;
+    for (int j = 1; j < nj; ++j)
+      Pass3::run(model_.joints[j], data_.joints[j], Pass3::ArgsType(model_, data_));
+    a = data_.ddq;
   }
 
   void rhs(const VectorXd& q, const VectorXd& v, const VectorXd& z, Derivative& d) {
     d.zdot.resize(z.size());
     contacts(q, v, z, d.zdot);
-    acceleration(q, v, d.a);
+    acceleration(d.a);
   }
 
   // PythonStepKernel._joint_torques
@@ -699,7 +752,7 @@ class StepKernel {
   std::vector<int> surface_mem_, surface_;
   std::vector<Vec3> pos_, vel_, force_;
   std::vector<double> fn_;
-  std::vector<pin::Force> fext_;
+  std::vector<pin::Inertia::Matrix6> link_inertia_;  // each link's spatial inertia, as ABA's
   Derivative first_;                    // the step's first stage (the contacts it logs)
   StageWork work_;                      // rk4's stages
   VectorXd q1_, v1_, z1_;               // a step's result
