@@ -184,13 +184,18 @@ std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolv
 // nanobind's ndarray import (measured: 8 against 22 us for the tick's five arrays). A
 // strided input (a column slice of a reference's table) is copied into C order; anything
 // else (a list, another dtype, another size) is a TypeError, which the Python side answers
-// by converting once.
+// by converting once. An output (writable) must be a writable C-contiguous array: the tick
+// writes its plan into one the caller made, rather than returning new arrays (nanobind's
+// export of a numpy array is another such call into numpy per array, on the same cold
+// caches).
 class Buffer {
  public:
-  Buffer(nb::handle obj, size_t n, const char* what) {
-    if (PyObject_GetBuffer(obj.ptr(), &view_, PyBUF_STRIDES | PyBUF_FORMAT) != 0) {
+  Buffer(nb::handle obj, size_t n, const char* what, bool writable = false) {
+    const int flags = PyBUF_STRIDES | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj.ptr(), &view_, flags) != 0) {
       PyErr_Clear();
-      throw nb::type_error((std::string("MPCKernel: ") + what + " is not a float64 array")
+      throw nb::type_error((std::string("MPCKernel: ") + what + " is not a " +
+                            (writable ? "writable " : "") + "float64 array")
                                .c_str());
     }
     if (view_.itemsize != sizeof(double) || view_.format == nullptr ||
@@ -201,6 +206,10 @@ class Buffer {
                                .c_str());
     }
     data_ = static_cast<double*>(view_.buf);
+    if (writable && !PyBuffer_IsContiguous(&view_, 'C')) {
+      PyBuffer_Release(&view_);
+      throw nb::type_error((std::string("MPCKernel: ") + what + " is not C-contiguous").c_str());
+    }
     if (!PyBuffer_IsContiguous(&view_, 'C')) {
       copy_.resize(n);
       if (PyBuffer_ToContiguous(copy_.data(), &view_, view_.len, 'C') != 0) {
@@ -308,12 +317,13 @@ class MPCKernel {
     std::memcpy(plan_.data(), plan.data(), sizeof(double) * size_t(n_));
   }
 
-  // The whole tick: returns (plan (N, 3), read-only, and kept for the next tick; u, its
-  // first row, a writable copy; ok; status code; hot start or update + solve time [us];
-  // hot: ProxQP not called). A failed solve (not PROXQP_SOLVED, or a non-finite x) plans
-  // the shifted previous plan.
-  nb::tuple step(nb::handle x, nb::handle u_prev, nb::handle c_ref, nb::handle v_ref,
-                 nb::handle a_ref) {
+  // The whole tick: writes the plan (N, 3), which it also keeps for the next tick, into
+  // plan_out and returns (ok; status code; hot start or update + solve time [us]; hot:
+  // ProxQP not called). A failed solve (not PROXQP_SOLVED, or a non-finite x) plans the
+  // shifted previous plan.
+  nb::tuple step(nb::handle plan_out, nb::handle x, nb::handle u_prev, nb::handle c_ref,
+                 nb::handle v_ref, nb::handle a_ref) {
+    const Buffer out(plan_out, size_t(n_), "plan_out", true);
     {
       const Buffer bx(x, NX, "x"), bu(u_prev, NU, "u_prev");
       const Buffer bc(c_ref, size_t(2 * N_), "c_ref");
@@ -323,15 +333,8 @@ class MPCKernel {
       build(bx.data(), bu.data(), bc.data(), bv.data(), ba ? ba->data() : nullptr);
     }
     const auto [ok, code, hot] = solve();
-    double* plan = new double[size_t(n_)];
-    std::memcpy(plan, plan_.data(), sizeof(double) * size_t(n_));
-    nb::capsule plan_owner(plan, [](void* p) noexcept { delete[] static_cast<double*>(p); });
-    double* u = new double[NU];
-    std::memcpy(u, plan, sizeof(double) * NU);
-    nb::capsule u_owner(u, [](void* p) noexcept { delete[] static_cast<double*>(p); });
-    return nb::make_tuple(
-        nb::ndarray<nb::numpy, const double>(plan, {size_t(N_), size_t(NU)}, plan_owner),
-        nb::ndarray<nb::numpy, double>(u, {size_t(NU)}, u_owner), ok, code, solve_us_, hot);
+    std::memcpy(out.data(), plan_.data(), sizeof(double) * size_t(n_));
+    return nb::make_tuple(ok, code, solve_us_, hot);
   }
 
   nb::tuple qp_matrices() const { return nb::make_tuple(to_numpy(H_), to_numpy(g_)); }
@@ -642,8 +645,8 @@ NB_MODULE(_harpy_mpc, m) {
       .def("condense", &MPCKernel::condense, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
            nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
       .def("set_plan", &MPCKernel::set_plan, nb::arg("plan"))
-      .def("step", &MPCKernel::step, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
-           nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
+      .def("step", &MPCKernel::step, nb::arg("plan_out"), nb::arg("x"), nb::arg("u_prev"),
+           nb::arg("c_ref"), nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
       .def("qp_matrices", &MPCKernel::qp_matrices)
       .def("parts_us", &MPCKernel::parts_us)
       .def("iterations", &MPCKernel::iterations);
