@@ -44,7 +44,7 @@ import numpy as np
 
 from bench.report import add_quick, emit, require_ok
 from harpy_control import HarpyModel
-from harpy_control.compiled_mpc import compiled_mpc_error
+from harpy_control.compiled_mpc import compiled_mpc_error, load_mpc_kernel
 from harpy_control.exceptions import ScenarioError
 from harpy_control.flight_mpc import BallisticReference, FlightMPC
 from harpy_control.mpc_solvers import available_qp_solvers, make_qp_solver
@@ -347,6 +347,9 @@ def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None)
     # on a box tight enough that bounds are taken and released along the flight
     paths = ["python"] if compiled_mpc_error() is not None else ["compiled", "python"]
     res["mpc_compiled_error"] = compiled_mpc_error()
+    module = load_mpc_kernel("auto")
+    # the compiled tick reads numpy arrays from their fields where built with numpy's headers
+    res["mpc_numpy_fields"] = bool(getattr(module, "NUMPY_FAST_PATH", False))
     res["mpc_paths"] = {path: tick_figures(tb, path, repeats, flight) for path in paths}
     res["mpc_variants"] = {
         "no_hot_start": tick_figures(tb, paths[0], repeats, flight, hot_start=False),
@@ -481,6 +484,9 @@ def main(argv: list[str] | None = None) -> None:
     rows = [("load average (1 min), start / end", "{:.1f} / {:.1f}".format(*res["load_1min"]))]
     if res["mpc_compiled_error"] is not None:
         rows.append(("compiled MPC tick", f"not built ({res['mpc_compiled_error']})"))
+    else:
+        how = "from numpy's fields" if res["mpc_numpy_fields"] else "by the buffer protocol"
+        rows.append(("compiled MPC tick: arrays read", how))
     names = {"compiled": "compiled tick", "python": "Python tick (HARPY_MPC=python)"}
     for path, f in res["mpc_paths"].items():
         rows += _tick_rows(f"{names[path]} (horizon 10, closed loop)", f, solve=True)

@@ -54,6 +54,18 @@ if(Eigen3_FOUND AND PROXSUITE_INCLUDE_DIR)
   target_link_libraries(_harpy_mpc PRIVATE Eigen3::Eigen)
   # matched to the Python tick to rounding, not bit for bit (tests/test_mpc_kernel.py)
   target_compile_options(_harpy_mpc PRIVATE -O2 -fno-fast-math)
+  # numpy's headers (numpy is in every environment pin is): the tick reads its arrays'
+  # fields instead of taking them through the buffer protocol; without them, it does that
+  execute_process(
+    COMMAND "${Python_EXECUTABLE}" -c "import numpy; print(numpy.get_include())"
+    OUTPUT_VARIABLE NUMPY_INCLUDE_DIR OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE rc_numpy)
+  if(rc_numpy EQUAL 0 AND EXISTS "${NUMPY_INCLUDE_DIR}/numpy/ndarraytypes.h")
+    target_include_directories(_harpy_mpc PRIVATE "${NUMPY_INCLUDE_DIR}")
+    target_compile_definitions(_harpy_mpc PRIVATE HARPY_NUMPY_HEADERS)
+  else()
+    message(STATUS "harpy: numpy's headers not found; the MPC tick takes its arrays through "
+                   "the buffer protocol")
+  endif()
 else()
   message(WARNING "harpy: Eigen3 (${Eigen3_FOUND}) or ProxQP's headers "
                   "(${PROXSUITE_INCLUDE_DIR}) not found; the MPC kernel is not configured")

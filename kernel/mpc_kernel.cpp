@@ -26,6 +26,13 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#ifdef HARPY_NUMPY_HEADERS
+// numpy's array struct and its field accessors only (no C-API table, no import_array): the
+// tick reads a float64 array's data pointer from its fields, as numpy itself does
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/ndarraytypes.h>
+#endif
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -179,6 +186,26 @@ std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolv
   return "QPSolverOutput(" + std::to_string(code) + ")";
 }
 
+#ifdef HARPY_NUMPY_HEADERS
+PyTypeObject* numpy_ndarray = nullptr;  // numpy.ndarray, set when the module is imported
+
+// the data of obj if it is a numpy.ndarray (the type itself, not a subclass) of n native
+// float64 entries, aligned and C-contiguous (and writable if asked), read from the array's
+// fields; nullptr otherwise. Buffer takes this way first where numpy's headers were found at
+// the build: on the cold caches of a tick, the buffer protocol's export and release are the
+// larger part of passing an array.
+double* numpy_data(PyObject* obj, size_t n, bool writable) {
+  if (numpy_ndarray == nullptr || Py_TYPE(obj) != numpy_ndarray) return nullptr;
+  auto* a = reinterpret_cast<PyArrayObject*>(obj);
+  const int need = NPY_ARRAY_C_CONTIGUOUS | NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0);
+  if ((PyArray_FLAGS(a) & need) != need) return nullptr;
+  if (PyArray_DESCR(a)->type_num != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a)) return nullptr;
+  size_t size = 1;
+  for (int d = 0; d < PyArray_NDIM(a); ++d) size *= size_t(PyArray_DIMS(a)[d]);
+  return size == n ? static_cast<double*>(PyArray_DATA(a)) : nullptr;
+}
+#endif
+
 // A float64 array of n entries seen through the buffer protocol, for the tick's arguments:
 // on the cold caches a simulation leaves between two ticks, this costs a third of
 // nanobind's ndarray import (measured: 8 against 22 us for the tick's five arrays). A
@@ -188,9 +215,14 @@ std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolv
 // writes its plan into one the caller made, rather than returning new arrays (nanobind's
 // export of a numpy array is another such call into numpy per array, on the same cold
 // caches).
+
 class Buffer {
  public:
   Buffer(nb::handle obj, size_t n, const char* what, bool writable = false) {
+#ifdef HARPY_NUMPY_HEADERS
+    data_ = numpy_data(obj.ptr(), n, writable);
+    if (data_ != nullptr) return;
+#endif
     const int flags = PyBUF_STRIDES | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj.ptr(), &view_, flags) != 0) {
       PyErr_Clear();
@@ -198,6 +230,7 @@ class Buffer {
                             (writable ? "writable " : "") + "float64 array")
                                .c_str());
     }
+    viewed_ = true;
     if (view_.itemsize != sizeof(double) || view_.format == nullptr ||
         std::strcmp(view_.format, "d") != 0 || size_t(view_.len) != n * sizeof(double)) {
       PyBuffer_Release(&view_);
@@ -220,13 +253,16 @@ class Buffer {
       data_ = copy_.data();
     }
   }
-  ~Buffer() { PyBuffer_Release(&view_); }
+  ~Buffer() {
+    if (viewed_) PyBuffer_Release(&view_);
+  }
   Buffer(const Buffer&) = delete;
   Buffer& operator=(const Buffer&) = delete;
   double* data() const { return data_; }
 
  private:
   Py_buffer view_;
+  bool viewed_ = false;  // view_ holds a buffer to release (not when read from numpy's fields)
   double* data_ = nullptr;
   std::vector<double> copy_;
 };
@@ -628,6 +664,14 @@ NB_MODULE(_harpy_mpc, m) {
   m.doc() = "The flight MPC's tick in C++ on ProxQP's dense solver (harpy_control.flight_mpc)";
   m.attr("PROXSUITE_VERSION") = PROXSUITE_VERSION;
   m.def("status_name", &status_name, nb::arg("code"));
+#ifdef HARPY_NUMPY_HEADERS
+  // numpy.ndarray, kept for the module's life (the Buffer's fast path compares types)
+  nb::object ndarray = nb::module_::import_("numpy").attr("ndarray");
+  numpy_ndarray = reinterpret_cast<PyTypeObject*>(ndarray.release().ptr());
+  m.attr("NUMPY_FAST_PATH") = true;
+#else
+  m.attr("NUMPY_FAST_PATH") = false;
+#endif
   nb::class_<MPCKernel>(m, "MPCKernel")
       .def(nb::init<int, double, double, double, double, In, In, In, In, In, In, In, In, In,
                     double, double, double, int>(),

@@ -189,6 +189,57 @@ def test_references_as_lists_or_a_callable(model) -> None:
     np.testing.assert_allclose(ours.plan, theirs.plan, rtol=0, atol=1e-8)
 
 
+class _Subclass(np.ndarray):
+    """A numpy array of another type: read through the buffer protocol, not numpy's fields."""
+
+
+@needs_kernel
+def test_the_tick_reads_every_kind_of_float64_array_alike(model) -> None:
+    """The kernel reads a plain C-ordered float64 numpy array from its fields (where built
+    with numpy's headers) and anything else through the buffer protocol: a column slice
+    (strided, copied into C order), a subclass, a memoryview. Each gives the same plan bit
+    for bit. A byte-swapped array is refused, not misread (FlightMPC converts it and asks
+    again); so is an output that cannot be written, by name."""
+    mpc = FlightMPC(model, implementation="compiled")
+    kernel = mpc.kernel
+    x, u, (c, v, a) = next(random_ticks(mpc, model, 1, seed=11))
+    n = mpc.N * 3
+
+    def plan_of(*inputs) -> np.ndarray:
+        kernel.reset()
+        out = np.empty((mpc.N, 3))
+        kernel.step(out, *inputs)
+        return out
+
+    plain = plan_of(x, u, c, v, a)
+    assert np.isfinite(plain).all() and np.abs(plain).max() > 0.0
+    strided = np.stack([x, -x], axis=1)[:, 0]
+    assert not strided.flags.c_contiguous
+    swapped = [arr.astype(arr.dtype.newbyteorder()) for arr in (c, v)]
+    assert not swapped[0].dtype.isnative
+    for inputs in (
+        (strided, u, c, v, a),
+        (x.view(_Subclass), u, c, v, a.view(_Subclass)),
+        (memoryview(x), memoryview(u), c, v, a),
+    ):
+        assert np.array_equal(plan_of(*inputs), plain)
+    with pytest.raises(TypeError, match=f"c_ref is not {2 * mpc.N} float64 entries"):
+        plan_of(x, u, *swapped, a)
+    mpc.reset()
+    assert np.array_equal(mpc.step(x, u, (*swapped, a)).plan, plain)
+    kernel.reset()
+    with pytest.raises(TypeError, match="plan_out is not a writable float64 array"):
+        frozen = np.empty((mpc.N, 3))
+        frozen.setflags(write=False)
+        kernel.step(frozen, x, u, c, v, a)
+    with pytest.raises(TypeError, match=f"plan_out is not {n} float64 entries"):
+        kernel.step(np.empty(n + 3), x, u, c, v, a)
+    with pytest.raises(TypeError, match="x is not 8 float64 entries"):
+        kernel.step(np.empty(n), x[:7], u, c, v, a)
+    with pytest.raises(TypeError, match="plan_out is not C-contiguous"):
+        kernel.step(np.empty((n, 2))[:, 0], x, u, c, v, a)
+
+
 @needs_kernel
 def test_qp_matrices_before_a_tick_is_an_error(model) -> None:
     with pytest.raises(RuntimeError, match="no tick has run yet"):
