@@ -501,23 +501,19 @@ class FlightMPC:
         self, start: float, x: np.ndarray, u_prev: np.ndarray, reference: tuple[Any, ...]
     ) -> MPCResult:
         """:meth:`step` in compiled code: the whole tick in one call, which writes the plan
-        (the solution, or the shifted previous plan when the solve fails) into a new array,
-        keeps it for the next tick's warm start, and reports the solver's status and the
-        update + solve time. The tick's few Python operations are what it costs beyond the
-        C++ (each is slow on the cold caches that the simulation between two ticks
-        leaves)."""
-        plan = np.empty((self.N, 3))
+        (the solution, or the shifted previous plan when the solve fails), keeps it for the
+        next tick's warm start, and reports the solver's status and the update + solve time.
+        The tick's few Python operations are what it costs beyond the C++ (each is slow on
+        the cold caches that the simulation between two ticks leaves)."""
         try:
-            ok, code, solve_us, hot = self._kernel.step(plan, x, u_prev, *reference)  # type: ignore[union-attr]
+            plan, u, ok, code, solve_us, hot = self._kernel.step(x, u_prev, *reference)  # type: ignore[union-attr]
         except TypeError:  # not float arrays (lists, tuples, integers): as arrays, once more
             f = np.ascontiguousarray
             arrays = [None if r is None else f(r, dtype=float) for r in reference]
-            ok, code, solve_us, hot = self._kernel.step(  # type: ignore[union-attr]
-                plan, f(x, dtype=float), f(u_prev, dtype=float), *arrays
+            plan, u, ok, code, solve_us, hot = self._kernel.step(  # type: ignore[union-attr]
+                f(x, dtype=float), f(u_prev, dtype=float), *arrays
             )
-        plan.setflags(write=False)  # shared with the result, never changed in place
-        u = plan[0].copy()
-        self._plan = plan
+        self._plan = plan  # read-only, as the Python tick's
         self._kernel_ticked = True
         status = "solved" if ok else f"failed ({self._kernel_module.status_name(code)})"  # type: ignore[union-attr]
         tick_us = (time.perf_counter() - start) * 1e6

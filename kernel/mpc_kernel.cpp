@@ -27,10 +27,10 @@
 #include <Eigen/Core>
 
 #ifdef HARPY_NUMPY_HEADERS
-// numpy's array struct and its field accessors only (no C-API table, no import_array): the
-// tick reads a float64 array's data pointer from its fields, as numpy itself does
+// numpy's C API (its table is imported with the module): the tick reads a float64 array's
+// data from its fields and makes its two result arrays itself
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
-#include <numpy/ndarraytypes.h>
+#include <numpy/arrayobject.h>
 #endif
 
 #include <algorithm>
@@ -187,47 +187,63 @@ std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolv
 }
 
 #ifdef HARPY_NUMPY_HEADERS
-PyTypeObject* numpy_ndarray = nullptr;  // numpy.ndarray, set when the module is imported
-
 // the data of obj if it is a numpy.ndarray (the type itself, not a subclass) of n native
-// float64 entries, aligned and C-contiguous (and writable if asked), read from the array's
-// fields; nullptr otherwise. Buffer takes this way first where numpy's headers were found at
-// the build: on the cold caches of a tick, the buffer protocol's export and release are the
-// larger part of passing an array.
-double* numpy_data(PyObject* obj, size_t n, bool writable) {
-  if (numpy_ndarray == nullptr || Py_TYPE(obj) != numpy_ndarray) return nullptr;
+// float64 entries, aligned and C-contiguous, read from the array's fields; nullptr
+// otherwise. Buffer takes this way first where numpy's headers were found at the build: on
+// the cold caches of a tick, the buffer protocol's export and release are the larger part
+// of passing an array.
+const double* numpy_data(PyObject* obj, size_t n) {
+  if (!PyArray_CheckExact(obj)) return nullptr;
   auto* a = reinterpret_cast<PyArrayObject*>(obj);
-  const int need = NPY_ARRAY_C_CONTIGUOUS | NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0);
+  const int need = NPY_ARRAY_C_CONTIGUOUS | NPY_ARRAY_ALIGNED;
   if ((PyArray_FLAGS(a) & need) != need) return nullptr;
-  if (PyArray_DESCR(a)->type_num != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a)) return nullptr;
+  if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a)) return nullptr;
   size_t size = 1;
   for (int d = 0; d < PyArray_NDIM(a); ++d) size *= size_t(PyArray_DIMS(a)[d]);
-  return size == n ? static_cast<double*>(PyArray_DATA(a)) : nullptr;
+  return size == n ? static_cast<const double*>(PyArray_DATA(a)) : nullptr;
 }
 #endif
+
+// A new float64 numpy array of shape (rows,) or (rows, cols) holding a copy of p, read-only
+// if asked: made by numpy's C API where built with its headers, else exported by nanobind
+// (a call into numpy.asarray, slower on a tick's cold caches)
+nb::object new_array(const double* p, size_t rows, size_t cols, bool read_only) {
+  const size_t n = rows * (cols ? cols : 1);
+#ifdef HARPY_NUMPY_HEADERS
+  npy_intp dims[2] = {npy_intp(rows), npy_intp(cols)};
+  PyObject* a = PyArray_SimpleNew(cols ? 2 : 1, dims, NPY_DOUBLE);
+  if (a == nullptr) throw nb::python_error();
+  std::memcpy(PyArray_DATA(reinterpret_cast<PyArrayObject*>(a)), p, sizeof(double) * n);
+  if (read_only) PyArray_CLEARFLAGS(reinterpret_cast<PyArrayObject*>(a), NPY_ARRAY_WRITEABLE);
+  return nb::steal(a);
+#else
+  double* data = new double[n];
+  std::memcpy(data, p, sizeof(double) * n);
+  nb::capsule owner(data, [](void* q) noexcept { delete[] static_cast<double*>(q); });
+  const size_t shape[2] = {rows, cols};
+  const size_t nd = cols ? 2 : 1;
+  if (read_only) return nb::cast(nb::ndarray<nb::numpy, const double>(data, nd, shape, owner));
+  return nb::cast(nb::ndarray<nb::numpy, double>(data, nd, shape, owner));
+#endif
+}
 
 // A float64 array of n entries seen through the buffer protocol, for the tick's arguments:
 // on the cold caches a simulation leaves between two ticks, this costs a third of
 // nanobind's ndarray import (measured: 8 against 22 us for the tick's five arrays). A
 // strided input (a column slice of a reference's table) is copied into C order; anything
 // else (a list, another dtype, another size) is a TypeError, which the Python side answers
-// by converting once. An output (writable) must be a writable C-contiguous array: the tick
-// writes its plan into one the caller made, rather than returning new arrays (nanobind's
-// export of a numpy array is another such call into numpy per array, on the same cold
-// caches).
+// by converting once.
 
 class Buffer {
  public:
-  Buffer(nb::handle obj, size_t n, const char* what, bool writable = false) {
+  Buffer(nb::handle obj, size_t n, const char* what) {
 #ifdef HARPY_NUMPY_HEADERS
-    data_ = numpy_data(obj.ptr(), n, writable);
+    data_ = numpy_data(obj.ptr(), n);
     if (data_ != nullptr) return;
 #endif
-    const int flags = PyBUF_STRIDES | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj.ptr(), &view_, flags) != 0) {
+    if (PyObject_GetBuffer(obj.ptr(), &view_, PyBUF_STRIDES | PyBUF_FORMAT) != 0) {
       PyErr_Clear();
-      throw nb::type_error((std::string("MPCKernel: ") + what + " is not a " +
-                            (writable ? "writable " : "") + "float64 array")
+      throw nb::type_error((std::string("MPCKernel: ") + what + " is not a float64 array")
                                .c_str());
     }
     viewed_ = true;
@@ -238,11 +254,7 @@ class Buffer {
                             std::to_string(n) + " float64 entries")
                                .c_str());
     }
-    data_ = static_cast<double*>(view_.buf);
-    if (writable && !PyBuffer_IsContiguous(&view_, 'C')) {
-      PyBuffer_Release(&view_);
-      throw nb::type_error((std::string("MPCKernel: ") + what + " is not C-contiguous").c_str());
-    }
+    data_ = static_cast<const double*>(view_.buf);
     if (!PyBuffer_IsContiguous(&view_, 'C')) {
       copy_.resize(n);
       if (PyBuffer_ToContiguous(copy_.data(), &view_, view_.len, 'C') != 0) {
@@ -258,12 +270,12 @@ class Buffer {
   }
   Buffer(const Buffer&) = delete;
   Buffer& operator=(const Buffer&) = delete;
-  double* data() const { return data_; }
+  const double* data() const { return data_; }
 
  private:
   Py_buffer view_;
   bool viewed_ = false;  // view_ holds a buffer to release (not when read from numpy's fields)
-  double* data_ = nullptr;
+  const double* data_ = nullptr;
   std::vector<double> copy_;
 };
 
@@ -353,13 +365,12 @@ class MPCKernel {
     std::memcpy(plan_.data(), plan.data(), sizeof(double) * size_t(n_));
   }
 
-  // The whole tick: writes the plan (N, 3), which it also keeps for the next tick, into
-  // plan_out and returns (ok; status code; hot start or update + solve time [us]; hot:
-  // ProxQP not called). A failed solve (not PROXQP_SOLVED, or a non-finite x) plans the
-  // shifted previous plan.
-  nb::tuple step(nb::handle plan_out, nb::handle x, nb::handle u_prev, nb::handle c_ref,
-                 nb::handle v_ref, nb::handle a_ref) {
-    const Buffer out(plan_out, size_t(n_), "plan_out", true);
+  // The whole tick: returns (plan (N, 3), read-only, and kept for the next tick; u, its
+  // first row, a writable copy; ok; status code; hot start or update + solve time [us];
+  // hot: ProxQP not called). A failed solve (not PROXQP_SOLVED, or a non-finite x) plans
+  // the shifted previous plan.
+  nb::tuple step(nb::handle x, nb::handle u_prev, nb::handle c_ref, nb::handle v_ref,
+                 nb::handle a_ref) {
     {
       const Buffer bx(x, NX, "x"), bu(u_prev, NU, "u_prev");
       const Buffer bc(c_ref, size_t(2 * N_), "c_ref");
@@ -369,8 +380,9 @@ class MPCKernel {
       build(bx.data(), bu.data(), bc.data(), bv.data(), ba ? ba->data() : nullptr);
     }
     const auto [ok, code, hot] = solve();
-    std::memcpy(out.data(), plan_.data(), sizeof(double) * size_t(n_));
-    return nb::make_tuple(ok, code, solve_us_, hot);
+    return nb::make_tuple(new_array(plan_.data(), size_t(N_), size_t(NU), true),
+                          new_array(plan_.data(), size_t(NU), 0, false), ok, code, solve_us_,
+                          hot);
   }
 
   nb::tuple qp_matrices() const { return nb::make_tuple(to_numpy(H_), to_numpy(g_)); }
@@ -665,9 +677,7 @@ NB_MODULE(_harpy_mpc, m) {
   m.attr("PROXSUITE_VERSION") = PROXSUITE_VERSION;
   m.def("status_name", &status_name, nb::arg("code"));
 #ifdef HARPY_NUMPY_HEADERS
-  // numpy.ndarray, kept for the module's life (the Buffer's fast path compares types)
-  nb::object ndarray = nb::module_::import_("numpy").attr("ndarray");
-  numpy_ndarray = reinterpret_cast<PyTypeObject*>(ndarray.release().ptr());
+  if (_import_array() < 0) throw nb::python_error();  // numpy's C-API table
   m.attr("NUMPY_FAST_PATH") = true;
 #else
   m.attr("NUMPY_FAST_PATH") = false;
@@ -689,8 +699,8 @@ NB_MODULE(_harpy_mpc, m) {
       .def("condense", &MPCKernel::condense, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
            nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
       .def("set_plan", &MPCKernel::set_plan, nb::arg("plan"))
-      .def("step", &MPCKernel::step, nb::arg("plan_out"), nb::arg("x"), nb::arg("u_prev"),
-           nb::arg("c_ref"), nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
+      .def("step", &MPCKernel::step, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
+           nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
       .def("qp_matrices", &MPCKernel::qp_matrices)
       .def("parts_us", &MPCKernel::parts_us)
       .def("iterations", &MPCKernel::iterations);

@@ -199,45 +199,39 @@ def test_the_tick_reads_every_kind_of_float64_array_alike(model) -> None:
     with numpy's headers) and anything else through the buffer protocol: a column slice
     (strided, copied into C order), a subclass, a memoryview. Each gives the same plan bit
     for bit. A byte-swapped array is refused, not misread (FlightMPC converts it and asks
-    again); so is an output that cannot be written, by name."""
+    again). The plan comes back read-only, ``u`` as a writable copy of its first row."""
     mpc = FlightMPC(model, implementation="compiled")
     kernel = mpc.kernel
     x, u, (c, v, a) = next(random_ticks(mpc, model, 1, seed=11))
-    n = mpc.N * 3
 
-    def plan_of(*inputs) -> np.ndarray:
+    def tick(*inputs) -> tuple[np.ndarray, np.ndarray]:
         kernel.reset()
-        out = np.empty((mpc.N, 3))
-        kernel.step(out, *inputs)
-        return out
+        plan, first, ok, _, _, _ = kernel.step(*inputs)
+        assert ok
+        return plan, first
 
-    plain = plan_of(x, u, c, v, a)
-    assert np.isfinite(plain).all() and np.abs(plain).max() > 0.0
+    plain, first = tick(x, u, c, v, a)
+    assert plain.shape == (mpc.N, 3) and plain.dtype == np.float64
+    assert not plain.flags.writeable and first.flags.writeable
+    np.testing.assert_array_equal(first, plain[0])
+    first[:] = 0.0  # its own copy
+    assert np.abs(plain[0]).max() > 0.0
     strided = np.stack([x, -x], axis=1)[:, 0]
     assert not strided.flags.c_contiguous
-    swapped = [arr.astype(arr.dtype.newbyteorder()) for arr in (c, v)]
-    assert not swapped[0].dtype.isnative
     for inputs in (
         (strided, u, c, v, a),
         (x.view(_Subclass), u, c, v, a.view(_Subclass)),
         (memoryview(x), memoryview(u), c, v, a),
     ):
-        assert np.array_equal(plan_of(*inputs), plain)
+        assert np.array_equal(tick(*inputs)[0], plain)
+    swapped = [arr.astype(arr.dtype.newbyteorder()) for arr in (c, v)]
+    assert not swapped[0].dtype.isnative
     with pytest.raises(TypeError, match=f"c_ref is not {2 * mpc.N} float64 entries"):
-        plan_of(x, u, *swapped, a)
+        tick(x, u, *swapped, a)
+    with pytest.raises(TypeError, match="x is not 8 float64 entries"):
+        tick(x[:7], u, c, v, a)
     mpc.reset()
     assert np.array_equal(mpc.step(x, u, (*swapped, a)).plan, plain)
-    kernel.reset()
-    with pytest.raises(TypeError, match="plan_out is not a writable float64 array"):
-        frozen = np.empty((mpc.N, 3))
-        frozen.setflags(write=False)
-        kernel.step(frozen, x, u, c, v, a)
-    with pytest.raises(TypeError, match=f"plan_out is not {n} float64 entries"):
-        kernel.step(np.empty(n + 3), x, u, c, v, a)
-    with pytest.raises(TypeError, match="x is not 8 float64 entries"):
-        kernel.step(np.empty(n), x[:7], u, c, v, a)
-    with pytest.raises(TypeError, match="plan_out is not C-contiguous"):
-        kernel.step(np.empty((n, 2))[:, 0], x, u, c, v, a)
 
 
 @needs_kernel
