@@ -348,7 +348,8 @@ def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None)
     paths = ["python"] if compiled_mpc_error() is not None else ["compiled", "python"]
     res["mpc_compiled_error"] = compiled_mpc_error()
     module = load_mpc_kernel("auto")
-    # the compiled tick reads numpy arrays from their fields where built with numpy's headers
+    # the compiled tick reads numpy arrays from their fields, and makes its results with
+    # numpy's C API, where built with numpy's headers
     res["mpc_numpy_fields"] = bool(getattr(module, "NUMPY_FAST_PATH", False))
     res["mpc_paths"] = {path: tick_figures(tb, path, repeats, flight) for path in paths}
     res["mpc_variants"] = {
@@ -485,8 +486,9 @@ def main(argv: list[str] | None = None) -> None:
     if res["mpc_compiled_error"] is not None:
         rows.append(("compiled MPC tick", f"not built ({res['mpc_compiled_error']})"))
     else:
-        how = "from numpy's fields" if res["mpc_numpy_fields"] else "by the buffer protocol"
-        rows.append(("compiled MPC tick: arrays read", how))
+        fields = res["mpc_numpy_fields"]
+        how = "numpy's fields and C API" if fields else "buffer protocol, nanobind's export"
+        rows.append(("compiled MPC tick: its arrays", how))
     names = {"compiled": "compiled tick", "python": "Python tick (HARPY_MPC=python)"}
     for path, f in res["mpc_paths"].items():
         rows += _tick_rows(f"{names[path]} (horizon 10, closed loop)", f, solve=True)

@@ -55,7 +55,8 @@ if(Eigen3_FOUND AND PROXSUITE_INCLUDE_DIR)
   # matched to the Python tick to rounding, not bit for bit (tests/test_mpc_kernel.py)
   target_compile_options(_harpy_mpc PRIVATE -O2 -fno-fast-math)
   # numpy's headers (numpy is in every environment pin is): the tick reads its arrays'
-  # fields instead of taking them through the buffer protocol; without them, it does that
+  # fields and makes its results with numpy's C API; without them, it takes its arrays
+  # through the buffer protocol and nanobind exports its results
   execute_process(
     COMMAND "${Python_EXECUTABLE}" -c "import numpy; print(numpy.get_include())"
     OUTPUT_VARIABLE NUMPY_INCLUDE_DIR OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE rc_numpy)
