@@ -227,13 +227,12 @@ nb::object new_array(const double* p, size_t rows, size_t cols, bool read_only) 
 #endif
 }
 
-// A float64 array of n entries seen through the buffer protocol, for the tick's arguments:
-// on the cold caches a simulation leaves between two ticks, this costs a third of
-// nanobind's ndarray import (measured: 8 against 22 us for the tick's five arrays). A
-// strided input (a column slice of a reference's table) is copied into C order; anything
-// else (a list, another dtype, another size) is a TypeError, which the Python side answers
-// by converting once.
-
+// A float64 array of n entries, for the tick's arguments: a plain numpy one read from its
+// fields (numpy_data, above), anything else seen through the buffer protocol, which on the
+// cold caches a simulation leaves between two ticks costs a third of nanobind's ndarray
+// import (measured: 8 against 22 us for the tick's five arrays). A strided input (a column
+// slice of a reference's table) is copied into C order; anything else (a list, another
+// dtype, another size) is a TypeError, which the Python side answers by converting once.
 class Buffer {
  public:
   Buffer(nb::handle obj, size_t n, const char* what) {
