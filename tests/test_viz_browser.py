@@ -214,6 +214,10 @@ CAMERA_SCRIPT = """
 (function () {
   var out = {};
   try {
+    // meshcat sizes its pane (and the camera's aspect) on the page's load event and at its
+    // first animation frame; this probe runs before either when the parser does not yield
+    // to the event loop in between (on a busy machine), so it asks for that sizing first
+    viewer.set_3d_pane_size();
     var THREE = MeshCat.THREE;
     var robot = viewer.scene_tree.find(["meshcat", "robot"]).object;
     var a = viewer.animator, cam = viewer.camera;
