@@ -23,7 +23,6 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #ifdef HARPY_NUMPY_HEADERS
@@ -101,21 +100,63 @@ nb::ndarray<nb::numpy, double> to_numpy(const M& m) {  // a row-major copy
   return nb::ndarray<nb::numpy, double>(data, {rows, cols}, owner);
 }
 
+// The Cholesky factor of the symmetric n x n matrix in a (column-major, leading dimension
+// ld), in place: its lower triangle becomes L (A = L L^T); the upper is neither read nor
+// written. False unless A is positive definite (a NaN fails too). Right-looking, one column
+// at a time, each update a contiguous column segment (y -= l x, Eigen's packets): a few
+// hundred bytes of code, where Eigen's LLT and its matrix-vector kernels are tens of
+// kilobytes, which a tick on the caches a simulation has emptied fetches again every time.
+bool cholesky_in_place(double* a, int n, int ld) {
+  using Segment = Eigen::Map<Eigen::VectorXd>;
+  for (int j = 0; j < n; ++j) {
+    double* cj = a + size_t(j) * size_t(ld);
+    if (!(cj[j] > 0.0)) return false;
+    const double d = std::sqrt(cj[j]);
+    cj[j] = d;
+    for (int i = j + 1; i < n; ++i) cj[i] /= d;
+    for (int k = j + 1; k < n; ++k) {  // the trailing lower triangle less column j's share
+      double* ck = a + size_t(k) * size_t(ld);
+      Segment(ck + k, n - k) -= cj[k] * Segment(cj + k, n - k);
+    }
+  }
+  return true;
+}
+
+// b := A^-1 b from cholesky_in_place's factor (L y = b, then L^T x = y), in place
+void cholesky_solve(const double* L, int n, int ld, double* b) {
+  for (int j = 0; j < n; ++j) {  // forward, by columns
+    const double* cj = L + size_t(j) * size_t(ld);
+    b[j] /= cj[j];
+    for (int i = j + 1; i < n; ++i) b[i] -= cj[i] * b[j];
+  }
+  for (int j = n - 1; j >= 0; --j) {  // backward: row j of L^T is column j of L
+    const double* cj = L + size_t(j) * size_t(ld);
+    double s = b[j];
+    for (int i = j + 1; i < n; ++i) s -= cj[i] * b[i];
+    b[j] = s / cj[j];
+  }
+}
+
 // mpc_solvers.polish_box_qp, as a functor with its work arrays: the exact minimiser of
 // 1/2 u^T H u + g^T u in the box on the active set of a point x (ProxQP's converged one, or
 // for the hot start the shifted previous plan): the bounds x sits on within 1e-7 of the
 // box's size held, the free entries from H_ff u_f = -(g_f + H_fa u_a); false unless that
 // point meets the KKT conditions. It makes the plan a function of H, g and the active set
 // alone (ProxQP's minimisers differ by ~1e-13 between solver objects); a wrong x is not
-// repaired.
+// repaired. H_ff is factored by Cholesky (H is positive definite: the input-change cost is);
+// numpy's polish solves by LU, so the two agree to rounding, not bit for bit.
+//
+// It reads H's lower triangle only (entry (i, j) at row max(i, j)), which is all the tick
+// writes of it, and forms the gradient H u + g only in the rows it tests (the held ones).
 class BoxPolish {
  public:
   explicit BoxPolish(int n) : n_(n), at_lower_(n), at_upper_(n), free_(n), held_(n),
-                              Hff_(n, n), rhs_(n), gradient_(n), llt_(n) {}
+                              Hff_(n, n), rhs_(n) {}
 
   // the exact minimiser of 1/2 u^T H u + g^T u in [lower, upper] on x's active set, into u;
   // false unless it meets the KKT conditions. Work arrays allocated once (the tick runs on
-  // caches the simulation between two ticks has emptied: no allocation, few passes).
+  // caches the simulation between two ticks has emptied: no allocation, few passes, small
+  // code).
   bool operator()(const MatrixXd& H, const VectorXd& g, const VectorXd& lower,
                   const VectorXd& upper, const VectorXd& x, VectorXd& u) {
     const int n = n_;
@@ -131,34 +172,38 @@ class BoxPolish {
       else
         free_[nf++] = i;
     }
-    if (nf == n) {  // nothing held: H u = -g
-      llt_.compute(H);
-      if (llt_.info() != Eigen::Success) return false;
-      u = -g;
-      llt_.solveInPlace(u);
-    } else if (nf > 0) {
-      auto Hff = Hff_.topLeftCorner(nf, nf);
-      auto rhs = rhs_.head(nf);
+    if (nf > 0) {  // H_ff u_f = -(g_f + H_fa u_a), H_ff's lower triangle into Hff_
+      double* F = Hff_.data();
+      double* rhs = rhs_.data();
+      for (int b = 0; b < nf; ++b) {
+        const double* Hb = H.data() + size_t(free_[b]) * size_t(n);  // column free_[b]
+        double* Fb = F + size_t(b) * size_t(n);
+        for (int a = b; a < nf; ++a) Fb[a] = Hb[free_[a]];  // free_ ascends: rows >= column
+      }
       for (int a = 0; a < nf; ++a) {
         double r = g(free_[a]);
-        for (int b = 0; b < nh; ++b) r += H(free_[a], held_[b]) * u(held_[b]);
-        rhs(a) = -r;
-        for (int b = 0; b < nf; ++b) Hff(a, b) = H(free_[a], free_[b]);
+        for (int b = 0; b < nh; ++b) r += lower_entry(H, free_[a], held_[b]) * u(held_[b]);
+        rhs[a] = -r;
       }
-      Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Hff);  // in place, in Hff_'s storage
-      if (llt.info() != Eigen::Success) return false;
-      llt.solveInPlace(rhs);
-      for (int a = 0; a < nf; ++a) u(free_[a]) = rhs(a);
+      if (!cholesky_in_place(F, nf, n)) return false;
+      cholesky_solve(F, nf, n, rhs);
+      for (int a = 0; a < nf; ++a) u(free_[a]) = rhs[a];
     }
-    gradient_.noalias() = H * u;
-    gradient_ += g;
     for (int i = 0; i < n; ++i) {  // written so that a NaN fails each test, as in numpy
-      if (!(at_lower_[i] ? gradient_(i) >= 0.0
-                         : (at_upper_[i] ? gradient_(i) <= 0.0
-                                         : lower(i) <= u(i) && u(i) <= upper(i))))
+      if (at_lower_[i] || at_upper_[i]) {
+        double grad = g(i);  // row i of H u + g
+        for (int c = 0; c < n; ++c) grad += lower_entry(H, i, c) * u(c);
+        if (!(at_lower_[i] ? grad >= 0.0 : grad <= 0.0)) return false;
+      } else if (!(lower(i) <= u(i) && u(i) <= upper(i))) {
         return false;
+      }
     }
     return true;
+  }
+
+  // H(i, j) of a symmetric H from its lower triangle
+  static double lower_entry(const MatrixXd& H, int i, int j) {
+    return i >= j ? H(i, j) : H(j, i);
   }
 
  private:
@@ -166,8 +211,7 @@ class BoxPolish {
   std::vector<char> at_lower_, at_upper_;
   std::vector<int> free_, held_;
   MatrixXd Hff_;
-  VectorXd rhs_, gradient_;
-  Eigen::LLT<MatrixXd> llt_;
+  VectorXd rhs_;
 };
 
 std::string status_name(int code) {  // as Python prints proxsuite.proxqp.QPSolverOutput
@@ -295,14 +339,26 @@ class MPCKernel {
     basis_ = matrix_of(basis, 7, 4 * 7, "basis");
     check_size(lever, 8, "lever");
     std::memcpy(lever_, lever.data(), sizeof lever_);
+    // the error map's patterns by their nonzero entries, term by term (an [E | e0] entry that
+    // a pattern leaves at zero gains an exact zero from it: skipping it changes no value)
     MatrixXd eb = matrix_of(error_basis, NTERMS, NE * NZ, "error_basis");
     for (int i = 0; i < NTERMS; ++i)
-      for (int r = 0; r < NE; ++r)
-        for (int c = 0; c < NZ; ++c) patterns_[i](r, c) = eb(i, r * NZ + c);
+      for (int c = 0; c < NZ; ++c)
+        for (int r = 0; r < NE; ++r)
+          if (eb(i, r * NZ + c) != 0.0)
+            pattern_entries_.push_back({i, c * NE + r, eb(i, r * NZ + c)});
     check_size(sqrt_w, NE, "sqrt_w");
     for (int i = 0; i < NE; ++i) sqrt_w_(i) = sqrt_w.data()[i];
     LT_ = matrix_of(LT, NE, NE, "LT");
-    input_hessian_ = matrix_of(input_hessian, n_, n_, "input_hessian");
+    // the input-change cost couples inputs a few steps apart: its block lower triangle by
+    // diagonals, up to the last one with a nonzero block (the rest adds exact zeros)
+    const MatrixXd ih = matrix_of(input_hessian, n_, n_, "input_hessian");
+    ih_band_ = 0;
+    for (int d = 0; d < N; ++d)
+      for (int j = 0; j + d < N; ++j)
+        if (ih.block<NU, NU>(NU * (j + d), NU * j).cwiseAbs().maxCoeff() != 0.0) ih_band_ = d;
+    for (int d = 0; d <= ih_band_; ++d)
+      for (int j = 0; j + d < N; ++j) ih_blocks_.push_back(ih.block<NU, NU>(NU * (j + d), NU * j));
     input_gradient_ = matrix_of(input_gradient, n_, NU, "input_gradient");
     lower_ = matrix_of(lower, n_, 1, "lower");
     upper_ = matrix_of(upper, n_, 1, "upper");
@@ -310,8 +366,6 @@ class MPCKernel {
     qp_.settings.eps_rel = eps_rel;
     qp_.settings.default_rho = default_rho;
     qp_.settings.max_iter = max_iter;
-    S_.resize(N + 1);
-    Y_.resize(N + 1);
     Q_.resize(N);
     T_.resize(N);
     rhs_.resize(N);
@@ -355,7 +409,7 @@ class MPCKernel {
     check_size(u_prev, NU, "u_prev");
     check_references(c_ref, v_ref, a_ref);
     build(x.data(), u_prev.data(), c_ref.data(), v_ref.data(), a_ref ? a_ref->data() : nullptr);
-    return nb::make_tuple(to_numpy(H_), to_numpy(g_));
+    return nb::make_tuple(to_numpy(full_hessian()), to_numpy(g_));
   }
 
   // The previous plan (N, 3), which the next tick shifts (step keeps it itself)
@@ -384,7 +438,7 @@ class MPCKernel {
                           hot);
   }
 
-  nb::tuple qp_matrices() const { return nb::make_tuple(to_numpy(H_), to_numpy(g_)); }
+  nb::tuple qp_matrices() { return nb::make_tuple(to_numpy(full_hessian()), to_numpy(g_)); }
 
   // the last tick's parts [us]: linearisation, error map + targets + condensing, solve
   nb::tuple parts_us() const { return nb::make_tuple(linearise_us_, condense_us_, solve_us_); }
@@ -406,9 +460,9 @@ class MPCKernel {
     // after a reset), then update(H, g) keeping the preconditioner, solve from the guess
     const auto none = proxsuite::nullopt;
     if (initialised_) {
-      qp_.update(H_, g_, none, none, none, none, none, false);
+      qp_.update(full_hessian(), g_, none, none, none, none, none, false);
     } else {
-      qp_.init(H_, g_, none, none, none, none, none, lower_, upper_, true);
+      qp_.init(full_hessian(), g_, none, none, none, none, none, lower_, upper_, true);
       initialised_ = true;
     }
     qp_.solve(guess_, none, none);
@@ -538,8 +592,9 @@ class MPCKernel {
     const double tx = f1 * (-s1 * a1x + c1 * a1z) + f2 * (-s1 * hx + c1 * hz) + lx;
     const double tz = f1 * (-c1 * a1x - s1 * a1z) + f2 * (-c1 * hx - s1 * hz) + lz;
     const double s[NTERMS] = {1.0, lx, tx, lz, tz, dx - lx * q - tx * th, dz - lz * q - tz * th};
-    E_ = s[0] * patterns_[0];
-    for (int i = 1; i < NTERMS; ++i) E_ += s[i] * patterns_[i];
+    E_.setZero();
+    double* e = E_.data();
+    for (const PatternEntry& p : pattern_entries_) e[p.index] += s[p.term] * p.value;
   }
 
   // ---------------------------------------------------------------- the targets
@@ -596,26 +651,44 @@ class MPCKernel {
   // the blocks of Gam (Gam_kj = Ew_k Y_(k-j)) and rhs (Ew_k (Y_(k+1) z-column) - Ew_k r_k);
   // H = 2 (Gam^T Gam) + the input-change cost, g = Gam^T rhs - that cost's map of u_prev,
   // then the unit scale.
+  //
+  // Written for a tick that runs on the caches a simulation has emptied, where every cache
+  // line it touches costs: S_i and Y_i roll along the horizon (only the weighted blocks Q_i,
+  // T_i are kept), and H_ gets its block lower triangle alone, scaled as it is written (the
+  // polish reads no more; full_hessian() mirrors it for ProxQP and for Python). The
+  // arithmetic of every entry is the one of the dense formulation's operations.
   void condense_qp(const double* x, const double* u_prev) {
     const int N = N_;
-    M94& S0 = S_[0];
-    S0.setZero();
-    S0.topLeftCorner<NX, NU>() = Bd_;
-    for (int i = 0; i < NX; ++i) S0(i, NU) = x[i];
-    S0(NX, NU) = 1.0;
-    for (int i = 1; i <= N; ++i) S_[i].noalias() = F_ * S_[i - 1];
-    for (int i = 0; i <= N; ++i) Y_[i].noalias() = E_ * S_[i];
-    for (int i = 0; i < N; ++i) {
-      Q_[i] = sqrt_w_.asDiagonal() * Y_[i].leftCols<NU>();
-      T_[i].noalias() = LT_ * Y_[i].leftCols<NU>();
+    M94 S[2];  // S_i and S_(i+1)
+    S[0].setZero();
+    S[0].topLeftCorner<NX, NU>() = Bd_;
+    for (int i = 0; i < NX; ++i) S[0](i, NU) = x[i];
+    S[0](NX, NU) = 1.0;
+    M84 Y;
+    // lazyProduct: coefficient by coefficient; Eigen's default for these sizes (9 + 9 + 4 >= 20)
+    // is its general matrix-matrix kernel, with its packing: tens of kilobytes of code for a
+    // few hundred products
+    for (int i = 0; i <= N; ++i) {
+      const M94& Si = S[i & 1];
+      if (i > 0) S[i & 1].noalias() = F_.lazyProduct(S[(i - 1) & 1]);
+      Y.noalias() = E_.lazyProduct(Si);
+      if (i < N) {
+        Q_[i] = sqrt_w_.asDiagonal() * Y.leftCols<NU>();
+        T_[i].noalias() = LT_ * Y.leftCols<NU>();
+      }
+      if (i >= 1 && i < N)
+        rhs_[i - 1] = sqrt_w_.cwiseProduct(Y.col(NU)) -
+                      sqrt_w_.cwiseProduct(goal_.row(i - 1).transpose());
+      if (i == N)
+        rhs_[N - 1] = LT_.lazyProduct(Y.col(NU)) - LT_.lazyProduct(goal_.row(N - 1).transpose());
     }
-    for (int k = 0; k < N - 1; ++k)
-      rhs_[k] = sqrt_w_.cwiseProduct(Y_[k + 1].col(NU)) -
-                sqrt_w_.cwiseProduct(goal_.row(k).transpose());
-    rhs_[N - 1] = LT_ * Y_[N].col(NU) - LT_ * goal_.row(N - 1).transpose();
     // Gam^T Gam by blocks: for j <= l (d = l - j), sum over the horizon rows k >= l of
     // Gam_kj^T Gam_kl = sum_{m=0}^{N-2-l} Q_(m+d)^T Q_m (rows before the end) plus the end's
-    // T_(N-1-j)^T T_(N-1-l); the first sum grows as l goes down, one product a block.
+    // T_(N-1-j)^T T_(N-1-l); the first sum grows as l goes down, one product a block. The
+    // block (l, j) of H_ is that block transposed, times 2, plus the input-change cost's.
+    // The diagonal blocks come first (d = 0): their largest entry sets the unit scale
+    // 1 / max(1, max(diag H) / 2) of H and g; H_ = 1/2 unit-scaled H.
+    double scale = 0.0;
     for (int d = 0; d < N; ++d) {
       M33 acc = M33::Zero();
       for (int l = N - 1; l >= d; --l) {
@@ -623,8 +696,17 @@ class MPCKernel {
         if (m >= 0) acc.noalias() += Q_[m + d].transpose() * Q_[m];
         M33 block = acc;
         block.noalias() += T_[N - 1 - j].transpose() * T_[N - 1 - l];
-        H_.block<NU, NU>(NU * j, NU * l) = block;
-        H_.block<NU, NU>(NU * l, NU * j) = block.transpose();
+        M33 entry = block.transpose() * 2.0;
+        if (d <= ih_band_) entry += ih_block(d, j);
+        if (d > 0) entry *= scale;
+        H_.block<NU, NU>(NU * l, NU * j) = entry;
+      }
+      if (d == 0) {  // the diagonal blocks are in: the scale, and them scaled
+        double top = H_(0, 0);
+        for (int i = 1; i < n_; ++i) top = std::max(top, H_(i, i));
+        norm_ = 1.0 / std::max(1.0, 0.5 * top);
+        scale = 0.5 * norm_;
+        for (int l = 0; l < N; ++l) H_.block<NU, NU>(NU * l, NU * l) *= scale;
       }
     }
     // Gam^T rhs
@@ -633,34 +715,55 @@ class MPCKernel {
       for (int k = j; k < N - 1; ++k) s.noalias() += Q_[k - j].transpose() * rhs_[k];
       g_.segment<NU>(NU * j) = s;
     }
-    H_ *= 2.0;
-    H_ += input_hessian_;
-    // unit scale: H is positive semi-definite, so its largest entry is on its diagonal
-    const double norm = 1.0 / std::max(1.0, 0.5 * H_.diagonal().maxCoeff());
-    H_ *= 0.5 * norm;
-    g_.noalias() -= input_gradient_ * Eigen::Map<const Eigen::Vector3d>(u_prev);
-    g_ *= norm;
+    for (int i = 0; i < n_; ++i)  // the input-change cost's map of u_prev, as a plain loop
+      g_(i) -= input_gradient_(i, 0) * u_prev[0] + input_gradient_(i, 1) * u_prev[1] +
+               input_gradient_(i, 2) * u_prev[2];
+    g_ *= norm_;
+    full_ = false;
+  }
+
+  // the input-change cost's block (j + d, j), d <= ih_band_
+  const M33& ih_block(int d, int j) const {
+    // diagonal d starts after the d diagonals before it, of N, N - 1, ... blocks
+    return ih_blocks_[size_t(d * N_ - d * (d - 1) / 2 + j)];
+  }
+
+  // H_ whole: its strict upper triangle mirrored from the lower one the tick writes (for
+  // ProxQP, which reads the whole matrix, and for the arrays Python is given)
+  const MatrixXd& full_hessian() {
+    if (!full_) {
+      for (int c = 1; c < n_; ++c)
+        for (int r = 0; r < c; ++r) H_(r, c) = H_(c, r);
+      full_ = true;
+    }
+    return H_;
   }
 
   int N_, n_;
   double dt_, q_c_, theta_h_, gravity_;
   MatrixXd basis_;
   double lever_[8];
-  M89 patterns_[NTERMS];
+  struct PatternEntry {
+    int term, index;  // the moving term s[term]; the entry of E_'s storage (column-major)
+    double value;
+  };
+  std::vector<PatternEntry> pattern_entries_;
   V8 sqrt_w_;
   M88 LT_;
-  MatrixXd input_hessian_, input_gradient_;
+  int ih_band_ = 0;  // the input-change cost's last nonzero block diagonal
+  std::vector<M33> ih_blocks_;  // its blocks (j + d, j), d = 0..ih_band_, diagonal by diagonal
+  MatrixXd input_gradient_;
   VectorXd lower_, upper_;
   // each tick's work
   M9 F_;
   M83 Bd_;
   M89 E_;
   Eigen::Matrix<double, Eigen::Dynamic, NE, Eigen::RowMajor> goal_;
-  std::vector<M94> S_;
-  std::vector<M84> Y_;
   std::vector<M83> Q_, T_;
   std::vector<V8> rhs_;
-  MatrixXd H_;
+  MatrixXd H_;  // the QP's (unit-scaled, halved) Hessian: the tick writes its lower triangle
+  bool full_ = false;  // H_'s upper triangle mirrors the lower (full_hessian())
+  double norm_ = 1.0;  // the unit scale of the last tick
   VectorXd g_, guess_, plan_;
   pq::dense::QP<double> qp_;
   BoxPolish polish_;

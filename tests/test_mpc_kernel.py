@@ -268,3 +268,45 @@ def test_without_the_module_the_python_tick_runs(model, monkeypatch) -> None:
     with pytest.raises(ScenarioError, match="HARPY_MPC=compiled, but .*_harpy_mpc") as error:
         FlightMPC(model, implementation="compiled")
     assert "\n" not in str(error.value)
+
+
+@needs_kernel
+def test_an_input_cost_of_any_band_enters_the_hessian(model) -> None:
+    """The kernel keeps the input-change cost's blocks up to its last nonzero block
+    diagonal: a cost coupling the first and last inputs of the horizon (the widest band)
+    enters H exactly there, times H's unit scale, and nowhere else (its diagonal, hence
+    the scale and g, unchanged). Read back after a tick (the hot start has written H's
+    lower triangle only): whole and symmetric."""
+    mpc = FlightMPC(model, implementation="compiled")
+    hessian, gradient = mpc.condensing.input_change_cost
+    n = hessian.shape[0]
+    far = np.zeros_like(hessian)
+    far[n - 3 :, :3] = [[0.5, 0.1, 0.0], [0.2, -0.3, 0.1], [0.0, 0.4, 0.2]]
+    far += far.T
+    module = compiled_mpc.load_mpc_kernel("compiled")
+
+    def kernel_with(cost: np.ndarray):
+        class Costs:
+            input_change_cost = (cost, gradient)
+
+        other = FlightMPC(model, implementation="python")
+        other.condensing = Costs()  # type: ignore[assignment]
+        return other._compiled(module)
+
+    plain, wide = kernel_with(hessian), kernel_with(hessian + far)
+    x, u, reference = next(random_ticks(mpc, model, 1, seed=13))
+    H, g = plain.condense(x, u, *reference)
+    H_wide, g_wide = wide.condense(x, u, *reference)
+    np.testing.assert_array_equal(g_wide, g)
+    changed = H_wide != H
+    assert np.array_equal(changed, far != 0.0)
+    ratio = (H_wide - H)[changed] / far[changed]
+    np.testing.assert_allclose(ratio, ratio[0], rtol=1e-12)
+    # H's scale: the kernel's H is 1/2 the unit-scaled Hessian; the Python tick's agrees
+    python = FlightMPC(model, implementation="python")
+    python.step(x, u, reference)
+    np.testing.assert_allclose(H, python.qp_matrices()[0], rtol=0, atol=1e-12 * np.abs(H).max())
+    mpc.step(x, u, reference)
+    H_tick, _ = mpc.qp_matrices()
+    assert np.array_equal(H_tick, H_tick.T)
+    np.testing.assert_array_equal(H_tick, H)
