@@ -261,6 +261,9 @@ class FlightMPC:
             module = None  # the compiled tick is ProxQP's
         self._kernel_module = module
         self._kernel = None if module is None else self._compiled(module)
+        # the kernel's step as a builtin bound to it, tick(x, u_prev, reference): the tick's
+        # call without nanobind's dispatch
+        self._kernel_step = None if self._kernel is None else self._kernel.bound_step()
         if self._kernel is not None:
             self._kernel.set_hot_start(self.hot_start)
         self._kernel_ticked = False
@@ -506,12 +509,12 @@ class FlightMPC:
         The tick's few Python operations are what it costs beyond the C++ (each is slow on
         the cold caches that the simulation between two ticks leaves)."""
         try:
-            plan, u, ok, code, solve_us, hot = self._kernel.step(x, u_prev, *reference)  # type: ignore[union-attr]
+            plan, u, ok, code, solve_us, hot = self._kernel_step(x, u_prev, reference)  # type: ignore[misc]
         except TypeError:  # not float arrays (lists, tuples, integers): as arrays, once more
             f = np.ascontiguousarray
-            arrays = [None if r is None else f(r, dtype=float) for r in reference]
-            plan, u, ok, code, solve_us, hot = self._kernel.step(  # type: ignore[union-attr]
-                f(x, dtype=float), f(u_prev, dtype=float), *arrays
+            arrays = tuple(None if r is None else f(r, dtype=float) for r in reference)
+            plan, u, ok, code, solve_us, hot = self._kernel_step(  # type: ignore[misc]
+                f(x, dtype=float), f(u_prev, dtype=float), arrays
             )
         self._plan = plan  # read-only, as the Python tick's
         self._kernel_ticked = True

@@ -772,6 +772,49 @@ class MPCKernel {
   double linearise_us_ = 0.0, condense_us_ = 0.0, solve_us_ = 0.0;
 };
 
+// MPCKernel.step as a CPython builtin bound to one kernel (METH_FASTCALL), called as
+// tick(x, u_prev, reference) with reference = (c_ref, v_ref[, a_ref]), the tuple
+// FlightMPC.step is given: the call goes from the interpreter straight into step, without
+// nanobind's dispatch (its argument matching, overload and keyword machinery) and without a
+// star-call's argument tuple, each of which costs microseconds on the cold caches a
+// simulation leaves between two ticks. The exceptions are nanobind's translations of
+// step's (TypeError for an array it cannot read, ValueError for a wrong size).
+PyObject* bound_step(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  PyObject* ref = nargs == 3 ? args[2] : nullptr;
+  const Py_ssize_t nref = ref != nullptr && PyTuple_Check(ref) ? PyTuple_GET_SIZE(ref) : 0;
+  if (nref != 2 && nref != 3) {
+    PyErr_SetString(PyExc_TypeError,
+                    "MPCKernel tick: (x, u_prev, (c_ref, v_ref[, a_ref])) expected");
+    return nullptr;
+  }
+  try {
+    MPCKernel* kernel = nb::inst_ptr<MPCKernel>(self);
+    return kernel
+        ->step(args[0], args[1], PyTuple_GET_ITEM(ref, 0), PyTuple_GET_ITEM(ref, 1),
+               nref == 3 ? PyTuple_GET_ITEM(ref, 2) : Py_None)
+        .release()
+        .ptr();
+  } catch (nb::python_error& e) {
+    e.restore();
+  } catch (const nb::builtin_exception& e) {
+    const nb::exception_type type = e.type();
+    PyErr_SetString(type == nb::exception_type::type_error    ? PyExc_TypeError
+                    : type == nb::exception_type::value_error ? PyExc_ValueError
+                                                              : PyExc_RuntimeError,
+                    e.what());
+  } catch (const std::invalid_argument& e) {
+    PyErr_SetString(PyExc_ValueError, e.what());
+  } catch (const std::exception& e) {
+    PyErr_SetString(PyExc_RuntimeError, e.what());
+  }
+  return nullptr;
+}
+
+PyMethodDef bound_step_def = {
+    "tick", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(&bound_step)),
+    METH_FASTCALL,
+    "tick(x, u_prev, (c_ref, v_ref[, a_ref])): MPCKernel.step, bound to its kernel"};
+
 }  // namespace
 
 NB_MODULE(_harpy_mpc, m) {
@@ -803,6 +846,10 @@ NB_MODULE(_harpy_mpc, m) {
       .def("set_plan", &MPCKernel::set_plan, nb::arg("plan"))
       .def("step", &MPCKernel::step, nb::arg("x"), nb::arg("u_prev"), nb::arg("c_ref"),
            nb::arg("v_ref"), nb::arg("a_ref").none() = nb::none())
+      // the same tick as a builtin bound to this kernel, tick(x, u_prev, (c, v[, a])): step
+      // without nanobind's dispatch
+      .def("bound_step",
+           [](nb::handle self) { return nb::steal(PyCFunction_New(&bound_step_def, self.ptr())); })
       .def("qp_matrices", &MPCKernel::qp_matrices)
       .def("parts_us", &MPCKernel::parts_us)
       .def("iterations", &MPCKernel::iterations);

@@ -271,6 +271,44 @@ def test_without_the_module_the_python_tick_runs(model, monkeypatch) -> None:
 
 
 @needs_kernel
+def test_the_bound_tick_is_step_without_the_dispatch(model) -> None:
+    """``bound_step()`` is the kernel's step as a builtin, ``tick(x, u_prev, (c, v[, a]))``,
+    which FlightMPC calls: bit for bit step's plan, its errors by name, the reference as
+    the tuple FlightMPC is given; it keeps its kernel alive."""
+    mpc = FlightMPC(model, implementation="compiled")
+    kernel = mpc.kernel
+    tick = kernel.bound_step()
+    ticks = list(random_ticks(mpc, model, 6, seed=12))
+    for x, u, reference in ticks:
+        for ref in (reference, reference[:2], (*reference[:2], None)):
+            mpc.reset()  # the same previous plan (zeros), ProxQP set up afresh
+            plan, first, ok, code, _, hot = kernel.step(x, u, *ref)
+            mpc.reset()
+            plan_b, first_b, ok_b, code_b, _, hot_b = tick(x, u, ref)
+            assert np.array_equal(plan_b, plan) and np.array_equal(first_b, first)
+            assert (ok_b, code_b, hot_b) == (ok, code, hot)
+    x, u, reference = ticks[0]
+    with pytest.raises(TypeError, match=r"\(x, u_prev, \(c_ref, v_ref\[, a_ref\]\)\) expected"):
+        tick(x, u, *reference)  # the reference spread, as step takes it
+    with pytest.raises(TypeError, match="expected"):
+        tick(x, u, list(reference))
+    with pytest.raises(TypeError, match="expected"):
+        tick(x, u, reference[:1])
+    with pytest.raises(TypeError, match="x is not 8 float64 entries"):
+        tick(x[:7], u, reference)
+    with pytest.raises(TypeError, match="u_prev is not a float64 array"):
+        tick(x, [1, 2, 3], reference)
+    # FlightMPC.step converts what the builtin refuses, once
+    mpc.reset()
+    expected = tick(x, u, reference)[0]
+    for as_given in (list(reference), [r.tolist() for r in reference]):
+        mpc.reset()
+        assert np.array_equal(mpc.step(x.tolist(), list(u), as_given).plan, expected)
+    del mpc, kernel
+    assert tick(x, u, reference)[2]  # the builtin holds its kernel
+
+
+@needs_kernel
 def test_an_input_cost_of_any_band_enters_the_hessian(model) -> None:
     """The kernel keeps the input-change cost's blocks up to its last nonzero block
     diagonal: a cost coupling the first and last inputs of the horizon (the widest band)
