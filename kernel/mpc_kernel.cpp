@@ -544,10 +544,12 @@ class MPCKernel {
     double K[NZ][NZ];
     for (int r = 0; r < NZ; ++r)
       for (int c = 0; c < NZ; ++c) K[r][c] = Z[r][c] * half + (r == c ? dt_ : 0.0);
+    // K Z over Z's nonzero rows: its rate rows 0-3 are unit entries (Z[i][4 + i] = 1), its
+    // row 8 is zero; the terms skipped are exact zeros, the others summed in the same order
     for (int r = 0; r < NZ; ++r)
       for (int c = 0; c < 12; ++c) {
-        double s = 0.0;
-        for (int k = 0; k < NZ; ++k) s += K[r][k] * Z[k][c];
+        double s = (c >= 4 && c < 8) ? K[r][c - 4] : 0.0;
+        for (int k = 4; k < 8; ++k) s += K[r][k] * Z[k][c];
         if (r == c) s += 1.0;
         if (c < NZ)
           F_(r, c) = s;
@@ -665,16 +667,13 @@ class MPCKernel {
     for (int i = 0; i < NX; ++i) S[0](i, NU) = x[i];
     S[0](NX, NU) = 1.0;
     M84 Y;
-    // lazyProduct: coefficient by coefficient; Eigen's default for these sizes (9 + 9 + 4 >= 20)
-    // is its general matrix-matrix kernel, with its packing: tens of kilobytes of code for a
-    // few hundred products
     for (int i = 0; i <= N; ++i) {
       const M94& Si = S[i & 1];
-      if (i > 0) S[i & 1].noalias() = F_.lazyProduct(S[(i - 1) & 1]);
-      Y.noalias() = E_.lazyProduct(Si);
+      if (i > 0) multiply(F_, S[(i - 1) & 1], S[i & 1]);
+      multiply(E_, Si, Y);
       if (i < N) {
         Q_[i] = sqrt_w_.asDiagonal() * Y.leftCols<NU>();
-        T_[i].noalias() = LT_ * Y.leftCols<NU>();
+        multiply(LT_, Y.leftCols<NU>(), T_[i]);
       }
       if (i >= 1 && i < N)
         rhs_[i - 1] = sqrt_w_.cwiseProduct(Y.col(NU)) -
@@ -720,6 +719,19 @@ class MPCKernel {
                input_gradient_(i, 2) * u_prev[2];
     g_ *= norm_;
     full_ = false;
+  }
+
+  // out = A B for the tick's small fixed-size matrices, column by column as sums of A's
+  // columns (each a few packets): Eigen's default for 9 x 9 by 9 x 4 (9 + 9 + 4 >= 20) is its
+  // general matrix-matrix kernel with its packing, tens of kilobytes of code for a few
+  // hundred products, and its coefficient-based product loops over scalar dot products
+  template <class MA, class MB, class MO>
+  static void multiply(const MA& A, const MB& B, MO& out) {
+    for (int c = 0; c < B.cols(); ++c) {
+      auto column = out.col(c);
+      column.noalias() = A.col(0) * B(0, c);
+      for (int k = 1; k < A.cols(); ++k) column.noalias() += A.col(k) * B(k, c);
+    }
   }
 
   // the input-change cost's block (j + d, j), d <= ih_band_
