@@ -23,6 +23,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #ifdef HARPY_NUMPY_HEADERS
@@ -150,6 +151,12 @@ void cholesky_solve(const double* L, int n, int ld, double* b) {
 // writes of it, and forms the gradient H u + g only in the rows it tests (the held ones).
 class BoxPolish {
  public:
+  // up to this size H_ff is factored by cholesky_in_place (the default horizon's 30 and
+  // the next ones: small code, what a cold tick fetches); above it by Eigen's blocked LLT,
+  // whose matrix kernels are faster where the arithmetic outweighs the fetch (horizons
+  // 40 and 80 in bench_mpc: 2x)
+  static constexpr int kCompactCholesky = 64;
+
   explicit BoxPolish(int n) : n_(n), at_lower_(n), at_upper_(n), free_(n), held_(n),
                               Hff_(n, n), rhs_(n) {}
 
@@ -185,8 +192,16 @@ class BoxPolish {
         for (int b = 0; b < nh; ++b) r += lower_entry(H, free_[a], held_[b]) * u(held_[b]);
         rhs[a] = -r;
       }
-      if (!cholesky_in_place(F, nf, n)) return false;
-      cholesky_solve(F, nf, n, rhs);
+      if (nf <= kCompactCholesky) {
+        if (!cholesky_in_place(F, nf, n)) return false;
+        cholesky_solve(F, nf, n, rhs);
+      } else {  // long horizons: Eigen's blocked LLT, in place in Hff_'s storage
+        auto Hff = Hff_.topLeftCorner(nf, nf);
+        Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Hff);
+        if (llt.info() != Eigen::Success) return false;
+        auto head = rhs_.head(nf);
+        llt.solveInPlace(head);
+      }
       for (int a = 0; a < nf; ++a) u(free_[a]) = rhs[a];
     }
     for (int i = 0; i < n; ++i) {  // written so that a NaN fails each test, as in numpy

@@ -13,7 +13,7 @@ from test_flight_mpc import KNEE, fly, hover_state
 
 from harpy_control import HarpyModel, compiled_mpc
 from harpy_control.exceptions import ScenarioError
-from harpy_control.flight_mpc import FlightMPC, JumpReference
+from harpy_control.flight_mpc import BallisticReference, FlightMPC, JumpReference
 from harpy_control.two_body_model import TwoBodyModel
 
 _ERROR = compiled_mpc.compiled_mpc_error()
@@ -113,6 +113,30 @@ def test_the_compiled_tick_plans_what_the_python_tick_plans(model) -> None:
         assert ours.u.flags.writeable and not np.shares_memory(ours.u, ours.plan)
         assert relative(compiled.qp_matrices()[0], python.qp_matrices()[0]) < 1e-12
     assert np.abs(ours.plan).max() > 1.0  # plans that do something
+
+
+@pytest.mark.parametrize("horizon", [21, 22, 30])
+@needs_kernel
+def test_long_horizons_factor_alike(model, horizon: int) -> None:
+    """The polish factors H_ff with its compact Cholesky up to 64 inputs (horizon 21) and
+    with Eigen's blocked LLT above: either way the hot ticks of a flight plan what the
+    Python tick plans, with a loose box and with one whose bounds the flight takes."""
+    for u_max in ((25.0, 75.0, 20.0), (6.0, 45.0, 3.0)):
+        python, compiled = pair(model, horizon=horizon, u_max=u_max, deadline_us=math.inf)
+        x = hover_state(python)
+        ref = BallisticReference(tuple(model.com(x[:4])), 0.9, 0.8)
+        u = np.array([0.0, model.gravity * (model.m1 + model.m2), 0.0])
+        hot = 0
+        for i in range(40):
+            horizon_ref = ref.horizon(i * python.dt, python.dt, python.N)
+            ours, theirs = compiled.step(x, u, horizon_ref), python.step(x, u, horizon_ref)
+            assert ours.status == theirs.status == "solved" and ours.hot == theirs.hot
+            np.testing.assert_allclose(ours.plan, theirs.plan, rtol=0, atol=1e-8)
+            hot += ours.hot
+            u = theirs.u
+            for _ in range(round(python.dt / 5e-4)):
+                x = model.rk4_step(x, u, 5e-4)
+        assert hot > 10
 
 
 @needs_kernel
