@@ -672,8 +672,9 @@ class MPCKernel {
   // Written for a tick that runs on the caches a simulation has emptied, where every cache
   // line it touches costs: S_i and Y_i roll along the horizon (only the weighted blocks Q_i,
   // T_i are kept), and H_ gets its block lower triangle alone, scaled as it is written (the
-  // polish reads no more; full_hessian() mirrors it for ProxQP and for Python). The
-  // arithmetic of every entry is the one of the dense formulation's operations.
+  // polish reads no more; full_hessian() mirrors it for ProxQP and for Python). Each entry
+  // of H_ gets the dense formulation's operations (twice the block, plus the cost's entry,
+  // times the scale), in the same order.
   void condense_qp(const double* x, const double* u_prev) {
     const int N = N_;
     M94 S[2];  // S_i and S_(i+1)
@@ -739,7 +740,7 @@ class MPCKernel {
   // out = A B for the tick's small fixed-size matrices, column by column as sums of A's
   // columns (each a few packets): Eigen's default for 9 x 9 by 9 x 4 (9 + 9 + 4 >= 20) is its
   // general matrix-matrix kernel with its packing, tens of kilobytes of code for a few
-  // hundred products, and its coefficient-based product loops over scalar dot products
+  // hundred products, and its lazyProduct a scalar dot product per coefficient
   template <class MA, class MB, class MO>
   static void multiply(const MA& A, const MB& B, MO& out) {
     for (int c = 0; c < B.cols(); ++c) {
@@ -804,8 +805,8 @@ class MPCKernel {
 // FlightMPC.step is given: the call goes from the interpreter straight into step, without
 // nanobind's dispatch (its argument matching, overload and keyword machinery) and without a
 // star-call's argument tuple, each of which costs microseconds on the cold caches a
-// simulation leaves between two ticks. The exceptions are nanobind's translations of
-// step's (TypeError for an array it cannot read, ValueError for a wrong size).
+// simulation leaves between two ticks. Its errors are step's, raised as nanobind raises
+// them (a TypeError for an array it cannot read or of the wrong size).
 PyObject* bound_step(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
   PyObject* ref = nargs == 3 ? args[2] : nullptr;
   const Py_ssize_t nref = ref != nullptr && PyTuple_Check(ref) ? PyTuple_GET_SIZE(ref) : 0;
@@ -876,7 +877,11 @@ NB_MODULE(_harpy_mpc, m) {
       // the same tick as a builtin bound to this kernel, tick(x, u_prev, (c, v[, a])): step
       // without nanobind's dispatch
       .def("bound_step",
-           [](nb::handle self) { return nb::steal(PyCFunction_New(&bound_step_def, self.ptr())); })
+           [](nb::handle self) {
+             PyObject* tick = PyCFunction_New(&bound_step_def, self.ptr());  // holds self
+             if (tick == nullptr) throw nb::python_error();
+             return nb::steal(tick);
+           })
       .def("qp_matrices", &MPCKernel::qp_matrices)
       .def("parts_us", &MPCKernel::parts_us)
       .def("iterations", &MPCKernel::iterations);
