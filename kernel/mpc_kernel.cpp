@@ -703,7 +703,7 @@ class MPCKernel {
     // block (l, j) of H_ is that block transposed, times 2, plus the input-change cost's.
     // The diagonal blocks come first (d = 0): their largest entry sets the unit scale
     // 1 / max(1, max(diag H) / 2) of H and g; H_ = 1/2 unit-scaled H.
-    double scale = 0.0;
+    double norm = 1.0, scale = 0.0;
     for (int d = 0; d < N; ++d) {
       M33 acc = M33::Zero();
       for (int l = N - 1; l >= d; --l) {
@@ -719,8 +719,8 @@ class MPCKernel {
       if (d == 0) {  // the diagonal blocks are in: the scale, and them scaled
         double top = H_(0, 0);
         for (int i = 1; i < n_; ++i) top = std::max(top, H_(i, i));
-        norm_ = 1.0 / std::max(1.0, 0.5 * top);
-        scale = 0.5 * norm_;
+        norm = 1.0 / std::max(1.0, 0.5 * top);
+        scale = 0.5 * norm;
         for (int l = 0; l < N; ++l) H_.block<NU, NU>(NU * l, NU * l) *= scale;
       }
     }
@@ -733,7 +733,7 @@ class MPCKernel {
     for (int i = 0; i < n_; ++i)  // the input-change cost's map of u_prev, as a plain loop
       g_(i) -= input_gradient_(i, 0) * u_prev[0] + input_gradient_(i, 1) * u_prev[1] +
                input_gradient_(i, 2) * u_prev[2];
-    g_ *= norm_;
+    g_ *= norm;
     full_ = false;
   }
 
@@ -791,7 +791,6 @@ class MPCKernel {
   std::vector<V8> rhs_;
   MatrixXd H_;  // the QP's (unit-scaled, halved) Hessian: the tick writes its lower triangle
   bool full_ = false;  // H_'s upper triangle mirrors the lower (full_hessian())
-  double norm_ = 1.0;  // the unit scale of the last tick
   VectorXd g_, guess_, plan_;
   pq::dense::QP<double> qp_;
   BoxPolish polish_;
