@@ -136,7 +136,7 @@ def test_long_horizons_factor_alike(model, horizon: int) -> None:
             u = theirs.u
             for _ in range(round(python.dt / 5e-4)):
                 x = model.rk4_step(x, u, 5e-4)
-        assert hot > 10
+        assert hot > 10  # more than a quarter of the ticks: the polish plans them, not ProxQP
 
 
 @needs_kernel
