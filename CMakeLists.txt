@@ -6,7 +6,7 @@
 #
 # They are configured and built here as a project of their own, at configure time, so
 # that any failure (no compiler, no Pinocchio CMake config, a compile error) leaves an
-# install that succeeds and runs on the Python path (sim/step_kernel.py says so in one
+# install that succeeds and runs on the Python path (sim/physics/step_kernel.py says so in one
 # line; the IK, the MPC and the ERG fall back silently), and a failure of one leaves the others.
 # HARPY_KERNEL_BUILD=0 skips them all.
 cmake_minimum_required(VERSION 3.18)
@@ -14,13 +14,13 @@ project(harpy_control LANGUAGES NONE)
 
 # each module: where it is installed, and what runs where it is not built
 set(modules _harpy_kernel _harpy_ik _harpy_mpc _harpy_erg)
-set(_harpy_kernel_destination sim)
+set(_harpy_kernel_destination sim/physics)
 set(_harpy_kernel_without "the compiled step kernel was not built; the package runs on the Python path")
-set(_harpy_ik_destination harpy_control)
+set(_harpy_ik_destination harpy_control/robot)
 set(_harpy_ik_without "the compiled leg IK was not built; the legs' IK runs in Python")
-set(_harpy_mpc_destination harpy_control)
+set(_harpy_mpc_destination harpy_control/flight)
 set(_harpy_mpc_without "the compiled MPC tick was not built; the flight MPC runs on the Python tick")
-set(_harpy_erg_destination harpy_control)
+set(_harpy_erg_destination harpy_control/erg)
 set(_harpy_erg_without "the compiled ERG update was not built; the ERG runs in Python")
 if(DEFINED ENV{HARPY_KERNEL_BUILD} AND "$ENV{HARPY_KERNEL_BUILD}" STREQUAL "0")
   message(STATUS "harpy: HARPY_KERNEL_BUILD=0, the compiled modules are not built")

@@ -6,7 +6,7 @@ One evaluation is what RK4 calls four times per step, :meth:`Dynamics.evaluate` 
 Python reference): forward kinematics, foot positions and velocities, terrain query and
 ground forces, the thruster and ground forces as joint wrenches, ABA; its parts are
 :meth:`Dynamics.contacts` and :meth:`Dynamics.acceleration`. One RK4 step is timed on the
-Python reference (:func:`sim.integrator.rk4_step`) and on the compiled step kernel, where
+Python reference (:func:`sim.physics.integrator.rk4_step`) and on the compiled step kernel, where
 it is built: one bounded step called from Python (the call's cost included), and one step
 of the loop as the simulation takes it (``advance``: many steps in one call, each with the
 servo law, the first stage, the logged row and the checks). Figures are medians over
@@ -22,18 +22,18 @@ from typing import Any
 import numpy as np
 
 from bench.report import emit, parse_args, per_call_us, require_ok
-from harpy_control import HarpyModel
-from harpy_control.controller import JointTargets, Observation
-from harpy_control.standing_controller import StandingController
-from sim.dynamics import Dynamics
-from sim.ground import GroundModel
-from sim.integrator import rk4_step
-from sim.scenario import load_scenario
-from sim.simulator import Simulator, _servo_terms
-from sim.step_kernel import StepChecks, StepLog, compiled_kernel_error
+from harpy_control import RobotModel
+from harpy_control.control.contract import JointTargets, Observation
+from harpy_control.control.standing import StandingController
+from sim.loop.simulator import Simulator, _servo_terms
+from sim.physics.dynamics import Dynamics
+from sim.physics.ground import GroundModel
+from sim.physics.integrator import rk4_step
+from sim.physics.step_kernel import StepChecks, StepLog, compiled_kernel_error
+from sim.scenario.loader import load_scenario
 
 
-def _loop_step_us(kernel, robot: HarpyModel, scenario, steps: int, repeats: int) -> float:
+def _loop_step_us(kernel, robot: RobotModel, scenario, steps: int, repeats: int) -> float:
     """One kernel step as the simulation loop takes it: ``advance`` over ``steps`` steps in
     one call (the servo's law, the first stage, the row written to the log, the bounded
     RK4 step, the checks), standing on both feet under the stand posture's PD from ``stand``'s
@@ -62,7 +62,7 @@ def _loop_step_us(kernel, robot: HarpyModel, scenario, steps: int, repeats: int)
 
 def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
     scenario = load_scenario("stand")
-    robot = HarpyModel.load()
+    robot = RobotModel.load()
     q, v = scenario.initial.state(robot, scenario.ground)
     q[2] -= scenario.initial.drop_height  # feet in contact: the ground model does real work
     v = np.random.default_rng(0).normal(scale=0.05, size=robot.nv)
@@ -95,7 +95,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
         ),
     }
     if compiled_kernel_error() is None:
-        from sim._kernel_py import CompiledStepKernel
+        from sim.physics.compiled_kernel import CompiledStepKernel
 
         kernel = CompiledStepKernel(
             robot, scenario.terrain, GroundModel(scenario.ground), scenario.dt,

@@ -19,8 +19,8 @@ import proxsuite
 import qpsolvers
 
 from bench.report import emit, parse_args, per_call_samples
-from harpy_control.grf_constraints import GRFConstraints, double_support_split
-from harpy_control.reference_governor import ExplicitReferenceGovernor
+from harpy_control.erg.governor import ExplicitReferenceGovernor
+from harpy_control.erg.grf_constraints import GRFConstraints, double_support_split
 
 
 def standing_constraints() -> tuple[GRFConstraints, np.ndarray, np.ndarray]:

@@ -41,16 +41,16 @@ import time
 from typing import Any
 
 import numpy as np
+from harpy_control.flight.compiled_mpc import compiled_mpc_error, load_mpc_kernel
 
 from bench.report import add_quick, emit, require_ok
-from harpy_control import HarpyModel
-from harpy_control.compiled_mpc import compiled_mpc_error, load_mpc_kernel
+from harpy_control import RobotModel
 from harpy_control.exceptions import ScenarioError
-from harpy_control.flight_mpc import BallisticReference, FlightMPC
-from harpy_control.mpc_solvers import available_qp_solvers, make_qp_solver
-from harpy_control.two_body_model import TwoBodyModel
-from sim.scenario import load_scenario
-from sim.simulator import Simulator
+from harpy_control.flight.mpc import BallisticReference, FlightMPC
+from harpy_control.flight.qp_solvers import available_qp_solvers, make_qp_solver
+from harpy_control.flight.two_body_model import TwoBodyModel
+from sim.loop.simulator import Simulator
+from sim.scenario.loader import load_scenario
 
 KNEE = 0.38  # the jump controller's flight posture
 TIGHT = (6.0, 45.0, 3.0)  # a box the flight takes and leaves bounds of (the weight: 40 N)
@@ -112,7 +112,7 @@ def record_qps(tb: TwoBodyModel, ticks: int) -> list[tuple[np.ndarray, ...]]:
     """Every tick's QP of one closed-loop flight with the default solver: ``(H, g, guess,
     ProxQP's solution)``, on the Python tick (the compiled one does not call ``solver``),
     without the hot start (which would solve most of them before the solver)."""
-    mpc = FlightMPC(tb, implementation="python", hot_start=False)
+    mpc = FlightMPC(tb, backend="python", hot_start=False)
     solver = mpc.solver
     recorded = []
 
@@ -138,7 +138,7 @@ def solver_table(
     of every repeat, and its largest difference from ProxQP's solution), and flying the
     jump itself (its tick p50 / p99 and RMS CoM error)."""
     qps = record_qps(tb, ticks)
-    probe = FlightMPC(tb, implementation="python")
+    probe = FlightMPC(tb, backend="python")
     lower, upper = probe.bounds()
     table: dict[str, dict[str, Any]] = {}
     for name in names:
@@ -156,7 +156,7 @@ def solver_table(
         ticks_us: list[float] = []
         rms = []
         for _ in range(repeats):
-            mpc = FlightMPC(tb, solver=name, implementation="python", hot_start=False)
+            mpc = FlightMPC(tb, solver=name, backend="python", hot_start=False)
             flown = fly(mpc, ticks)
             ticks_us += flown["tick_us"]
             rms.append(flown["rms_m"])
@@ -182,7 +182,7 @@ def tick_figures(
     RMS CoM error and failures."""
     ticks, solves, rms, fails, hot = [], [], [], 0, 0
     for _ in range(repeats):
-        out = fly(FlightMPC(tb, implementation=path, **options), flight)
+        out = fly(FlightMPC(tb, backend=path, **options), flight)
         ticks += out["tick_us"]
         solves += out["solve_us"]
         rms.append(out["rms_m"])
@@ -193,7 +193,7 @@ def tick_figures(
     replayed: list[float] = []
     parts: list[tuple[float, float, float]] = []
     for _ in range(repeats):
-        mpc = FlightMPC(tb, implementation=path, **options)
+        mpc = FlightMPC(tb, backend=path, **options)
         for x, u, horizon in out["inputs"]:
             replayed.append(mpc.step(x, u, horizon).tick_us)
             if mpc.kernel is not None:
@@ -234,7 +234,7 @@ def paper_ticks() -> dict[str, Any]:
     loads): p50 / p99 of the tick and the ticks the hot start solved, from the record's
     signals (each flight tick's value once)."""
     scenario = load_scenario("paper")
-    robot = HarpyModel.load()
+    robot = RobotModel.load()
     controllers = scenario.build_controllers()
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
@@ -337,7 +337,7 @@ def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
 
 def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None) -> dict[str, Any]:
     flight = 20 if quick else 150  # MPC ticks of each flight
-    tb = TwoBodyModel.from_robot(HarpyModel.load(), KNEE)
+    tb = TwoBodyModel.from_robot(RobotModel.load(), KNEE)
     # the closed-loop tick runs on the caches the loop's RK4 leaves, and on a shared machine
     # on those other jobs leave: the load says which the figures met
     res: dict[str, Any] = {"horizon": 10, "knee_rad": KNEE, "load_1min": [os.getloadavg()[0]]}

@@ -10,12 +10,13 @@ it is built): the median real-time factor and its spread. For scale, in the same
 - the loop alone: the same run with one trivial 100 Hz controller instead (standing, its
   PD in the servo), on that kernel and on the Python path (``HARPY_KERNEL=python``, with
   the MPC's tick, the IK and the ERG in Python too,
-  :class:`sim.step_kernel.PythonStepKernel`);
+  :class:`sim.physics.step_kernel.PythonStepKernel`);
 - two plain Python RK4 loops over Pinocchio on the same URDF, with no controllers and no
   record, from ``paper``'s initial state for as long as ``paper``, each
-  :func:`sim.integrator.rk4_step` over a derivative written as a user would: *with the
+  :func:`sim.physics.integrator.rk4_step` over a derivative written as a user would: *with the
   ground*, the feet's contact by Pinocchio's frame kinematics and Jacobians and the
-  ground's law (``sim.ground.GroundModel.force`` on ``sim.terrain``'s contacts), then
+  ground's law (``sim.physics.ground.GroundModel.force`` on ``sim.physics.terrain``'s
+  contacts), then
   ``pin.aba`` (the physics ``paper`` simulates, the loop the issue measured at ``paper``'s
   speed before the kernel); and ``pin.aba`` *alone* (no ground: the least a step costs in
   Python). The *plain-Python-loop ratio* is ``paper``'s median real-time factor over each
@@ -39,19 +40,19 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from harpy_control.flight.compiled_mpc import MPC_ENV
 
 from bench.report import emit, machine_speed_ms, parse_args, require_ok
-from harpy_control import HarpyModel
-from harpy_control.compiled_mpc import MPC_ENV
-from harpy_control.controller import Command, Controller, JointTargets, Observation
-from harpy_control.inverse_kinematics import IK_ENV
-from harpy_control.reference_governor import ERG_ENV
-from harpy_control.standing_controller import StandingController
-from sim.ground import GroundModel
-from sim.integrator import rk4_step
-from sim.scenario import load_scenario
-from sim.simulator import Simulator
-from sim.step_kernel import KERNEL_ENV, kernel_class
+from harpy_control import RobotModel
+from harpy_control.control.contract import Command, Controller, JointTargets, Observation
+from harpy_control.control.standing import StandingController
+from harpy_control.erg.governor import ERG_ENV
+from harpy_control.robot.leg_ik import IK_ENV
+from sim.loop.simulator import Simulator
+from sim.physics.ground import GroundModel
+from sim.physics.integrator import rk4_step
+from sim.physics.step_kernel import KERNEL_ENV, kernel_class
+from sim.scenario.loader import load_scenario
 
 
 class _Hold(Controller):
@@ -61,7 +62,7 @@ class _Hold(Controller):
     name = "bench_hold"
     rate_hz = 100.0
 
-    def reset(self, robot: HarpyModel, observation: Observation) -> None:
+    def reset(self, robot: RobotModel, observation: Observation) -> None:
         self.stand = StandingController()
         self.stand.reset(robot, observation)
         n = robot.nv - 6
@@ -98,7 +99,7 @@ def _run(
     name: str, duration: float | None = None, dt: float | None = None, trivial: bool = False
 ) -> dict[str, Any]:
     scenario = load_scenario(name)
-    robot = HarpyModel.load()
+    robot = RobotModel.load()
     controllers = [_Hold()] if trivial else scenario.build_controllers()
     step = scenario.dt if dt is None else dt
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=step)
@@ -117,7 +118,7 @@ def _plain_python_loop(duration: float | None = None, ground: bool = True) -> fl
     """Real-time factor of a plain Python RK4 loop over Pinocchio, with the feet's ground
     contact or ``pin.aba`` alone (module docstring)."""
     scenario = load_scenario("paper")
-    robot = HarpyModel.load()
+    robot = RobotModel.load()
     model, data = robot.model, robot.model.createData()
     q, v = scenario.initial.state(robot, scenario.ground, scenario.build_controllers())
     feet, terrain, law = robot.foot_ids, scenario.terrain, GroundModel(scenario.ground)

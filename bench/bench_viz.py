@@ -19,17 +19,17 @@ from pathlib import Path
 from typing import Any
 
 from bench.report import add_quick, emit, require_ok
-from harpy_control import HarpyModel
-from harpy_control.record import Record
-from sim.scenario import load_scenario
-from sim.simulator import Simulator
-from viz.animation import build_replay
-from viz.html_export import DEFAULT_BUDGET_BYTES, export_html, viewer_js
+from harpy_control import RobotModel
+from harpy_control.io.record import Record
+from sim.loop.simulator import Simulator
+from sim.scenario.loader import load_scenario
+from viz.replay.animation import build_replay
+from viz.replay.html_export import DEFAULT_BUDGET_BYTES, export_html, viewer_js
 
 
 def stand_record(duration: float) -> Record:
     scenario = load_scenario("stand")
-    robot = HarpyModel.load()
+    robot = RobotModel.load()
     sim = Simulator(
         robot, scenario.build_controllers(), scenario.terrain, scenario.ground, scenario.dt
     )

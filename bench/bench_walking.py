@@ -14,20 +14,20 @@ from typing import Any
 import numpy as np
 
 from bench.report import emit, parse_args, per_call_us
-from harpy_control import HarpyModel
-from harpy_control.bezier_gait import BezierGait
-from harpy_control.controller import Observation
-from harpy_control.frontal_stabilizer import FrontalStabilizer
-from harpy_control.inverse_kinematics import LegIK
-from harpy_control.registry import make_controller
-from harpy_control.vlip import VLIP
-from harpy_control.walking_controller import _foot_targets_torso
-from sim.dynamics import Dynamics
-from sim.ground import GroundModel
-from sim.scenario import load_scenario
+from harpy_control import RobotModel
+from harpy_control.control.contract import Observation
+from harpy_control.control.frontal import FrontalStabilizer
+from harpy_control.control.registry import make_controller
+from harpy_control.robot.leg_ik import LegIK
+from harpy_control.walking.bezier_gait import BezierGait
+from harpy_control.walking.controller import _foot_targets_torso
+from harpy_control.walking.vlip import VLIP
+from sim.physics.dynamics import Dynamics
+from sim.physics.ground import GroundModel
+from sim.scenario.loader import load_scenario
 
 
-def least_thrust_for_exact_tracking(robot: HarpyModel, gait: BezierGait) -> float:
+def least_thrust_for_exact_tracking(robot: RobotModel, gait: BezierGait) -> float:
     """Mean over a step of |u_t,c| / (m g) for exact tracking of the stance curve."""
     vlip = VLIP(robot.params.total_mass, robot.params.gravity, kp=(0, 0, 0), kd=(0, 0, 0))
     leg = robot.params.legs[0]
@@ -42,7 +42,7 @@ def least_thrust_for_exact_tracking(robot: HarpyModel, gait: BezierGait) -> floa
 
 
 def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
-    robot = HarpyModel.load()
+    robot = RobotModel.load()
     gait = BezierGait()
     ik = LegIK(robot)
     rel, _, _ = gait.targets(0.3)

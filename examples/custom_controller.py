@@ -6,7 +6,7 @@ harpy run walk --controller walking --controller examples/custom_controller.py:T
 import numpy as np
 import pinocchio as pin
 
-from harpy_control.controller import Command, Controller
+from harpy_control.control.contract import Command, Controller
 
 
 class TiltStabilizer(Controller):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from harpy_control import HarpyModel
+from harpy_control import RobotModel
 from sim import Simulator, compute_metrics, load_scenario
 
 
@@ -21,7 +21,7 @@ def main() -> None:
     parser.add_argument("--log", default=None)
     args = parser.parse_args()
 
-    robot = HarpyModel.load(args.urdf)  # validated; every parameter derived from the URDF
+    robot = RobotModel.load(args.urdf)  # validated; every parameter derived from the URDF
     scenario = load_scenario("stand")
     sim = Simulator(robot, scenario.build_controllers(), scenario.terrain, scenario.ground)
     q0, v0 = scenario.initial.state(robot, scenario.ground)

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from harpy_control.controller import Command, Controller, Observation
-from harpy_control.robot_model import HarpyModel
+from harpy_control.control.contract import Command, Controller, Observation
+from harpy_control.robot.model import RobotModel
 
 
 class YawDamper(Controller):
@@ -28,7 +28,7 @@ class YawDamper(Controller):
     def __init__(self, gain: float = 2.0) -> None:
         self.gain = gain
 
-    def reset(self, robot: HarpyModel, observation: Observation) -> None:
+    def reset(self, robot: RobotModel, observation: Observation) -> None:
         # lever of the differential thrust: the thrusters' lateral offsets, from the URDF
         offsets = robot.params.thruster_offsets
         self.lever = float(offsets[0, 1] - offsets[1, 1])

@@ -1,7 +1,26 @@
-"""Harpy's robot model and controllers. Knows nothing of the simulator or the viewer."""
+"""Harpy's robot model and controllers. Knows nothing of the simulator or the viewer.
 
-from harpy_control.bezier_gait import BezierCurve, BezierGait
-from harpy_control.controller import Command, Controller, Observation
+The subpackages, from the bottom up: ``numerics`` and ``io`` (the record, files, signals),
+``robot`` (the URDF, roles, the Pinocchio model, the legs' kinematics), ``control`` (the
+plug-in contract, the registry, the robot's tuning, standing, frontal, the supervisor),
+``erg``, ``walking`` and ``flight``; ``backend`` chooses between a compiled twin and its
+Python. Importing the package registers every built-in controller; the modules' paths from
+before the subpackages still import (:mod:`harpy_control.compat`).
+"""
+
+import harpy_control.compat  # noqa: F401  (the old module paths, as aliases)
+from harpy_control.control.contract import Command, Controller, Observation
+from harpy_control.control.frontal import FrontalStabilizer
+from harpy_control.control.registry import (
+    available_controllers,
+    make_controller,
+    register_controller,
+)
+from harpy_control.control.standing import StandingController
+from harpy_control.control.supervisor import ModeSupervisor
+from harpy_control.control.terrain_view import Friction, Obstacle, TerrainView
+from harpy_control.erg.governor import ExplicitReferenceGovernor
+from harpy_control.erg.grf_constraints import GRFConstraints
 from harpy_control.exceptions import (
     ControllerNotFound,
     HarpyError,
@@ -16,20 +35,22 @@ from harpy_control.exceptions import (
     URDFParseError,
     ViewerError,
 )
-from harpy_control.flight_mpc import BallisticReference, FlightMPC
-from harpy_control.frontal_stabilizer import FrontalStabilizer
-from harpy_control.grf_constraints import GRFConstraints
-from harpy_control.inverse_kinematics import IKResult, LegIK
-from harpy_control.record import Record
-from harpy_control.reference_governor import ExplicitReferenceGovernor
-from harpy_control.registry import available_controllers, make_controller, register_controller
-from harpy_control.robot_description import LegJoints, RobotDescription, ThrusterRole
-from harpy_control.robot_model import DEFAULT_URDF, HarpyModel, LegGeometry, RobotParameters
-from harpy_control.standing_controller import StandingController
-from harpy_control.terrain_view import Friction, Obstacle, TerrainView
-from harpy_control.two_body_model import TwoBodyModel
-from harpy_control.vlip import VLIP
-from harpy_control.walking_controller import WalkingController
+from harpy_control.flight.jump import JumpController
+from harpy_control.flight.mpc import BallisticReference, FlightMPC
+from harpy_control.flight.two_body_model import TwoBodyModel
+from harpy_control.io.record import Record
+from harpy_control.robot.description import LegJoints, RobotDescription, ThrusterRole
+from harpy_control.robot.leg_ik import IKResult, LegIK
+from harpy_control.robot.model import (
+    DEFAULT_URDF,
+    HarpyModel,
+    LegGeometry,
+    RobotModel,
+    RobotParameters,
+)
+from harpy_control.walking.bezier_gait import BezierCurve, BezierGait
+from harpy_control.walking.controller import WalkingController
+from harpy_control.walking.vlip import VLIP
 
 __all__ = [
     "Friction",
@@ -59,6 +80,9 @@ __all__ = [
     "DEFAULT_URDF",
     "HarpyError",
     "HarpyModel",
+    "JumpController",
+    "ModeSupervisor",
+    "RobotModel",
     "InertiaError",
     "JointAxisError",
     "LegGeometry",

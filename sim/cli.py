@@ -9,7 +9,7 @@
     harpy check [URDF]
     harpy sweep SCENARIO --samples N --seed S --vary KEY=DIST [...] --out DIR
                          [--workers N | --scheduler ADDRESS] [--urdf PATH] [--no-progress]
-    harpy sweep FILE.toml   (the same fields in a file; sim/sweep.py)
+    harpy sweep FILE.toml   (the same fields in a file; sim/sweep/runner.py)
 
 ``viz`` (meshcat, matplotlib) is imported only when ``--html``, ``--plot`` or ``--view``
 asks for it; without them no viewer is loaded and no server started.
@@ -30,11 +30,12 @@ from typing import NoReturn
 
 import numpy as np
 
-from harpy_control.bezier_gait import PAPER_LEG_LENGTH, leg_length, leg_scale
+from harpy_control.backend import fallback_notice
+from harpy_control.control.tuning import RobotTuning
 from harpy_control.exceptions import HarpyError
-from harpy_control.record import Record
-from harpy_control.robot_model import HarpyModel
-from harpy_control.robot_params import RobotTuning
+from harpy_control.io.record import Record
+from harpy_control.robot.model import RobotModel
+from harpy_control.walking.bezier_gait import PAPER_LEG_LENGTH, leg_length, leg_scale
 
 __all__ = ["main"]
 
@@ -68,14 +69,14 @@ def _format_vec(v: np.ndarray) -> str:
     return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
 
 
-def _load_robot(args: argparse.Namespace) -> HarpyModel:
+def _load_robot(args: argparse.Namespace) -> RobotModel:
     """The robot of ``--urdf`` (with ``--roles``) or ``--robot``."""
-    return HarpyModel.load(args.urdf, robot=args.robot, roles=args.roles)
+    return RobotModel.load(args.urdf, robot=args.robot, roles=args.roles)
 
 
 def _robot_params(args: argparse.Namespace) -> RobotTuning:
     """The controller parameters tuned for the robot of ``--robot`` or ``--roles``."""
-    from harpy_control.robot_library import robot_params
+    from harpy_control.control.tuning import robot_params
 
     return robot_params(args.robot, args.roles)
 
@@ -137,10 +138,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from harpy_control.interrupt import stop_on_signals
-    from sim.metrics import compute_metrics, write_metrics
-    from sim.run_options import check_output_path, select_controllers
-    from sim.scenario import load_scenario
+    from harpy_control.io.signals import stop_on_signals
+    from sim.scenario.loader import load_scenario
+    from sim.scenario.metrics import compute_metrics, write_metrics
+    from sim.scenario.options import check_output_path, select_controllers
 
     scenario = load_scenario(args.scenario, _robot_params(args))
     scenario = select_controllers(scenario, args.controller, args.param)
@@ -155,7 +156,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     ):
         check_output_path(path, what)
     robot = _load_robot(args)
-    _say_kernel_notice()
+    _say_fallback_notice()
     controllers = scenario.build_controllers()
     sim = scenario.simulator(robot, controllers)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
@@ -199,28 +200,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
 
 
-def _say_kernel_notice() -> None:
-    """Once the input is checked: that runs take the Python path, where the compiled step
-    kernel does not load (one line on stdout; stderr is kept for what went wrong)."""
-    from sim.step_kernel import kernel_notice
-
-    notice = kernel_notice()
+def _say_fallback_notice() -> None:
+    """Once the input is checked: that runs take the Python path where a compiled twin does
+    not load (one line on stdout for them all; stderr is kept for what went wrong)."""
+    notice = fallback_notice()
     if notice is not None:
         print(notice, flush=True)
 
 
 def _live_run(
     args: argparse.Namespace,
-    robot: HarpyModel,
+    robot: RobotModel,
     scenario: dict,
     q0: np.ndarray,
     duration: float,
     dt: float,
 ) -> object | None:
-    """``run --view``: the live viewer (``viz.live_run``), started before the run."""
+    """``run --view``: the live viewer (``viz.live.run``), started before the run."""
     if not args.view:
         return None
-    from viz.live_run import LiveRun
+    from viz.live.run import LiveRun
 
     return LiveRun(
         robot, scenario, q0, duration, dt, fps=args.fps, realtime=args.realtime,
@@ -235,7 +234,7 @@ def _view_outputs(
     ``live``: the run's live viewer, which then holds the replay (not when ``serve`` is
     false: an interrupted run stops its viewer)."""
     if args.html:
-        from viz.html_export import export_html
+        from viz.replay.html_export import export_html
 
         res = export_html(record, args.html, fps=args.fps)
         print(
@@ -243,7 +242,7 @@ def _view_outputs(
             f"{res.fps:g} fps, {res.duration:.2f} s)" + (" over budget" if res.over_budget else "")
         )
     if args.plot:
-        from viz.plots import save_plot
+        from viz.figures.plots import save_plot
 
         print(f"plot: {save_plot(record, args.plot, window=args.window)}")
     if live is not None:  # run --view: the live scene becomes the run's replay
@@ -254,7 +253,7 @@ def _view_outputs(
         finally:
             live.close()  # type: ignore[attr-defined]
     elif args.view and serve:
-        from viz.live import serve_replay
+        from viz.live.server import serve_replay
 
         sys.stdout.flush()
         serve_replay(record, fps=args.fps, announce=lambda line: print(line, flush=True))
@@ -263,7 +262,7 @@ def _view_outputs(
 def cmd_replay(args: argparse.Namespace) -> int:
     if not (args.html or args.plot or args.view):
         raise HarpyError("replay: nothing to do; give --html F.html, --plot F.png or --view")
-    from sim.run_options import check_output_path
+    from sim.scenario.options import check_output_path
 
     check_output_path(args.html, "replay")
     check_output_path(args.plot, "plot")
@@ -273,9 +272,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """``harpy sweep``: sim/sweep.py does the work; exit 0 when every sample ran (whatever
+    """``harpy sweep``: sim/sweep/runner.py does the work; exit 0 when every sample ran (whatever
     their outcome), 130 when interrupted."""
-    from sim.sweep import is_sweep_file, load_sweep_file, make_spec, run_sweep
+    from sim.sweep.runner import is_sweep_file, load_sweep_file, make_spec, run_sweep
 
     fields: dict = {}
     if is_sweep_file(args.scenario):
@@ -302,7 +301,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         fields.get("vary", []), fields.get("out"), fields.get("workers"),
         fields.get("scheduler"), fields.get("urdf"), fields.get("robot"),
     )  # fmt: skip
-    _say_kernel_notice()
+    _say_fallback_notice()
     show = not args.no_progress and sys.stderr.isatty()
     bar = _ProgressBar("sweep") if show else None
     progress = (lambda done, total: bar(done / total)) if bar is not None else None

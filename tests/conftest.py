@@ -36,13 +36,13 @@ def _import_this_tree() -> None:
 
 _import_this_tree()
 
-from harpy_control import HarpyModel  # noqa: E402
-from harpy_control.controller import Command, Controller, Observation  # noqa: E402
-from sim.scenario import load_scenario  # noqa: E402
-from sim.simulator import Simulator  # noqa: E402
+from harpy_control import RobotModel  # noqa: E402
+from harpy_control.control.contract import Command, Controller, Observation  # noqa: E402
+from sim.loop.simulator import Simulator  # noqa: E402
+from sim.scenario.loader import load_scenario  # noqa: E402
 
 URDF = ROOT / "urdf" / "harpy.urdf"
-VIEWER_PATTERNS = ("viz.live", "meshcat.servers")
+VIEWER_PATTERNS = ("viz.live.server", "meshcat.servers")
 BROWSER_MARKER = "harpy-viz-test"  # in the --user-data-dir of every browser a test starts
 
 
@@ -103,8 +103,8 @@ def urdf_text() -> str:
 
 
 @pytest.fixture
-def robot() -> HarpyModel:
-    return HarpyModel.load()
+def robot() -> RobotModel:
+    return RobotModel.load()
 
 
 def run_scenario(name: str, duration: float, controllers: Sequence[Controller] | None = None):
@@ -112,7 +112,7 @@ def run_scenario(name: str, duration: float, controllers: Sequence[Controller] |
     and ground, from its initial state: ``(record, robot, controllers)``. ``controllers``
     replace the scenario's own (built from it by default)."""
     scenario = load_scenario(name)
-    robot = HarpyModel.load()
+    robot = RobotModel.load()
     controllers = scenario.build_controllers() if controllers is None else list(controllers)
     sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
     q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
@@ -136,7 +136,7 @@ class ConstantController(Controller):
         self.ticks = 0
         self.reset_calls = 0
 
-    def reset(self, robot: HarpyModel, observation: Observation) -> None:
+    def reset(self, robot: RobotModel, observation: Observation) -> None:
         self.reset_calls += 1
         self.ticks = 0
 
@@ -160,12 +160,12 @@ def paper_outputs(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module", params=["compiled", "python"])
 def kernel_path(request):
-    """Run the module's tests on both step kernels (sim/step_kernel.py): the compiled one
+    """Run the module's tests on both step kernels (sim/physics/step_kernel.py): the compiled one
     (skipped, with the reason, where it is not built) and the Python reference."""
-    from sim import step_kernel
+    from sim.physics.kernels import KERNEL_ENV, STEP_KERNEL
 
-    if request.param == "compiled" and step_kernel.compiled_kernel_error() is not None:
-        pytest.skip(f"compiled kernel not built: {step_kernel.compiled_kernel_error()}")
+    if request.param == "compiled" and STEP_KERNEL.error() is not None:
+        pytest.skip(f"compiled kernel not built: {STEP_KERNEL.error()}")
     with pytest.MonkeyPatch.context() as mp:
-        mp.setenv(step_kernel.KERNEL_ENV, request.param)
+        mp.setenv(KERNEL_ENV, request.param)
         yield request.param

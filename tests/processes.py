@@ -1,6 +1,6 @@
 """The test run's own processes, and nobody else's.
 
-The suite starts viewers (``viz.live``, meshcat servers) and browsers. At the end of the run
+The suite starts viewers (``viz.live.server``, meshcat servers) and browsers. At the end of the run
 it checks that none of *its own* is left running. "Its own" means a descendant of the pytest
 process: on Linux the pytest process makes itself a child subreaper
 (``PR_SET_CHILD_SUBREAPER``), so a grandchild whose parent exited is re-parented to pytest

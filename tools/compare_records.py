@@ -14,7 +14,10 @@ array of the record is compared with ``numpy.array_equal`` (NaN equal to NaN, dt
 shape too), and so are the URDF text, the scenario, the mode names, the status, the
 message and the run facts (``meta``), except what the wall clock gives: the signals
 ``erg_us``, ``mpc_solve_us``, ``mpc_tick_us`` and ``mpc_late`` and the facts ``wall_s``
-and ``rtf``, which differ between two runs of one tree. The run's exit code is compared
+and ``rtf``, which differ between two runs of one tree, and but for the module path of each
+controller's class (``meta["controllers"]``), which is compared after translating a moved
+module's old path to its new one (``harpy_control.compat.MOVED`` and the tables of ``sim``
+and ``viz``): a move renames, it does not change what ran. The run's exit code is compared
 too. The built-in scenarios are the files of the package's scenario folder, found through
 ``sim.load_scenario``'s own list, so a scenario added later is compared too.
 """
@@ -77,15 +80,33 @@ def _npz(path: Path) -> dict[str, np.ndarray]:
         return {k: npz[k] for k in npz.files}
 
 
-def _header_without_clock(text: str) -> dict:
+def moved_modules() -> dict[str, str]:
+    """Old module path -> new, from the installed package's alias tables (empty for a tree
+    from before the moves)."""
+    try:
+        import sim
+        import viz
+        from harpy_control.compat import MOVED
+    except ImportError:
+        return {}
+    return {**MOVED, **getattr(sim, "_MOVED", {}), **getattr(viz, "_MOVED", {})}
+
+
+def _header_without_clock(text: str, moved: dict[str, str]) -> dict:
     header = json.loads(text)
-    header["meta"] = {k: v for k, v in header.get("meta", {}).items() if k not in CLOCK_META}
+    meta = {k: v for k, v in header.get("meta", {}).items() if k not in CLOCK_META}
+    for entry in meta.get("controllers", []):
+        if isinstance(entry, dict) and ":" in str(entry.get("class", "")):
+            module, _, name = entry["class"].partition(":")
+            entry["class"] = f"{moved.get(module, module)}:{name}"
+    header["meta"] = meta
     return header
 
 
 def differences(a: Path, b: Path) -> list[str]:
     """The keys in which the records ``a`` and ``b`` differ (empty: the same record)."""
     x, y = _npz(a), _npz(b)
+    moved = moved_modules()
     clock = {f"signal/{name}" for name in CLOCK_SIGNALS}
     keys = (set(x) | set(y)) - clock
     out = []
@@ -93,7 +114,9 @@ def differences(a: Path, b: Path) -> list[str]:
         if key not in x or key not in y:
             out.append(f"{key} (only in {'the first' if key in x else 'the second'})")
         elif key == "__header__":
-            if _header_without_clock(str(x[key])) != _header_without_clock(str(y[key])):
+            if _header_without_clock(str(x[key]), moved) != _header_without_clock(
+                str(y[key]), moved
+            ):
                 out.append(key)
         elif x[key].dtype != y[key].dtype or x[key].shape != y[key].shape:
             out.append(f"{key} (dtype or shape)")

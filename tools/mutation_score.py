@@ -3,7 +3,7 @@
 Usage (from the repository root; CPU heavy, so nice it on a shared machine)::
 
     nice -n 19 python tools/mutation_score.py                   # the whole core
-    nice -n 19 python tools/mutation_score.py sim/ground.py     # one module, to size a run
+    nice -n 19 python tools/mutation_score.py sim/physics/ground.py     # one module, to size a run
     python tools/mutation_score.py --report-only --workdir DIR  # re-read a finished run
 
 The tree's tracked files are copied to ``--workdir`` (default: a fresh temporary
@@ -42,45 +42,45 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The physics and control core: ground, integrator, dynamics, gait, IK, VLIP, governor,
 #: GRF constraints, the flight model, the MPC's references and condensing, the MPC.
 CORE = (
-    "sim/ground.py",
-    "sim/integrator.py",
-    "sim/dynamics.py",
-    "harpy_control/bezier_gait.py",
-    "harpy_control/inverse_kinematics.py",
-    "harpy_control/leg_kinematics.py",
-    "harpy_control/vlip.py",
-    "harpy_control/reference_governor.py",
-    "harpy_control/grf_constraints.py",
-    "harpy_control/two_body_model.py",
-    "harpy_control/flight_references.py",
-    "harpy_control/mpc_condensing.py",
-    "harpy_control/mpc_solvers.py",
-    "harpy_control/flight_mpc.py",
+    "sim/physics/ground.py",
+    "sim/physics/integrator.py",
+    "sim/physics/dynamics.py",
+    "harpy_control/walking/bezier_gait.py",
+    "harpy_control/robot/leg_ik.py",
+    "harpy_control/robot/leg_kinematics.py",
+    "harpy_control/walking/vlip.py",
+    "harpy_control/erg/governor.py",
+    "harpy_control/erg/grf_constraints.py",
+    "harpy_control/flight/two_body_model.py",
+    "harpy_control/flight/references.py",
+    "harpy_control/flight/condensing.py",
+    "harpy_control/flight/qp_solvers.py",
+    "harpy_control/flight/mpc.py",
 )
 
 #: The tests mutmut may run (it picks, per mutant, those that cover the mutated function).
 TESTS = (
-    "tests/test_ground.py",
-    "tests/test_ground_closed_form.py",
-    "tests/test_integrator.py",
-    "tests/test_dynamics.py",
-    "tests/test_gait_ik.py",
-    "tests/test_inverse_kinematics.py",
-    "tests/test_leg_kinematics.py",
-    "tests/test_vlip_frontal.py",
-    "tests/test_reference_governor.py",
-    "tests/test_erg_closed_form.py",
-    "tests/test_grf_constraints.py",
-    "tests/test_erg_edges.py",
-    "tests/test_vlip_closed_form.py",
-    "tests/test_grf_closed_form.py",
-    "tests/test_two_body_model.py",
-    "tests/test_flight_mpc.py",
-    "tests/test_flight_edges.py",
-    "tests/test_mpc_kernel.py",
-    "tests/test_friction_patches.py",
-    "tests/test_disturbances.py",
-    "tests/test_linalg3.py",
+    "tests/physics/test_ground.py",
+    "tests/physics/test_ground_closed_form.py",
+    "tests/physics/test_integrator.py",
+    "tests/physics/test_dynamics.py",
+    "tests/walking/test_gait_ik.py",
+    "tests/robot/test_inverse_kinematics.py",
+    "tests/robot/test_leg_kinematics.py",
+    "tests/control/test_vlip_frontal.py",
+    "tests/erg/test_reference_governor.py",
+    "tests/erg/test_erg_closed_form.py",
+    "tests/erg/test_grf_constraints.py",
+    "tests/erg/test_erg_edges.py",
+    "tests/walking/test_vlip_closed_form.py",
+    "tests/erg/test_grf_closed_form.py",
+    "tests/flight/test_two_body_model.py",
+    "tests/flight/test_flight_mpc.py",
+    "tests/flight/test_flight_edges.py",
+    "tests/twins/test_mpc_kernel.py",
+    "tests/physics/test_friction_patches.py",
+    "tests/physics/test_disturbances.py",
+    "tests/numerics/test_linalg3.py",
 )
 
 EQUIVALENTS = ROOT / "tools" / "mutation_equivalents.toml"
@@ -101,7 +101,7 @@ def copy_tree(workdir: Path) -> None:
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(src, dst)
     # the compiled MPC tick, where it is built: so that the tests of its Python side
-    # (tests/test_mpc_kernel.py, which choose the compiled tick themselves) reach it
+    # (tests/twins/test_mpc_kernel.py, which choose the compiled tick themselves) reach it
     spec = importlib.util.find_spec("harpy_control._harpy_mpc")
     if spec is not None and spec.origin:
         built = Path(spec.origin)

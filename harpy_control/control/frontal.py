@@ -1,0 +1,115 @@
+"""Roll and yaw stabilisation through differential thrust (eq:thruster_frontal).
+
+    u_tL,F = [u_yaw, 0, u_roll],   u_tR,F = -u_tL,F
+
+The thrusters sit on the body's lateral axis at ``+-l``, so this pair is a pure moment on the
+torso: ``2 l u_roll`` about x (roll) and ``-2 l u_yaw`` about z (yaw), with no net force and
+no pitch. ``u_roll`` and ``u_yaw`` are PD laws on the torso's roll and yaw (towards zero roll
+and the reference heading); the gains are moments [N m/rad, N m s/rad], turned into forces
+with the thruster lever from the URDF.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from harpy_control.control.contract import Command, Controller, Observation
+from harpy_control.control.registry import register_controller
+from harpy_control.robot.model import RobotModel
+
+__all__ = ["FrontalStabilizer", "base_rpy"]
+
+
+def base_rpy(q: np.ndarray) -> tuple[float, float, float]:
+    """Roll, pitch, yaw [rad] (Z-Y-X) of the base quaternion ``q[3:7]`` (x, y, z, w)."""
+    x, y, z, w = (float(c) for c in q[3:7])
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+@register_controller
+class FrontalStabilizer(Controller):
+    """Roll/yaw PD by differential thrust.
+
+    The torso's own inertia is small (1e-3 kg m^2 in the paper), so at 100 Hz with
+    zero-order hold the damping must stay modest: ``kd_roll = 15`` chatters against the
+    thrust limit, 4 does not (measured on ``walk``).
+
+    Args:
+        kp_roll: Roll stiffness [N m/rad].
+        kd_roll: Roll damping [N m s/rad].
+        kp_yaw: Yaw stiffness [N m/rad].
+        kd_yaw: Yaw damping [N m s/rad].
+        yaw_ref: Reference heading [rad].
+        rate_hz: Controller rate [Hz].
+    """
+
+    name = "frontal_stabilizer"
+
+    def __init__(
+        self,
+        kp_roll: float = 150.0,
+        kd_roll: float = 4.0,
+        kp_yaw: float = 20.0,
+        kd_yaw: float = 1.0,
+        yaw_ref: float = 0.0,
+        rate_hz: float | None = 100.0,
+    ) -> None:
+        self.kp_roll, self.kd_roll = float(kp_roll), float(kd_roll)
+        self.kp_yaw, self.kd_yaw = float(kp_yaw), float(kd_yaw)
+        self.yaw_ref = float(yaw_ref)
+        self.rate_hz = rate_hz
+
+    def parameters(self) -> dict[str, Any]:
+        return {
+            "kp_roll": self.kp_roll,
+            "kd_roll": self.kd_roll,
+            "kp_yaw": self.kp_yaw,
+            "kd_yaw": self.kd_yaw,
+            "yaw_ref": self.yaw_ref,
+            "rate_hz": self.rate_hz,
+        }
+
+    def reset(self, robot: RobotModel, observation: Observation) -> None:
+        offsets = robot.params.thruster_offsets
+        if len(offsets) != 2:
+            raise ValueError("the frontal stabiliser needs exactly two thrusters")
+        self.half_lever = 0.5 * float(offsets[0, 1] - offsets[1, 1])  # l of eq:thruster_frontal
+
+    def moments(self, observation: Observation) -> tuple[float, float, float, float]:
+        """Roll and yaw moments the PD asks for [N m], and the roll and yaw [rad]."""
+        roll, _, yaw = base_rpy(observation.q)
+        yaw_err = math.remainder(yaw - self.yaw_ref, 2.0 * math.pi)
+        # world angular velocity of the base (v[3:6] is in the base frame)
+        x, y, z, w = (float(c) for c in observation.q[3:7])
+        omega = _rotate(x, y, z, w, observation.v[3:6])
+        m_roll = -(self.kp_roll * roll + self.kd_roll * omega[0])
+        m_yaw = -(self.kp_yaw * yaw_err + self.kd_yaw * omega[2])
+        return m_roll, m_yaw, roll, yaw_err
+
+    def step(self, observation: Observation) -> Command:
+        m_roll, m_yaw, roll, yaw_err = self.moments(observation)
+        u_roll = m_roll / (2.0 * self.half_lever)
+        u_yaw = -m_yaw / (2.0 * self.half_lever)
+        left = np.array([u_yaw, 0.0, u_roll])
+        return Command(
+            thrust=np.stack((left, -left)),
+            signals={"u_roll": u_roll, "u_yaw": u_yaw, "roll": roll, "yaw_error": yaw_err},
+        )
+
+
+def _rotate(x: float, y: float, z: float, w: float, vec: np.ndarray) -> tuple[float, ...]:
+    """Rotate ``vec`` by the unit quaternion (x, y, z, w)."""
+    vx, vy, vz = (float(c) for c in vec)
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return (
+        vx + w * tx + (y * tz - z * ty),
+        vy + w * ty + (z * tx - x * tz),
+        vz + w * tz + (x * ty - y * tx),
+    )

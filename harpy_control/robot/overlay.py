@@ -1,0 +1,236 @@
+"""A roles overlay: the ``<harpy>`` block of a URDF we did not draw, as a small TOML file.
+
+A URDF from elsewhere (example-robot-data's Bolt, say) has no ``<harpy>`` element and no
+thrusters. An overlay names the feet, the three joints of each leg, and the thrusters (the link
+each is fixed to, its position in that link's frame and its force limit)::
+
+    [[feet]]
+    side = "left"
+    frame = "FL_FOOT"
+
+    [[legs]]
+    side = "left"
+    hip_frontal = "FL_HAA"
+    hip_sagittal = "FL_HFE"
+    knee = "FL_KFE"
+
+    [[thrusters]]
+    side = "left"
+    parent = "base_link"
+    position = [0.0, 0.12, 0.0]   # [m], in the parent link's frame
+    max_force = 13.0              # [N]
+
+    (top level, before the tables: massless = ["FL_FOOT"], links whose zero-mass
+    <inertial> is dropped; and [params.<controller>], [scenarios] and [ground] tables, the
+    robot's gains, read by :mod:`harpy_control.control.tuning`, not here)
+
+(and the right side of each). :func:`apply_overlay` checks it against the URDF and writes one
+URDF text with the ``<harpy>`` element and a massless link per thruster (drawn as a small
+sphere), fixed to its parent:
+the robot is then loaded like Harpy, and a run's record holds that one text.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+from harpy_control.exceptions import MissingRoleError, RobotDescriptionError
+from harpy_control.robot.description import SIDES
+from harpy_control.robot.urdf_validation import parse_urdf_tree
+
+__all__ = ["load_overlay", "apply_overlay"]
+
+_KEYS = {"feet", "legs", "thrusters", "massless", "robot", "params", "ground", "scenarios"}
+_FOOT_KEYS = {"side", "frame"}
+_LEG_KEYS = {"side", "hip_frontal", "hip_sagittal", "knee"}
+_THRUSTER_KEYS = {"side", "parent", "position", "max_force", "name"}
+_THRUSTER_RADIUS = 0.02  # [m], the drawn sphere of an added thruster (no mass, no collision)
+
+
+def load_overlay(path: str | Path) -> dict[str, Any]:
+    """Read an overlay TOML file.
+
+    Raises:
+        RobotDescriptionError: The file cannot be read or is not TOML.
+    """
+    data = read_toml(path, "roles overlay")
+    data.setdefault("robot", {})
+    return data
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """A robot-side TOML file (``what`` names it in the errors: "roles overlay", "robot
+    file").
+
+    Raises:
+        RobotDescriptionError: The file cannot be read or is not TOML.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except OSError as exc:
+        raise RobotDescriptionError(f"cannot read {what} '{path}': {exc.strerror}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotDescriptionError(f"{what} '{path}' is not TOML: {exc}") from exc
+
+
+def _entries(overlay: dict[str, Any], key: str, allowed: set[str], origin: str) -> dict[str, dict]:
+    raw = overlay.get(key)
+    if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
+        raise MissingRoleError(f"roles overlay {origin}: [[{key}]] tables are missing")
+    by_side: dict[str, dict] = {}
+    for entry in raw:
+        unknown = sorted(set(entry) - allowed)
+        if unknown:
+            raise MissingRoleError(
+                f"roles overlay {origin}: [[{key}]] has unknown key(s) {unknown} "
+                f"(allowed: {sorted(allowed)})"
+            )
+        side = entry.get("side")
+        if side not in SIDES:
+            raise MissingRoleError(
+                f"roles overlay {origin}: [[{key}]] side {side!r} is not one of {list(SIDES)}"
+            )
+        if side in by_side:
+            raise MissingRoleError(f"roles overlay {origin}: two [[{key}]] for side '{side}'")
+        by_side[side] = entry
+    missing = [s for s in SIDES if s not in by_side]
+    if missing:
+        raise MissingRoleError(f"roles overlay {origin}: no [[{key}]] for side(s) {missing}")
+    return by_side
+
+
+def _name(entry: dict, key: str, where: str) -> str:
+    value = entry.get(key)
+    if not isinstance(value, str) or not value:
+        raise MissingRoleError(f"{where}: '{key}' must be a non-empty name")
+    return value
+
+
+def apply_overlay(urdf_text: str, overlay: dict[str, Any], origin: str = "overlay") -> str:
+    """The URDF text with the overlay's roles and thrusters written into it.
+
+    Args:
+        urdf_text: A URDF without a ``<harpy>`` element.
+        overlay: The overlay (see the module docstring), e.g. from :func:`load_overlay`.
+        origin: Where the overlay came from, for messages.
+
+    Raises:
+        MissingRoleError: A role names a link or joint the URDF does not have, a foot is not a
+            leaf link, a thruster has no positive finite ``max_force`` or no 3-number
+            ``position``, or a key is unknown.
+        RobotDescriptionError: The URDF already has a ``<harpy>`` element.
+    """
+    unknown = sorted(set(overlay) - _KEYS)
+    if unknown:
+        raise MissingRoleError(
+            f"roles overlay {origin}: unknown key(s) {unknown} (allowed: {sorted(_KEYS)})"
+        )
+    root = parse_urdf_tree(urdf_text)
+    if root.find("harpy") is not None:
+        raise RobotDescriptionError(
+            f"roles overlay {origin}: the URDF already has a <harpy> element; use one or the other"
+        )
+    links = {str(el.get("name")) for el in root.findall("link")}
+    joints = {str(el.get("name")) for el in root.findall("joint")}
+    parents = {str(p.get("link")) for j in root.findall("joint") for p in j.findall("parent")}
+
+    def link(name: str, where: str) -> str:
+        if name not in links:
+            raise MissingRoleError(
+                f"roles overlay {origin}: {where} '{name}' is not a link of the URDF "
+                f"(links: {sorted(links)})"
+            )
+        return name
+
+    harpy = ET.Element("harpy")
+    feet = _entries(overlay, "feet", _FOOT_KEYS, origin)
+    for side in SIDES:
+        where = f"{side} foot"
+        frame = link(_name(feet[side], "frame", f"roles overlay {origin}: {where}"), where)
+        if frame in parents:
+            raise MissingRoleError(
+                f"roles overlay {origin}: {where} '{frame}' is not a leaf link "
+                "(other links hang from it; a foot is the end of its leg)"
+            )
+        ET.SubElement(harpy, "foot", side=side, frame=frame)
+
+    thrusters = _entries(overlay, "thrusters", _THRUSTER_KEYS, origin)
+    new_links = []
+    for side in SIDES:
+        entry = thrusters[side]
+        where = f"roles overlay {origin}: {side} thruster"
+        parent = link(_name(entry, "parent", where), f"{side} thruster parent")
+        if "max_force" not in entry:
+            raise MissingRoleError(f"{where} has no max_force [N] (its thrust limit)")
+        max_force = entry["max_force"]
+        if (
+            isinstance(max_force, bool)
+            or not isinstance(max_force, int | float)
+            or not math.isfinite(max_force)
+            or max_force <= 0
+        ):
+            raise MissingRoleError(f"{where}: max_force {max_force!r} N is not a positive number")
+        position = entry.get("position")
+        if (
+            not isinstance(position, list)
+            or len(position) != 3
+            or not all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                for x in position
+            )
+        ):
+            raise MissingRoleError(f"{where}: position must be 3 finite numbers [m]")
+        name = entry.get("name", f"{side}_thruster")
+        if not isinstance(name, str) or name in links or name in joints:
+            raise MissingRoleError(f"{where}: name {name!r} is taken or not a name")
+        ET.SubElement(harpy, "thruster", side=side, frame=name, max_force=repr(float(max_force)))
+        new_links.append((name, parent, [float(x) for x in position]))
+
+    legs = _entries(overlay, "legs", _LEG_KEYS, origin)
+    for side in SIDES:
+        where = f"roles overlay {origin}: {side} leg"
+        names = {k: _name(legs[side], k, where) for k in ("hip_frontal", "hip_sagittal", "knee")}
+        for role, jname in names.items():
+            if jname not in joints:
+                raise MissingRoleError(
+                    f"{where} {role} joint '{jname}' is not a joint of the URDF "
+                    f"(joints: {sorted(joints)})"
+                )
+        ET.SubElement(harpy, "leg", side=side, **names)
+
+    massless = overlay.get("massless", [])
+    if not isinstance(massless, list) or not all(isinstance(m, str) for m in massless):
+        raise MissingRoleError(f"roles overlay {origin}: massless must be a list of link names")
+    for name in massless:
+        link(name, "massless link")
+    for el in root.findall("link"):
+        if el.get("name") in massless:
+            inertial = el.find("inertial")
+            mass = None if inertial is None else inertial.find("mass")
+            value = None if mass is None else float(mass.get("value", "nan"))
+            if value != 0.0:
+                raise MissingRoleError(
+                    f"roles overlay {origin}: massless link '{el.get('name')}' has mass "
+                    f"{value} kg; only a zero-mass <inertial> is dropped"
+                )
+            el.remove(inertial)
+
+    root.insert(0, harpy)
+    for name, parent, pos in new_links:
+        link_el = ET.SubElement(root, "link", name=name)
+        visual = ET.SubElement(link_el, "visual")  # a small sphere, for the viewer
+        ET.SubElement(ET.SubElement(visual, "geometry"), "sphere", radius=repr(_THRUSTER_RADIUS))
+        material = ET.SubElement(visual, "material", name="harpy_thruster")
+        ET.SubElement(material, "color", rgba="0.85 0.40 0.10 1.0")
+        joint = ET.SubElement(root, "joint", name=f"{name}_mount", type="fixed")
+        ET.SubElement(joint, "parent", link=parent)
+        ET.SubElement(joint, "child", link=name)
+        ET.SubElement(joint, "origin", xyz=" ".join(repr(x) for x in pos), rpy="0 0 0")
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"

@@ -1,0 +1,203 @@
+"""Compliant ground with Stribeck friction (eq:ground_model, eq:ground_forces).
+
+Normal force: a unilateral spring-damper with undamped rebound,
+``f_n = k delta + d max(d delta/dt, 0)`` for penetration ``delta > 0`` and 0 otherwise,
+which is the paper's ``u_gz = -k_gp p_Fz - k_gd dp_Fz/dt`` with ``k_gd = 0`` while the foot
+rises, times ``H(-p_Fz)``.
+
+Friction, per tangent axis (x and y on the ground, as in the paper): an elasto-plastic
+bristle model (LuGre with an elastic range, Dupont et al. 2002) whose steady state *is*
+eq:ground_model. With a load-normalised bristle deflection ``z`` [m] per axis,
+
+    g(v)   = mu_c + (mu_s - mu_c) exp(-(v / v_s)^2)          (Stribeck curve)
+    dz/dt  = v - alpha(z, v) sigma0 |v| z / g(v)
+    f_t    = -f_n (sigma0 z + sigma1 dz/dt) - mu_v v
+
+While sliding steadily, ``alpha = 1``, ``dz/dt = 0`` and ``f_t = -g(v) f_n sgn(v) - mu_v v``:
+exactly the paper's friction law, with no regularised ``sgn``. While the foot is loaded
+below ``elastic_fraction`` of ``mu_s f_n``, ``alpha = 0`` and the bristle is a pure stiff
+spring (``sigma0 f_n`` [N/m]): a stance foot holds its place (true stiction). Plain LuGre
+(``alpha = 1`` throughout) lets a foot loaded at 70 % of its friction drift by millimetres
+over a stance as the load oscillates; the elastic range removes that drift, and the ODE
+still has no stiff ``sgn`` transition for RK4 to resolve (:func:`yield_fraction`). Without
+contact the deflection relaxes to zero with time constant ``release_time``.
+
+On every surface the depth the normal spring sees is at most ``depth_cap`` (2 cm: a
+standing foot sinks 2.5 mm, a landing about 5 mm), so a point that ends up deep in a solid
+(a foot pushed down beside a box, then sliding out under its edge) meets a bounded force, not
+a penalty of hundreds of newtons on a link of a few grams.
+
+On a box's faces and edges (any surface but the ground) the same laws hold with three more
+bounds, because there a light link (the shank) can meet the surface sideways, where its
+effective mass along the normal is a few grams and a stiff penalty entered fast would make
+RK4 diverge: the damping force is at most the spring force (``min(d delta', k delta)``,
+still undamped on rebound), and the friction sees at most ``box_friction_load`` of normal
+force and at most ``box_slide_cap`` of sliding speed in the bristle's relaxation. Each bound
+is inactive in an ordinary step onto a box (depths of a millimetre, loads of the robot's
+weight, feet at rest).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from harpy_control.exceptions import ScenarioError
+from sim.physics.contact import GROUND, NO_CONTACT, Contact
+
+__all__ = ["GroundParams", "GroundModel", "stribeck_coefficient"]
+
+
+@dataclass(frozen=True)
+class GroundParams:
+    """Ground model parameters (paper section IV-A, plus the choices it leaves open).
+
+    Attributes:
+        k: Normal stiffness k_gp [N/m].
+        d: Normal damping k_gd while penetrating [N s/m].
+        mu_s: Static friction coefficient.
+        mu_c: Coulomb friction coefficient.
+        mu_v: Viscous friction coefficient [N s/m].
+        v_s: Stribeck velocity [m/s] (not given in the paper).
+        breakaway: Bristle deflection at breakaway [m]; the load-normalised bristle
+            stiffness is ``sigma0 = mu_s / breakaway`` [1/m]. Fixing the deflection rather
+            than ``sigma0`` keeps the bristle ODE equally fast on ice and on rubber.
+        sigma1: Load-normalised bristle damping [s/m].
+        release_time: Relaxation time of the bristle deflection out of contact [s].
+        depth_cap: Largest depth the normal spring sees, on every surface [m].
+        box_friction_load: Largest normal force a box surface's friction sees [N].
+        box_slide_cap: Largest sliding speed in a box surface's bristle relaxation [m/s].
+        elastic_fraction: Fraction of the steady (break-away) deflection up to which the
+            bristle is purely elastic (:func:`yield_fraction`): a foot loaded below this
+            fraction of its friction holds its place exactly. 0.75 covers the walking
+            governor's default friction assumption (``friction_margin``); nearer 1 the
+            yield's half sine gets steep and the bristle ODE stiff. 0: plain LuGre.
+    """
+
+    k: float = 8000.0
+    d: float = 268.0
+    mu_s: float = 0.6
+    mu_c: float = 0.54
+    mu_v: float = 0.85
+    v_s: float = 0.02
+    breakaway: float = 6e-4
+    sigma1: float = 0.1
+    release_time: float = 0.002
+    depth_cap: float = 0.02
+    box_friction_load: float = 80.0
+    box_slide_cap: float = 2.0
+    elastic_fraction: float = 0.75
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, int | float) or not math.isfinite(value) or value < 0.0:
+                raise ScenarioError(f"ground parameter {f.name} = {value!r} must be >= 0")
+        for name in ("k", "v_s", "breakaway", "release_time", "depth_cap",
+                     "box_friction_load", "box_slide_cap"):  # fmt: skip
+            if getattr(self, name) <= 0.0:
+                raise ScenarioError(f"ground parameter {name} must be positive")
+        if self.mu_c > self.mu_s:
+            raise ScenarioError(
+                f"ground mu_c = {self.mu_c} exceeds mu_s = {self.mu_s} (Coulomb above static)"
+            )
+        if self.mu_s <= 0.0:
+            raise ScenarioError("ground parameter mu_s must be positive")
+        if self.elastic_fraction >= 1.0:
+            raise ScenarioError(
+                f"ground elastic_fraction = {self.elastic_fraction} must be below 1"
+            )
+
+    @property
+    def sigma0(self) -> float:
+        """Load-normalised bristle stiffness ``mu_s / breakaway`` [1/m]."""
+        return self.mu_s / self.breakaway
+
+
+def yield_fraction(z: float, v: float, g: float, sigma0: float, elastic: float) -> float:
+    """The elasto-plastic bristle's yield ``alpha(z, v)`` (Dupont et al. 2002): 0 while the
+    deflection ``|z|`` is at most ``elastic`` of its steady value ``g / sigma0`` or the
+    motion unloads it (``v z <= 0``), 1 from the steady value on, a half sine between.
+
+    ``dz/dt = v - alpha sigma0 |v| z / g``: below the elastic range the bristle is a pure
+    spring (``dz/dt = v``), so a foot loaded below it never drifts, however the load
+    oscillates; at and past the steady deflection it is LuGre's law. ``elastic = 0`` is
+    LuGre's law throughout (``alpha = 1``).
+    """
+    if elastic <= 0.0:  # LuGre's own law
+        return 1.0
+    a = abs(z)
+    z_ss = g / sigma0
+    z_ba = elastic * z_ss
+    if v * z <= 0.0 or a <= z_ba:
+        return 0.0
+    if a >= z_ss:
+        return 1.0
+    return 0.5 + 0.5 * math.sin(math.pi * (a - 0.5 * (z_ss + z_ba)) / (z_ss - z_ba))
+
+
+def stribeck_coefficient(speed: float, params: GroundParams) -> float:
+    """The Stribeck curve ``g(v) = mu_c + (mu_s - mu_c) exp(-(v/v_s)^2)``."""
+    u = speed / params.v_s
+    return params.mu_c + (params.mu_s - params.mu_c) * math.exp(-(u * u))
+
+
+class GroundModel:
+    """Contact force of one point on a surface, and its bristle-state derivative."""
+
+    def __init__(self, params: GroundParams | None = None) -> None:
+        self.params = params if params is not None else GroundParams()
+
+    def force(
+        self,
+        contact: Contact,
+        velocity: tuple[float, float, float],
+        bristle: tuple[float, float],
+        params: GroundParams | None = None,
+    ) -> tuple[tuple[float, float, float], tuple[float, float], float]:
+        """Contact force on the point, world frame.
+
+        Args:
+            contact: The terrain query for the point.
+            velocity: The point's world-frame velocity [m/s].
+            bristle: Bristle deflections along the contact's two tangents [m].
+            params: The surface's parameters where they differ from the model's own (a
+                friction patch); ``None``: the model's.
+
+        Returns:
+            ``(force [N], d bristle/dt [m/s], normal force [N])``.
+        """
+        p = self.params if params is None else params
+        z1, z2 = bristle
+        if contact.surface == NO_CONTACT:
+            rate = -1.0 / p.release_time
+            return (0.0, 0.0, 0.0), (rate * z1, rate * z2), 0.0
+        vx, vy, vz = velocity
+        n = contact.normal.tolist()
+        t1, t2 = (t.tolist() for t in contact.tangents)
+        penetration_rate = -(n[0] * vx + n[1] * vy + n[2] * vz)
+        v1 = t1[0] * vx + t1[1] * vy + t1[2] * vz
+        v2 = t2[0] * vx + t2[1] * vy + t2[2] * vz
+        s1, s2 = abs(v1), abs(v2)
+        if contact.surface == GROUND:
+            fn = p.k * min(contact.depth, p.depth_cap)
+            if penetration_rate > 0.0:  # undamped rebound: damping only while going in
+                fn += p.d * penetration_rate
+            load = fn
+        else:  # a box: the bounded law (module docstring)
+            spring = p.k * min(contact.depth, p.depth_cap)
+            fn = spring + (min(p.d * penetration_rate, spring) if penetration_rate > 0.0 else 0.0)
+            load = min(fn, p.box_friction_load)
+            s1, s2 = min(s1, p.box_slide_cap), min(s2, p.box_slide_cap)
+        g1, g2 = stribeck_coefficient(v1, p), stribeck_coefficient(v2, p)
+        e = p.elastic_fraction
+        dz1 = v1 - yield_fraction(z1, v1, g1, p.sigma0, e) * p.sigma0 * s1 * z1 / g1
+        dz2 = v2 - yield_fraction(z2, v2, g2, p.sigma0, e) * p.sigma0 * s2 * z2 / g2
+        f1 = -load * (p.sigma0 * z1 + p.sigma1 * dz1) - p.mu_v * v1
+        f2 = -load * (p.sigma0 * z2 + p.sigma1 * dz2) - p.mu_v * v2
+        force = (
+            fn * n[0] + f1 * t1[0] + f2 * t2[0],
+            fn * n[1] + f1 * t1[1] + f2 * t2[1],
+            fn * n[2] + f1 * t1[2] + f2 * t2[2],
+        )
+        return force, (dz1, dz2), fn

@@ -1,0 +1,57 @@
+"""The examples run, headless, and the user controller example does what it says."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from test_simulator import RampedPush, run_stand
+
+from harpy_control import RobotModel
+from harpy_control.control.registry import make_controller
+from sim.scenario.metrics import compute_metrics
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_stand_example_runs(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "stand.py"), "--duration", "0.3"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "status ok" in proc.stdout
+
+
+def test_user_yaw_damper_composes_with_the_standing_controller(stand_scenario) -> None:
+    """Summed with standing_pd, the example's differential thrust damps the yaw sway that a
+    sideways push excites."""
+    damper = make_controller(f"{ROOT / 'examples' / 'yaw_damper.py'}:YawDamper")
+    plain = run_stand(RobotModel.load(), stand_scenario, 2.5, extra=[RampedPush(2.0)])
+    damped = run_stand(RobotModel.load(), stand_scenario, 2.5, extra=[RampedPush(2.0), damper])
+    assert plain.status == damped.status == "ok"
+    yaw_plain = compute_metrics(plain)["max_abs_yaw_deg"]
+    yaw_damped = compute_metrics(damped)["max_abs_yaw_deg"]
+    assert yaw_damped < 0.7 * yaw_plain
+    # its thrust went through the loop, within the URDF's limits
+    assert np.abs(damped["thrust"][:, :, 0]).max() > 0.0
+    assert "yaw_rate" in damped.signals
+
+
+def test_the_readme_api_example_runs(tmp_path: Path) -> None:
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Ten lines of API", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    assert len(code.strip().splitlines()) <= 10
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    grf, weight = map(float, proc.stdout.split())
+    assert abs(grf - weight) < 0.01 * weight
+    assert (tmp_path / "stand.npz").is_file()

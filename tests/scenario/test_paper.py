@@ -1,0 +1,108 @@
+"""The paper's walk-stand-jump run end to end (issue 7): the main job's outputs and
+metrics, the metrics from its record alone, and the run on an edited URDF."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import URDF, run_harpy
+
+from harpy_control.io.record import Record
+from sim.scenario.metrics import compute_metrics
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    proc = run_harpy(
+        "run", "paper", "--html", "replay.html", "--plot", "fig5.png", "--metrics", "m.json",
+        "--log", "run.npz", "--no-progress", cwd=out,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return out, json.loads((out / "m.json").read_text())
+
+
+def test_the_main_job_meets_the_done_when(paper_run) -> None:
+    out, m = paper_run
+    assert m["status"] == "ok" and m["fell"] is False
+    assert m["cycles_completed"] == 16
+    assert m["duration_s"] <= 13.5
+    assert m["obstacle_contacts"] == 0
+    assert m["min_box_clearance_m"] >= 0.05  # every link from each box, the whole run
+    assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
+    assert m["min_h_w"] >= -1e-6  # over every ERG tick, nothing left out
+    # the same ticks on the rows without the phase-in's slack: never above the enforced
+    # value (the slack only relaxes), and recomputed from the record's own signal
+    rows = Record.load(out / "run.npz")["signal/h_w_raw"]
+    assert m["min_h_w_raw"] == float(np.nanmin(rows)) <= m["min_h_w"] + 1e-9
+    assert m["slip_events"] == 0  # counted from each foot's first loaded instant
+    assert m["min_h_r"] < 0.0  # the ERG had work to do
+    assert m["jumps"] == 2 and m["flight_rms_com_error_m"] < 0.12  # measured 0.09
+    assert m["landing_min_foot_ahead_m"] >= 0.0
+    assert m["wall_s"] > 0.0 and m["rtf"] > 0.0
+
+
+def test_the_paper_timeline_ends_by_12_75_s(paper_run) -> None:
+    """16 cycles in 12 s as in the paper, with one cycle of margin: the last cycle ends by
+    12.75 s; each flight, lift-off to touchdown, inside its two cycles (1.5 s)."""
+    out, m = paper_run
+    rec = Record.load(out / "run.npz")
+    done = rec.signals["cycles_completed"]
+    t = rec["t"]
+    assert t[np.flatnonzero(done >= 13)[0]] < 12.75 - 3 * 0.75 + 1e-6  # the last walk began
+    walk = rec["mode"] == rec.mode_names.index("walk")
+    last_walk = np.flatnonzero(walk)[-1]
+    assert t[last_walk] <= 12.75  # 3 steps of 0.75 s from there
+    assert m["max_airborne_s"] <= 1.5
+
+
+def test_the_main_job_writes_its_replay_and_figure(paper_run) -> None:
+    out, _ = paper_run
+    html = (out / "replay.html").read_bytes()
+    assert html.startswith(b"<!DOCTYPE html>") and len(html) < 3_000_000
+    assert (out / "fig5.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_metrics_from_the_record_alone_equal_the_run(paper_run) -> None:
+    out, m = paper_run
+    again = compute_metrics(Record.load(out / "run.npz"))
+    assert set(again) == set(m)
+    for key, value in m.items():
+        other = again[key]
+        if isinstance(other, float) and not math.isfinite(other):
+            other = None  # written as JSON null
+        assert other == value, key
+
+
+def test_an_edited_urdf_still_completes_the_run(tmp_path: Path) -> None:
+    """Torso mass +10 %, thigh +2 cm (knee joint and knee motor moved): every controller
+    derives its model from the file, and the run completes its 16 cycles."""
+    text = URDF.read_text()
+    edited = text.replace('<mass value="2.0"/>', '<mass value="2.2"/>', 1)
+    edited = edited.replace('<origin xyz="-0.1 0 -0.3"', '<origin xyz="-0.1 0 -0.32"')
+    edited = edited.replace(
+        '<origin xyz="0 0 -0.3" rpy="0 0 0"/>\n      <mass value="0.5"/>',
+        '<origin xyz="0 0 -0.32" rpy="0 0 0"/>\n      <mass value="0.5"/>',
+    )
+    assert edited.count("-0.32") == 4 and '<mass value="2.2"/>' in edited
+    (tmp_path / "edited.urdf").write_text(edited)
+    proc = run_harpy(
+        "run", "paper", "--urdf", "edited.urdf", "--metrics", "m.json", "--no-progress",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads((tmp_path / "m.json").read_text())
+    assert m["cycles_completed"] == 16 and m["fell"] is False
+    assert m["weight_n"] == pytest.approx(4.3 * 9.81, rel=1e-3)
+
+
+def test_the_readme_main_command_is_this_job() -> None:
+    readme = (URDF.parent.parent / "README.md").read_text()
+    block = readme.split("<!-- ci:main-command -->", 1)[1].split("```")[1]
+    assert (
+        "harpy run paper --html replay.html --plot fig5.png --metrics m.json --log run.npz" in block
+    )

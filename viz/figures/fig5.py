@@ -1,0 +1,514 @@
+"""The paper's Fig. 5 for a run, drawn as a figure for a paper.
+
+Three panels, read from the record alone:
+
+- **(a) key frames**: stick figures of the robot (torso outline, each leg's hips, knee and
+  foot, from Pinocchio's kinematics of the record's URDF) over the terrain, in the x-z plane
+  of the world frame. Frames are kept where the torso has moved at least
+  :attr:`Fig5Options.key_spacing` from the last kept one (a robot standing still gives one
+  frame, not a pile), plus the first and last; each carries its time, the labels on two
+  alternating rows. The CoM's path is drawn thin.
+- **(b) time histories**, world frame: the body position ``p_B`` in x and in z on their own
+  axes with the body reference ``x_r`` (the record's ``signal/x_r``), the body orientation,
+  the net thrust, each thruster's vertical force and each foot's normal force, named by the
+  URDF's roles (left, right). A strip above them marks the schedule: each mode of the
+  record (walk, stand, crouch, flight, recover) as a coloured span with its name, and the
+  supervisor's segments (``signal/segment``) by vertical lines through every panel; the
+  flights are shaded in every panel.
+- **(c) the ERG's constraints**: the tightest row of ``h_r`` (the target reference) and of
+  ``h_w`` (the applied one) [N] over a window, on a symmetric-log axis (linear within
+  ``+-``:attr:`Fig5Options.linthresh`), so ``h_w`` near zero is readable beside ``h_r`` of
+  hundreds of newtons. The window is, in order: the ``window`` argument (``--window
+  T0,T1``), the scenario's ``[plot] window = [t0, t1]``, or the longest stretch where
+  ``h_r < 0`` padded by 0.3 s (the whole run when there is none).
+
+Legends sit outside the axes, right of them, so none covers a data line. The figure's
+title names the scenario, says what it shows and how the run ended. :func:`fig5_pages`
+gives the panels as separate figures (a PDF's pages); :func:`plot_fig5` one figure.
+matplotlib is imported through its Agg canvas only (no pyplot).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from harpy_control.exceptions import HarpyError, RecordError
+from harpy_control.io.record import Record
+from viz.figures.signals import rpy_deg
+
+__all__ = [
+    "Fig5Options",
+    "fig5_pages",
+    "fig5_window",
+    "key_frames",
+    "plot_fig5",
+]
+
+_MODE_COLORS = {
+    "walk": "#c6dbef",
+    "stand": "#e5e5e5",
+    "crouch": "#fdd0a2",
+    "flight": "#fcbba1",
+    "recover": "#c7e9c0",
+}
+_OTHER_COLORS = ("#dadaeb", "#fee391", "#d9f0d3", "#f2f2f2")
+_FLIGHT = "flight"
+MAX_KEY_FRAMES = 45
+"""Panel (a) keeps its key frames at least ``course length / MAX_KEY_FRAMES`` apart."""
+_REFERENCES = {  # signal: (legend name, the modes in which it is the reference)
+    "x_r": ("x_r, walking reference", ("walk", "stand")),
+    "flight_com_ref": ("CoM reference, flight", ("flight",)),
+}
+_PAD_S = 0.3
+_LEGEND = {"loc": "upper left", "bbox_to_anchor": (1.005, 1.0), "borderaxespad": 0.0}
+
+
+@dataclass(frozen=True)
+class Fig5Options:
+    """How Fig. 5 is drawn.
+
+    Attributes:
+        window: Panel (c)'s time window ``(t0, t1)`` [s]; ``None``: the scenario's, else
+            automatic (see the module docstring).
+        key_spacing: Least distance of the torso between two key frames [m] (longer on
+            a long course: :data:`MAX_KEY_FRAMES`).
+        linthresh: Panel (c)'s symmetric-log axis is linear within this [N].
+        width: Figure width [in].
+    """
+
+    window: tuple[float, float] | None = None
+    key_spacing: float = 0.3
+    linthresh: float = 1.0
+    width: float = 12.0
+
+    def __post_init__(self) -> None:
+        if self.window is not None:
+            check_window(self.window, "Fig5Options.window")
+        for name in ("key_spacing", "linthresh", "width"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise HarpyError(f"Fig5Options.{name} = {value!r} must be positive")
+
+
+def check_window(window: Any, where: str) -> tuple[float, float]:
+    """``(t0, t1)`` as floats with ``0 <= t0 < t1``, finite.
+
+    Raises:
+        HarpyError: Naming ``where`` and the value.
+    """
+    try:
+        t0, t1 = (float(x) for x in window)
+    except (TypeError, ValueError) as exc:
+        raise HarpyError(f"{where} = {window!r} must be two times [s], t0 < t1") from exc
+    if not (math.isfinite(t0) and math.isfinite(t1) and 0.0 <= t0 < t1):
+        raise HarpyError(f"{where} = {window!r} must be two times [s] with 0 <= t0 < t1")
+    return t0, t1
+
+
+def _matplotlib() -> tuple[Any, Any]:
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise HarpyError(
+            "plots need matplotlib, which is not installed: pip install 'harpy-control[plot]'"
+        ) from exc
+    return Figure, FigureCanvasAgg
+
+
+def _tightest(record: Record, name: str) -> np.ndarray | None:
+    """The smallest row of a constraint signal at each step (NaN where none is in force)."""
+    values = record.signals.get(name)
+    if values is None:
+        return None
+    arr = np.asarray(values, dtype=float).reshape(len(record["t"]), -1)
+    with np.errstate(all="ignore"):
+        return np.fmin.reduce(arr, axis=1)
+
+
+def fig5_window(record: Record, window: tuple[float, float] | None = None) -> tuple[float, float]:
+    """Panel (c)'s window [s] (see the module docstring), within the run.
+
+    Raises:
+        HarpyError: The window, or the scenario's ``[plot] window``, is malformed or does
+            not overlap the run.
+    """
+    t = record["t"]
+    end = float(t[-1]) if len(t) else 0.0
+    if window is None:
+        plot = record.scenario.get("plot")
+        if isinstance(plot, dict) and "window" in plot:
+            window = check_window(plot["window"], "scenario plot.window")
+    if window is not None:
+        t0, t1 = check_window(window, "--window")
+        if t0 > end:
+            raise HarpyError(f"window [{t0:g}, {t1:g}] s starts after the run ends ({end:g} s)")
+        return t0, min(t1, end) if min(t1, end) > t0 else t1
+    h_r = _tightest(record, "h_r")
+    neg = np.flatnonzero(h_r < 0.0) if h_r is not None else np.array([], dtype=int)
+    if neg.size == 0:
+        return 0.0, max(end, 1e-9)
+    gaps = np.flatnonzero(np.diff(neg) > 1)
+    starts, ends = np.r_[neg[0], neg[gaps + 1]], np.r_[neg[gaps], neg[-1]]
+    j = int(np.argmax(ends - starts))
+    return max(0.0, float(t[starts[j]]) - _PAD_S), min(end, float(t[ends[j]]) + _PAD_S)
+
+
+def _stick_points(robot: Any, data: Any, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Torso outline and each leg's chain (torso origin, hips, knee, foot), world x-z [m]."""
+    import pinocchio as pin
+
+    model = robot.model
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacements(model, data)
+    base = data.oMi[1]
+    half = np.array([0.06, 0.0, 0.08])
+    corners = [
+        base.act(half * np.array([sx, 0.0, sz]))
+        for sx, sz in ((1, 1), (1, -1), (-1, -1), (-1, 1), (1, 1))
+    ]
+    legs = []
+    for leg, fid in zip(robot.description.legs, robot.foot_ids, strict=True):
+        chain = [base.translation] + [
+            data.oMi[model.getJointId(name)].translation for name in leg.names
+        ]
+        chain.append(data.oMf[fid].translation)
+        legs.append(np.array(chain)[:, [0, 2]])
+    return np.array(corners)[:, [0, 2]], legs
+
+
+def key_frames(q: np.ndarray, spacing: float) -> list[int]:
+    """Rows kept as key frames: the first, each where the torso (x, z) has moved at least
+    ``spacing`` [m] from the last kept one, and the last (which replaces a kept one within
+    half a spacing of it; a run that never moved has one key frame)."""
+    xz = q[:, [0, 2]]
+    keep = [0]
+    for i in range(1, len(q)):
+        if np.hypot(*(xz[i] - xz[keep[-1]])) >= spacing:
+            keep.append(i)
+    last = len(q) - 1
+    if keep[-1] != last:
+        near = np.hypot(*(xz[last] - xz[keep[-1]])) < 0.5 * spacing
+        if not near:
+            keep.append(last)
+        elif len(keep) > 1:  # the last frame replaces one close by (a run never moved: the first)
+            keep[-1] = last
+    return keep
+
+
+def _mode_spans(record: Record) -> list[tuple[int, int, str]]:
+    """``(first row, last row + 1, mode name)`` of each stretch of one mode."""
+    modes = np.asarray(record["mode"])
+    if modes.size == 0:
+        return []
+    edges = np.r_[0, np.flatnonzero(np.diff(modes)) + 1, len(modes)]
+    names = record.mode_names
+    return [
+        (int(a), int(b), names[int(modes[a])] if 0 <= modes[a] < len(names) else str(modes[a]))
+        for a, b in zip(edges[:-1], edges[1:], strict=True)
+    ]
+
+
+def _segment_starts(record: Record) -> np.ndarray:
+    """Times [s] at which the supervisor's schedule moves to its next segment."""
+    seg = record.signals.get("segment")
+    if seg is None:
+        return np.zeros(0)
+    seg = np.asarray(seg, dtype=float).reshape(-1)
+    with np.errstate(invalid="ignore"):
+        moved = np.flatnonzero(np.diff(seg) != 0) + 1
+    moved = [i for i in moved if np.isfinite(seg[i]) and np.isfinite(seg[i - 1])]
+    return record["t"][moved] if len(moved) else np.zeros(0)
+
+
+def _mode_color(name: str, names: tuple[str, ...]) -> str:
+    if name in _MODE_COLORS:
+        return _MODE_COLORS[name]
+    others = [n for n in names if n not in _MODE_COLORS]
+    k = others.index(name) if name in others else 0
+    return _OTHER_COLORS[k % len(_OTHER_COLORS)]
+
+
+def _title(record: Record) -> str:
+    name = str(record.scenario.get("name", "run"))
+    what = str(record.scenario.get("description", "")).strip()
+    facts = [record.status + (f" ({record.message})" if record.message else "")]
+    facts.append(f"{record.duration:.2f} s simulated")
+    head = f"{name}: {what}" if what else name
+    return f"Fig. 5 — {head} ({', '.join(facts)})"
+
+
+class _Drawing:
+    """What every panel reads, computed once."""
+
+    def __init__(self, record: Record, options: Fig5Options) -> None:
+        from harpy_control.robot.model import RobotModel
+
+        t = record["t"]
+        if len(t) == 0:
+            raise RecordError("record has no rows to plot")
+        self.record, self.options = record, options
+        self.t, self.q = t, record["q"]
+        self.robot = RobotModel(record.urdf, "the record's URDF")
+        description = self.robot.description
+        self.thrusters = [f"{r.side} thruster" for r in description.thrusters]
+        self.feet = [f"{leg.side} foot" for leg in description.legs]
+        self.spans = _mode_spans(record)
+        self.flight = np.zeros(len(t), dtype=bool)
+        for a, b, name in self.spans:
+            if name == _FLIGHT:
+                self.flight[a:b] = True
+        self.segments = _segment_starts(record)
+        self.references = {
+            name: ref for name in _REFERENCES if (ref := self._reference(name)) is not None
+        }
+
+    def _reference(self, name: str) -> np.ndarray | None:
+        """A reference signal as world (x, z) [m], NaN outside the modes it drives (a
+        signal is held between its controller's ticks, so it would go on showing a stale
+        value); in every row when the record has none of those modes."""
+        values = self.record.signals.get(name)
+        n = len(self.t)
+        if values is None or values.ndim != 2 or values.shape[0] != n:
+            return None
+        values = np.asarray(values, dtype=float)
+        xz = values[:, [0, 2]] if values.shape[1] == 3 else values[:, :2]
+        modes = [m for m in _REFERENCES[name][1] if m in self.record.mode_names]
+        if modes:
+            codes = [self.record.mode_names.index(m) for m in modes]
+            xz = np.where(np.isin(self.record["mode"], codes)[:, None], xz, np.nan)
+        return xz
+
+    # ------------------------------------------------------------------ (a)
+    def key_frames(self, fig: Any) -> None:
+        import pinocchio as pin
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Rectangle
+
+        q, t = self.q, self.t
+        ax = fig.add_subplot(1, 1, 1)
+        ax.axhline(0.0, color="0.3", linewidth=1.0)
+        for box in self.record.scenario.get("terrain", {}).get("boxes", []):
+            (cx, _, cz), (sx, _, sz) = box["center"], box["size"]
+            ax.add_patch(Rectangle((cx - sx / 2, cz - sz / 2), sx, sz, color="0.6", zorder=1))
+        data = self.robot.model.createData()
+        com = np.array(
+            [
+                pin.centerOfMass(self.robot.model, data, qi, False)
+                for qi in q[:: max(1, len(q) // 2000)]
+            ]
+        )
+        ax.plot(com[:, 0], com[:, 2], color="0.5", linewidth=0.6, linestyle=":")
+        # at most about MAX_KEY_FRAMES over the course, so the time stamps never collide
+        spacing = max(self.options.key_spacing, float(np.ptp(q[:, 0])) / MAX_KEY_FRAMES)
+        keys = key_frames(q, spacing)
+        top = 0.0
+        for n, i in enumerate(keys):
+            torso, legs = _stick_points(self.robot, data, q[i])
+            color = "C3" if self.flight[i] else "C0"
+            ax.plot(torso[:, 0], torso[:, 1], color=color, linewidth=0.9)
+            for k, chain in enumerate(legs):
+                ax.plot(chain[:, 0], chain[:, 1], color=color, linewidth=0.9, alpha=1.0 - 0.45 * k)
+            head = float(torso[:, 1].max())
+            top = max(top, head)
+            ax.annotate(
+                f"{t[i]:.1f} s",
+                (float(q[i, 0]), head),
+                xytext=(0, 4 + 10 * (n % 2)),
+                textcoords="offset points",
+                ha="center",
+                va="bottom",
+                fontsize=7,
+                color=color,
+            )
+        x_lo, x_hi = float(q[:, 0].min()) - 0.4, float(q[:, 0].max()) + 0.4
+        ax.set_xlim(x_lo, x_hi)
+        ax.set_ylim(-0.05, top + 0.25)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m] (world)")
+        ax.set_ylabel("z [m] (world)")
+        handles = [
+            Line2D([], [], color="C0", label="on the ground"),
+            Line2D([], [], color="C3", label="in flight"),
+            Line2D([], [], color="0.5", linestyle=":", label="CoM path"),
+        ]
+        ax.legend(handles=handles, fontsize="small", frameon=False, **_LEGEND)
+        ax.set_title(
+            f"(a) key frames, at least {spacing:.2g} m apart, with their "
+            "times (left leg dark, right leg light)",
+            fontsize="medium",
+        )
+
+    # ------------------------------------------------------------------ (b)
+    def histories(self, fig: Any) -> None:
+        from matplotlib.patches import Patch
+
+        t, q, record = self.t, self.q, self.record
+        rpy = rpy_deg(q[:, 3:7])
+        thrust, grf = record["thrust"], record["grf"]
+        net = thrust.sum(axis=1)
+        refs = [
+            (xz, _REFERENCES[name][0], style)
+            for (name, xz), style in zip(
+                self.references.items(), ({"linestyle": "--"}, {"linestyle": ":"}), strict=False
+            )
+        ]
+        panels: list[tuple[str, list[tuple[np.ndarray, str, dict[str, Any]]]]] = [
+            (
+                "body x [m]",
+                [(q[:, 0], "p_B x", {})] + [(xz[:, 0], f"{lab} x", st) for xz, lab, st in refs],
+            ),
+            (
+                "body z [m]",
+                [(q[:, 2], "p_B z", {})] + [(xz[:, 1], f"{lab} z", st) for xz, lab, st in refs],
+            ),
+            (
+                "orientation [deg]",
+                [(rpy[:, i], n, {}) for i, n in enumerate(("roll", "pitch", "yaw"))],
+            ),
+            ("net thrust [N]", [(net[:, 0], "u_x", {}), (net[:, 2], "u_z", {})]),
+            (
+                "thruster f_z [N]",
+                [(thrust[:, k, 2], n, {}) for k, n in enumerate(self.thrusters)],
+            ),
+            (
+                "normal force [N]",
+                [(grf[:, k, 2], n, {}) for k, n in enumerate(self.feet)],
+            ),
+        ]
+        grid = fig.add_gridspec(len(panels) + 1, 1, height_ratios=(0.35,) + (1.0,) * len(panels))
+        strip = fig.add_subplot(grid[0])
+        self._schedule_strip(strip)
+        axes = []
+        for row, (label, lines) in enumerate(panels, start=1):
+            ax = fig.add_subplot(grid[row], sharex=strip)
+            axes.append(ax)
+            self._shade_flight(ax)
+            for values, name, style in lines:
+                ax.plot(t, values, label=name, linewidth=0.9, **style)
+            for ts in self.segments:
+                ax.axvline(ts, color="0.35", linewidth=0.6, linestyle=(0, (4, 3)))
+            ax.set_ylabel(label)
+            handles, labels = ax.get_legend_handles_labels()
+            if self.flight.any():
+                handles.append(Patch(color=_MODE_COLORS[_FLIGHT], alpha=0.6))
+                labels.append("flight")
+            ax.legend(handles, labels, fontsize="small", frameon=False, **_LEGEND)
+            if row < len(panels):
+                ax.tick_params(labelbottom=False)
+        axes[-1].set_xlabel("time [s]")
+        axes[-1].set_xlim(float(t[0]), float(t[-1]))
+        strip.set_title(
+            "(b) time histories (world frame): the schedule's modes on top, its segments "
+            "dashed, flights shaded",
+            fontsize="medium",
+        )
+
+    def _schedule_strip(self, ax: Any) -> None:
+        t = self.t
+        end = float(t[-1]) + float(self.record.meta.get("dt", 0.0))
+        names = self.record.mode_names
+        width = end - float(t[0])
+        for a, b, name in self.spans:
+            t0, t1 = float(t[a]), (float(t[b]) if b < len(t) else end)
+            ax.axvspan(t0, t1, color=_mode_color(name, names), linewidth=0)
+            short = (t1 - t0) < 0.045 * width
+            ax.text(
+                0.5 * (t0 + t1),
+                0.5,
+                name,
+                ha="center",
+                va="center",
+                fontsize=6 if short else 7,
+                rotation=90 if short else 0,
+                clip_on=True,
+            )
+        for ts in self.segments:
+            ax.axvline(ts, color="0.2", linewidth=1.0)
+        ax.set_ylim(0.0, 1.0)
+        ax.set_yticks([])
+        ax.set_ylabel("mode", rotation=0, ha="right", va="center")
+        ax.tick_params(labelbottom=False)
+
+    def _shade_flight(self, ax: Any) -> None:
+        edges = np.flatnonzero(np.diff(np.r_[0, self.flight.astype(np.int8), 0]))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            ax.axvspan(self.t[a], self.t[b - 1], color=_MODE_COLORS[_FLIGHT], alpha=0.6, zorder=0)
+
+    # ------------------------------------------------------------------ (c)
+    def constraints(self, fig: Any) -> None:
+        ax = fig.add_subplot(1, 1, 1)
+        t = self.t
+        h_r, h_w = _tightest(self.record, "h_r"), _tightest(self.record, "h_w")
+        t0, t1 = fig5_window(self.record, self.options.window)
+        title = f"(c) the ERG's constraints from {t0:.2f} to {t1:.2f} s"
+        if h_r is None or h_w is None:
+            ax.text(0.5, 0.5, "no ERG signals (h_r, h_w) in this record", ha="center",
+                    va="center", transform=ax.transAxes)  # fmt: skip
+            ax.set_xlim(t0, t1)
+            ax.set_yticks([])
+        else:
+            inside = (t >= t0) & (t <= t1)
+            ax.plot(t[inside], h_r[inside], label="min h_r (target reference)", linewidth=1.0)
+            ax.plot(t[inside], h_w[inside], label="min h_w (applied reference)", linewidth=1.0)
+            ax.axhline(0.0, color="k", linewidth=0.7)
+            ax.set_yscale("symlog", linthresh=self.options.linthresh)
+            ax.axhspan(-self.options.linthresh, self.options.linthresh, color="0.93", zorder=0,
+                       label=f"linear within ±{self.options.linthresh:g} N")  # fmt: skip
+            ax.set_xlim(t0, t1)
+            ax.legend(fontsize="small", frameon=False, **_LEGEND)
+            title += ": h >= 0 is feasible; h_w stays at or above 0 where h_r < 0"
+        ax.set_ylabel("h [N] (symlog)")
+        ax.set_xlabel("time [s]")
+        ax.set_title(title, fontsize="medium")
+
+
+_HEIGHTS = (3.4, 10.5, 3.0)  # of the panels (a), (b), (c) [in]
+
+
+def _panels(drawing: _Drawing) -> list[Callable[[Any], None]]:
+    return [drawing.key_frames, drawing.histories, drawing.constraints]
+
+
+def plot_fig5(record: Record, options: Fig5Options | None = None) -> Any:
+    """Fig. 5 of a run as one ``matplotlib.figure.Figure`` (see the module docstring).
+
+    Raises:
+        RecordError: The record lacks a required array.
+        HarpyError: matplotlib is not installed, the record's URDF does not load, or the
+            window is malformed.
+    """
+    options = options or Fig5Options()
+    Figure, FigureCanvasAgg = _matplotlib()
+    drawing = _Drawing(record, options)
+    fig = Figure(figsize=(options.width, sum(_HEIGHTS) + 0.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    subs = fig.subfigures(3, 1, height_ratios=_HEIGHTS)
+    for sub, draw in zip(subs, _panels(drawing), strict=True):
+        draw(sub)
+    fig.suptitle(_title(record), fontsize="large")
+    return fig
+
+
+def fig5_pages(record: Record, options: Fig5Options | None = None) -> list[Any]:
+    """Fig. 5's panels (a), (b), (c) as three figures, each titled (a PDF's pages).
+
+    Raises:
+        RecordError, HarpyError: As :func:`plot_fig5`.
+    """
+    options = options or Fig5Options()
+    Figure, FigureCanvasAgg = _matplotlib()
+    drawing = _Drawing(record, options)
+    pages = []
+    for height, draw in zip(_HEIGHTS, _panels(drawing), strict=True):
+        fig = Figure(figsize=(options.width, height + 0.5), layout="constrained")
+        FigureCanvasAgg(fig)
+        draw(fig)
+        fig.suptitle(_title(record), fontsize="medium")
+        pages.append(fig)
+    return pages
