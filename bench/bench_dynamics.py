@@ -29,7 +29,8 @@ from sim.loop.simulator import Simulator, _servo_terms
 from sim.physics.dynamics import Dynamics
 from sim.physics.ground import GroundModel
 from sim.physics.integrator import rk4_step
-from sim.physics.step_kernel import StepChecks, StepLog, compiled_kernel_error
+from sim.physics.kernels import STEP_KERNEL
+from sim.physics.step_kernel import StepChecks, StepLog
 from sim.scenario.loader import load_scenario
 
 
@@ -94,7 +95,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict[str, Any]:
             lambda: rk4_step(robot.model, rhs, q, v, z, scenario.dt), calls // 4, repeats
         ),
     }
-    if compiled_kernel_error() is None:
+    if STEP_KERNEL.error() is None:
         from sim.physics.compiled_kernel import CompiledStepKernel
 
         kernel = CompiledStepKernel(

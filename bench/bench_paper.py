@@ -40,18 +40,18 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from harpy_control.flight.compiled_mpc import MPC_ENV
 
 from bench.report import emit, machine_speed_ms, parse_args, require_ok
 from harpy_control import RobotModel
 from harpy_control.control.contract import Command, Controller, JointTargets, Observation
 from harpy_control.control.standing import StandingController
 from harpy_control.erg.governor import ERG_ENV
+from harpy_control.flight.mpc import MPC_ENV
 from harpy_control.robot.leg_ik import IK_ENV
 from sim.loop.simulator import Simulator
 from sim.physics.ground import GroundModel
 from sim.physics.integrator import rk4_step
-from sim.physics.step_kernel import KERNEL_ENV, kernel_class
+from sim.physics.kernels import KERNEL_ENV, kernel_class
 from sim.scenario.loader import load_scenario
 
 

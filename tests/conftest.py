@@ -15,6 +15,12 @@ from processes import become_subreaper, descendants, kill_own
 
 ROOT = Path(__file__).resolve().parent.parent
 
+# The test folders mirror the packages; a test may take a helper from another folder's module
+# by its name (the names are unique across folders), whichever folders are collected.
+for _folder in sorted(Path(__file__).resolve().parent.iterdir()):
+    if _folder.is_dir() and _folder.name.isidentifier() and str(_folder) not in sys.path:
+        sys.path.append(str(_folder))
+
 
 def _import_this_tree() -> None:
     """The tests import the package of the tree they sit in. A scikit-build-core editable
@@ -95,6 +101,54 @@ def run_harpy(
         env=env,
         **kwargs,
     )
+
+
+#: What a test calls, itself or through its fixtures and its module's helpers, when it runs a
+#: scenario or the ``harpy`` command: such a test is marked ``slow`` (``-m "not slow"`` is the
+#: quick pass of the unit tests).
+RUNS_A_SCENARIO = frozenset(
+    {"run_harpy", "run_scenario", "Simulator", "run_sweep", "run_sample", "simulate", "main"}
+)
+
+
+def _runs_a_scenario(code, globals_: dict, seen: set) -> bool:
+    """Whether ``code`` (or a code object nested in it, or a function of the tests it
+    names) names one of :data:`RUNS_A_SCENARIO`."""
+    if code in seen:
+        return False
+    seen.add(code)
+    for name in code.co_names:
+        if name in RUNS_A_SCENARIO:
+            return True
+        obj = globals_.get(name)
+        if callable(obj) and getattr(obj, "__module__", "").startswith(("test_", "conftest")):
+            inner = getattr(obj, "__code__", None) or getattr(
+                getattr(obj, "__init__", None), "__code__", None
+            )
+            if inner is not None and _runs_a_scenario(inner, obj.__globals__ if hasattr(obj, "__globals__") else globals_, seen):
+                return True
+    return any(
+        _runs_a_scenario(c, globals_, seen) for c in code.co_consts if hasattr(c, "co_names")
+    )
+
+
+def pytest_collection_modifyitems(items) -> None:
+    """Mark ``slow`` every test that runs a scenario or the command line (see
+    :data:`RUNS_A_SCENARIO`), through its own body or any fixture it takes."""
+    for item in items:
+        function = getattr(item, "function", None)
+        if function is None:
+            continue
+        codes = [(function.__code__, function.__globals__)]
+        info = getattr(item, "_fixtureinfo", None)
+        for defs in (info.name2fixturedefs.values() if info is not None else ()):
+            for fixture in defs:
+                func = getattr(fixture.func, "__wrapped__", fixture.func)
+                if hasattr(func, "__code__"):
+                    codes.append((func.__code__, func.__globals__))
+        seen: set = set()
+        if any(_runs_a_scenario(code, globals_, seen) for code, globals_ in codes):
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")

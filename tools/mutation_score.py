@@ -102,10 +102,10 @@ def copy_tree(workdir: Path) -> None:
         shutil.copy2(src, dst)
     # the compiled MPC tick, where it is built: so that the tests of its Python side
     # (tests/twins/test_mpc_kernel.py, which choose the compiled tick themselves) reach it
-    spec = importlib.util.find_spec("harpy_control._harpy_mpc")
+    spec = importlib.util.find_spec("harpy_control.flight._harpy_mpc")
     if spec is not None and spec.origin:
         built = Path(spec.origin)
-        shutil.copy2(built, workdir / "harpy_control" / built.name)
+        shutil.copy2(built, workdir / "harpy_control" / "flight" / built.name)
 
 
 def configure(workdir: Path, modules: list[str], tests: list[str]) -> None:

@@ -72,8 +72,10 @@ def test_a_strangers_viewer_process_outlives_the_suite(tmp_path) -> None:
             "-q",
             "-p",
             "no:cacheprovider",
-            str(ROOT / "tests" / "test_viz.py") + "::test_live_viewer_holds_the_replay_and_stops",
-            str(ROOT / "tests" / "test_processes.py") + "::test_inner_run_waits_for_the_stranger",
+            str(ROOT / "tests" / "viz" / "test_viz.py")
+            + "::test_live_viewer_holds_the_replay_and_stops",
+            str(ROOT / "tests" / "cli" / "test_processes.py")
+            + "::test_inner_run_waits_for_the_stranger",
         ],
         cwd=ROOT,
         stdout=subprocess.PIPE,

@@ -12,7 +12,8 @@ import pytest
 import qpsolvers
 from test_flight_mpc import KNEE, hover_state
 
-from harpy_control import RobotModel, compiled_mpc
+from harpy_control import RobotModel
+from harpy_control.flight import mpc as flight_mpc
 from harpy_control.flight.mpc import BallisticReference, FlightMPC
 from harpy_control.flight.two_body_model import TwoBodyModel
 
@@ -22,7 +23,7 @@ IMPLEMENTATIONS = [
     pytest.param(
         "compiled",
         marks=pytest.mark.skipif(
-            compiled_mpc.compiled_mpc_error() is not None, reason="compiled MPC not built"
+            flight_mpc.MPC.error() is not None, reason="compiled MPC not built"
         ),
     ),
 ]
@@ -109,7 +110,7 @@ def test_a_hot_tick_is_the_minimiser_of_its_qp(model, backend) -> None:
     assert checked > 10  # hot ticks with bounds held
 
 
-@pytest.mark.skipif(compiled_mpc.compiled_mpc_error() is not None, reason="compiled MPC not built")
+@pytest.mark.skipif(flight_mpc.MPC.error() is not None, reason="compiled MPC not built")
 def test_both_ticks_solve_the_same_ticks_hot_and_plan_alike(model) -> None:
     """The compiled tick and the Python one on the same states (the Python flight's): the
     same ticks solved by the hot start, the same plans to 1e-9."""

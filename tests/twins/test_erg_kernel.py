@@ -14,6 +14,7 @@ import pinocchio as pin
 import pytest
 from conftest import run_scenario
 
+from harpy_control import backend
 from harpy_control.erg.governor import ERG, ERG_ENV, ExplicitReferenceGovernor
 from harpy_control.exceptions import ScenarioError
 from harpy_control.walking.controller import WalkingController
@@ -172,14 +173,22 @@ def test_harpy_erg_chooses_the_update(monkeypatch) -> None:
         ExplicitReferenceGovernor(3)
 
 
-def test_without_the_module_the_python_update_runs(monkeypatch) -> None:
+def test_without_the_module_the_python_update_runs(monkeypatch, capsys) -> None:
     monkeypatch.setattr(ERG, "_load", lambda: None)
     monkeypatch.setattr(ERG, "_error", "No module named 'harpy_control._harpy_erg'")
+    monkeypatch.delenv("HARPY_ERG", raising=False)
+    monkeypatch.setattr(backend, "_TOLD", set())  # nothing said yet in this process
     erg = ExplicitReferenceGovernor(1, backend="auto")
+    notice = capsys.readouterr().err.splitlines()  # one line, naming the twin
+    assert len(notice) == 1 and "compiled ERG update unavailable" in notice[0]
+    assert "Python path" in notice[0]
+    ExplicitReferenceGovernor(1, backend="auto")
+    assert capsys.readouterr().err == ""  # said once
     assert not erg.compiled
     step = erg.update(np.zeros(1), np.ones(1), np.array([[-1.0]]), np.array([0.5]))
     np.testing.assert_allclose(step.x_w, [0.1])  # (5 + 5) /s over 10 ms toward 1: not cut
-    with pytest.raises(ScenarioError, match="HARPY_ERG=compiled, but .*_harpy_erg") as error:
+    expected = "backend=compiled, but the compiled ERG update does not load: .*_harpy_erg"
+    with pytest.raises(ScenarioError, match=expected) as error:
         ExplicitReferenceGovernor(1, backend="compiled")
     assert "\n" not in str(error.value)
 
@@ -189,7 +198,7 @@ def test_rows_of_the_wrong_shape_are_refused_as_in_python() -> None:
     """``J`` given transposed (the same number of entries) is an error on both updates,
     not rows read the wrong way round."""
     J, d = np.ones((3, 2)), np.zeros(2)  # two offsets, rows of 3 for a 2-D reference
-    for backend in ("python", "compiled"):
-        erg = ExplicitReferenceGovernor(3, backend=backend)
+    for choice in ("python", "compiled"):
+        erg = ExplicitReferenceGovernor(3, backend=choice)
         with pytest.raises(ValueError):
             erg.update(np.zeros(3), np.ones(3), J, d)

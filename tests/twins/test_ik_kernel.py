@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from conftest import run_scenario
 
-from harpy_control import RobotModel
-from harpy_control import inverse_kinematics as ik_module
+from harpy_control import RobotModel, backend
 from harpy_control.exceptions import ScenarioError
+from harpy_control.robot import leg_ik as ik_module
 from harpy_control.robot.leg_ik import IK, IK_ENV, LegIK
 from sim.sweep.urdf_scaling import scale_urdf
 
@@ -160,16 +160,26 @@ def test_a_model_changed_after_loading_runs_the_python_ik(caplog, monkeypatch) -
         LegIK(robot, backend="compiled")
 
 
-def test_without_the_module_the_python_ik_runs(robot: RobotModel, monkeypatch) -> None:
-    """Where the module is not built: ``auto`` runs the Python IK without a word, and
-    ``compiled`` is a one-line error that says why."""
+def test_without_the_module_the_python_ik_runs(
+    robot: RobotModel, monkeypatch, capsys
+) -> None:
+    """Where the module is not built: ``auto`` runs the Python IK with one line on stderr
+    that says so, and ``compiled`` is a one-line error that says why."""
     monkeypatch.setattr(IK, "_load", lambda: None)
     monkeypatch.setattr(IK, "_error", "No module named 'harpy_control._harpy_ik'")
+    monkeypatch.delenv("HARPY_IK", raising=False)
+    monkeypatch.setattr(backend, "_TOLD", set())  # nothing said yet in this process
     ik = LegIK(robot, backend="auto")
+    notice = capsys.readouterr().err.splitlines()  # one line, naming the twin
+    assert len(notice) == 1 and "compiled leg IK unavailable" in notice[0]
+    assert "Python path" in notice[0]
+    LegIK(robot, backend="auto")
+    assert capsys.readouterr().err == ""  # said once
     assert not ik.compiled and ik.kernel is None
     res = ik.solve(0, np.array([0.0, 0.08, -0.5]), np.array([0.0, -0.5, 1.0]))
     assert res.reachable
-    with pytest.raises(ScenarioError, match="HARPY_IK=compiled, but .*_harpy_ik") as error:
+    expected = "backend=compiled, but the compiled leg IK does not load: .*_harpy_ik"
+    with pytest.raises(ScenarioError, match=expected) as error:
         LegIK(robot, backend="compiled")
     assert "\n" not in str(error.value)
 

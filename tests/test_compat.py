@@ -1,0 +1,60 @@
+"""The modules' old paths (from before the subpackages) and the model's old name still
+work, as aliases of the new: the same module and class objects, with a warning that names
+the new path."""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+import harpy_control
+from harpy_control.compat import MOVED
+
+
+def test_an_old_module_path_is_the_new_module_with_a_warning() -> None:
+    """Run in a fresh interpreter: the old path is imported once per process."""
+    code = (
+        "import warnings\n"
+        "import harpy_control.walking.controller as new\n"
+        "warnings.simplefilter('error')\n"
+        "try:\n"
+        "    import harpy_control.walking_controller\n"
+        "except DeprecationWarning as w:\n"
+        "    print(w)\n"
+        "warnings.simplefilter('ignore')\n"
+        "from harpy_control.walking_controller import WalkingController\n"
+        "import sim.ground, sim.physics.ground, viz.html_export, viz.replay.html_export\n"
+        "assert WalkingController is new.WalkingController\n"
+        "assert sim.ground is sim.physics.ground\n"
+        "assert sim.ground.__spec__.name == 'sim.physics.ground'\n"
+        "assert viz.html_export is viz.replay.html_export\n"
+        "print('same')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines() == [
+        "'harpy_control.walking_controller' is now 'harpy_control.walking.controller'; "
+        "the old path will go",
+        "same",
+    ]
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_every_old_path_of_harpy_control_imports(old: str) -> None:
+    with pytest.warns(DeprecationWarning, match=MOVED[old]) if old not in sys.modules else _none():
+        module = importlib.import_module(old)
+    assert module is importlib.import_module(MOVED[old])
+
+
+class _none:  # an old path imported before (by another test): no second warning
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def test_harpy_model_is_the_robot_model() -> None:
+    assert harpy_control.HarpyModel is harpy_control.RobotModel
