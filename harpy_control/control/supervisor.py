@@ -105,6 +105,12 @@ class ModeSupervisor(Controller):
             starts beside, the last ends beside), brings the feet under the crouch's
             CoM at that lift-off.
         rate_hz: Rate of the supervisor and the controllers it runs [Hz].
+        backend: The compiled twins' choice for the controllers it builds (each jump's
+            flight MPC, :class:`~harpy_control.flight.jump.JumpController`; each walk,
+            :class:`~harpy_control.walking.controller.WalkingController`): ``"compiled"``,
+            ``"python"`` or ``"auto"``; ``None``: each twin's environment default. Not a
+            tuning parameter (not in :meth:`parameters`); ``walking`` and ``jump`` may not
+            set their own.
     """
 
     name = "supervisor"
@@ -117,6 +123,7 @@ class ModeSupervisor(Controller):
         jump: Mapping[str, Any] | None = None,
         stride_range: Sequence[float] = (0.8, 1.2),
         rate_hz: float | None = 100.0,
+        backend: str | None = None,
     ) -> None:
         if not schedule:
             raise ValueError("the schedule is empty")
@@ -132,6 +139,9 @@ class ModeSupervisor(Controller):
         for bad in ("a", "b", "over", "period", "start_time", "rate_hz"):
             if bad in self.jump_options:
                 raise ValueError(f"jump.{bad} is set per segment by the supervisor")
+        for sub, options in (("walking", self.walking_options), ("jump", self.jump_options)):
+            if "backend" in options:
+                raise ValueError(f"{sub}.backend is set by the supervisor (its backend)")
         for sub, cls, options in (
             ("walking", WalkingController, self.walking_options),
             ("jump", JumpController, self.jump_options),
@@ -145,6 +155,7 @@ class ModeSupervisor(Controller):
             raise ValueError(f"stride_range = {list(stride_range)!r} must hold 1, within (0, inf)")
         self.stride_range = (lo, hi)
         self.rate_hz = rate_hz
+        self.backend = backend
         self._t_crouch = self._jump({}, math.inf).t_crouch
 
     def parameters(self) -> dict[str, Any]:
@@ -167,6 +178,8 @@ class ModeSupervisor(Controller):
             for key, default in (("swing", PAPER_SWING), ("stance", PAPER_STANCE)):
                 points = options.get(key, default)
                 options[key] = [(stride_scale * x, z) for x, z in points]
+        if self.backend is not None:  # else the walking controller's own default
+            options["backend"] = self.backend
         return WalkingController(
             steps=steps,
             stand_time=0.0,
@@ -203,6 +216,7 @@ class ModeSupervisor(Controller):
             start_time=start,
             period=cycles * self.cycle_period,
             rate_hz=self.rate_hz,
+            backend=self.backend,
             **self.jump_options,
             **params,
         )

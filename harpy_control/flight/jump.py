@@ -28,6 +28,7 @@ as :class:`~harpy_control.control.standing.StandingController` does.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import logging
 import math
 from typing import Any
@@ -46,6 +47,7 @@ from harpy_control.control.registry import register_controller
 from harpy_control.control.standing import standing_posture
 from harpy_control.control.terrain_view import Obstacle, TerrainView
 from harpy_control.exceptions import JumpInfeasible
+from harpy_control.flight.jump_params import JumpParams
 from harpy_control.flight.jump_planner import (
     FlightReference,
     JumpPlan,
@@ -57,7 +59,7 @@ from harpy_control.flight.stack import FlightStack
 from harpy_control.numerics.profiles import smoothstep
 from harpy_control.robot.link_geometry import LinkGeometry
 from harpy_control.robot.model import RobotModel
-from harpy_control.walking.bezier_gait import PAPER_LEG_LENGTH, leg_scale
+from harpy_control.walking.bezier_gait import leg_scale
 
 log = logging.getLogger(__name__)
 
@@ -66,150 +68,128 @@ __all__ = ["JumpController"]
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
 
 
+def _signature() -> inspect.Signature:
+    """:class:`JumpController`'s keywords: the fields of :class:`JumpParams` (their defaults
+    and annotations), then ``backend``; what the registry and the supervisor read to refuse
+    unknown parameters (``inspect.signature``)."""
+    keyword = inspect.Parameter.KEYWORD_ONLY
+    params = [
+        inspect.Parameter(f.name, keyword, default=f.default, annotation=f.type)
+        for f in dataclasses.fields(JumpParams)
+    ]
+    params.append(inspect.Parameter("backend", keyword, default=None, annotation="str | None"))
+    return inspect.Signature(params, return_annotation="None")
+
+
+_PARAM_NAMES = frozenset(f.name for f in dataclasses.fields(JumpParams))
+
+
 @register_controller
 class JumpController(Controller):
     """One jump from standing (section III-C), and back to standing.
 
+    Takes the fields of :class:`~harpy_control.flight.jump_params.JumpParams` as keywords
+    (their meaning, units and defaults are documented there), checked and normalised into
+    :attr:`params`; :meth:`parameters` reports them. In brief:
+
+    * the reference: ``a``, ``b`` (fixed, or ``None``: planned at lift-off), ``over``,
+      ``period``, ``t_takeoff``, ``t_landing``, ``sink``, ``margin``, ``planner``;
+    * the postures: ``q_c_deg``, ``knee``, ``foot_y``, ``foot_height``,
+      ``design_leg_length``;
+    * the timing: ``start_time``, ``t_crouch``, ``t_recover``, ``rate_hz``;
+    * the gains: ``kp``, ``kd``, ``balance_kp``, ``balance_kd`` (ground), ``mpc``,
+      ``flight_kp``, ``flight_kd`` (flight), ``touchdown_force``.
+
     Args:
-        a, b: The paper's reference, fixed (paper: 0.9 and 0.8); ``None`` (both): planned
-            from the terrain at lift-off.
-        over: Name of the obstacle to jump over; ``None``: the next one ahead.
-        period: Lift-off to touchdown [s] (paper: two gait cycles, 1.5 s).
-        q_c_deg: Landing lean of the legs [deg] (paper: 23).
-        knee: Knee angle held in flight [rad] (nearly straight: the feet as far forward as
-            the leg's geometry allows).
-        foot_y: Lateral foot positions from the centreline when standing [m].
-        foot_height: Standing foot height below the hip frontal joint [m].
-        design_leg_length: The leg length the jump's lengths (``foot_y``, ``foot_height``,
-            ``sink``, ``margin``, and the planner's ``allowance``, ``sink`` and
-            ``min_lift``) are given for [m]; on a robot they are scaled by its leg length
-            over this one (:func:`~harpy_control.walking.bezier_gait.leg_scale`; times are not, so
-            the lift's least speed scales as a length). Default: the paper's leg. Angles
-            (``q_c_deg``, ``knee``) are the same on any leg of the same shape.
-        start_time: When the crouch begins [s].
-        t_crouch, t_recover: Durations of the ground blends [s].
-        t_takeoff, t_landing, sink: The fixed reference's ease-in and ease-out [s] and
-            sink [m] (:class:`~harpy_control.flight.jump_planner.FlightReference`).
-        margin: Least distance of every link from every box [m].
-        planner: Keyword arguments of :class:`~harpy_control.flight.jump_planner.PlannerParams`.
-        kp, kd: Joint gains per joint kind on the ground [N m/rad, N m s/rad].
-        balance_kp, balance_kd: CoM fore-aft thrust balance on the ground, per unit mass.
-        mpc: Keyword arguments of :class:`~harpy_control.flight.mpc.FlightMPC`.
-        flight_kp, flight_kd: Gains of the joints held in flight (hip frontal, knee) and of
-            the legs' difference [N m/rad, N m s/rad]
-            (:class:`~harpy_control.flight.stack.FlightStack`).
-        touchdown_force: Normal force that counts as touchdown [N].
-        rate_hz: Controller rate [Hz]; the MPC re-plans every 10 ms and the joint PD runs
-            in the loop's servo at every simulation step.
+        backend: The flight MPC's tick: ``"compiled"``, ``"python"`` or ``"auto"``;
+            ``None``: the environment's default (``$HARPY_MPC``,
+            :class:`~harpy_control.flight.mpc.FlightMPC`). Not a tuning parameter: not in
+            :attr:`params` nor in :meth:`parameters`.
+        **params: The fields of :class:`~harpy_control.flight.jump_params.JumpParams`.
+
+    Attributes:
+        params: The jump's parameters, normalised.
+        backend: As given.
+
+    Raises:
+        TypeError: A keyword that is not a parameter.
+        ValueError: See :class:`~harpy_control.flight.jump_params.JumpParams`; or
+            ``backend`` given both as the keyword and in ``mpc``.
     """
 
     name = "jump"
 
-    def __init__(
-        self,
-        a: float | None = None,
-        b: float | None = None,
-        over: str | None = None,
-        period: float = 1.5,
-        q_c_deg: float = 23.0,
-        knee: float = 0.38,
-        foot_y: tuple[float, float] = (0.04, -0.04),
-        foot_height: float = -0.60,
-        design_leg_length: float = PAPER_LEG_LENGTH,
-        start_time: float = 0.0,
-        t_crouch: float = 0.6,
-        t_recover: float = 0.6,
-        t_takeoff: float = 0.3,
-        t_landing: float = 0.4,
-        sink: float = 0.05,
-        margin: float = 0.05,
-        planner: dict[str, Any] | None = None,
-        kp: dict[str, float] | None = None,
-        kd: dict[str, float] | None = None,
-        balance_kp: float = 50.0,
-        balance_kd: float = 12.0,
-        mpc: dict[str, Any] | None = None,
-        flight_kp: float = 80.0,
-        flight_kd: float = 2.0,
-        touchdown_force: float = 5.0,
-        rate_hz: float | None = 100.0,
-    ) -> None:
-        if (a is None) != (b is None):
-            raise ValueError("give both a and b (a fixed jump) or neither (a planned one)")
-        self.fixed = None if a is None or b is None else (float(a), float(b))
-        self.over = None if over is None else str(over)
-        self.reference = {
-            "period": float(period),
-            "t_takeoff": float(t_takeoff),
-            "t_landing": float(t_landing),
-            "sink": float(sink),
-        }
-        FlightReference((0.0, 0.0), 0.0, 0.0, **self.reference)  # checks the durations
-        self.margin = float(margin)
-        self.planner_options = dict(planner or {})
-        self.planner_params = PlannerParams(margin=self.margin, **self.planner_options)  # as given
-        self.q_c = math.radians(float(q_c_deg))
-        self.knee = float(knee)
-        self.foot_y = (float(foot_y[0]), float(foot_y[1]))
-        self.foot_height = float(foot_height)
-        self.design_leg_length = float(design_leg_length)
-        self.start_time = float(start_time)
-        self.t_crouch = float(t_crouch)
-        self.t_recover = float(t_recover)
-        self.kp = {"hip_frontal": 80.0, "hip_sagittal": 80.0, "knee": 80.0, **(kp or {})}
-        self.kd = {"hip_frontal": 2.0, "hip_sagittal": 2.0, "knee": 1.0, **(kd or {})}
-        self.balance_kp = float(balance_kp)
-        self.balance_kd = float(balance_kd)
-        self.mpc_options = dict(mpc or {})
-        self.flight_kp, self.flight_kd = float(flight_kp), float(flight_kd)
-        self.touchdown_force = float(touchdown_force)
-        self.rate_hz = rate_hz
-        if min(self.t_crouch, self.t_recover) <= 0.0:
-            raise ValueError("t_crouch and t_recover must be positive")
+    def __init__(self, *, backend: str | None = None, **params: Any) -> None:
+        for key in params:  # the message of a constructor with these keywords spelled out
+            if key not in _PARAM_NAMES:
+                raise TypeError(
+                    f"JumpController.__init__() got an unexpected keyword argument '{key}'"
+                )
+        self.params = JumpParams(**params)
+        if backend is not None and "backend" in (self.params.mpc or {}):
+            raise ValueError("give the MPC's backend once: as backend or as mpc.backend")
+        self.backend = backend
+        self.rate_hz = self.params.rate_hz
+
+    @property
+    def start_time(self) -> float:
+        """When the crouch begins [s] (the supervisor moves it to each jump's turn)."""
+        return self.params.start_time
+
+    @start_time.setter
+    def start_time(self, value: float) -> None:
+        self.params = dataclasses.replace(self.params, start_time=value)
+
+    @property
+    def t_crouch(self) -> float:
+        """Duration of the crouch [s]."""
+        return self.params.t_crouch
 
     def parameters(self) -> dict[str, Any]:
+        p = self.params
         return {
-            "a": None if self.fixed is None else self.fixed[0],
-            "b": None if self.fixed is None else self.fixed[1],
-            "over": self.over,
-            **self.reference,
-            "margin": self.margin,
-            "planner": self.planner_options,
-            "q_c_deg": math.degrees(self.q_c),
-            "knee": self.knee,
-            "foot_y": self.foot_y,
-            "foot_height": self.foot_height,
-            "design_leg_length": self.design_leg_length,
-            "start_time": self.start_time,
-            "t_crouch": self.t_crouch,
-            "t_recover": self.t_recover,
-            "kp": dict(self.kp),
-            "kd": dict(self.kd),
-            "balance_kp": self.balance_kp,
-            "balance_kd": self.balance_kd,
-            "mpc": self.mpc_options,
-            "flight_kp": self.flight_kp,
-            "flight_kd": self.flight_kd,
-            "touchdown_force": self.touchdown_force,
-            "rate_hz": self.rate_hz,
+            "a": p.a,
+            "b": p.b,
+            "over": p.over,
+            **p.reference_options,
+            "margin": p.margin,
+            "planner": p.planner,
+            "q_c_deg": math.degrees(p.q_c),  # as ever: the lean's round trip through radians
+            "knee": p.knee,
+            "foot_y": p.foot_y,
+            "foot_height": p.foot_height,
+            "design_leg_length": p.design_leg_length,
+            "start_time": p.start_time,
+            "t_crouch": p.t_crouch,
+            "t_recover": p.t_recover,
+            "kp": dict(p.kp or {}),
+            "kd": dict(p.kd or {}),
+            "balance_kp": p.balance_kp,
+            "balance_kd": p.balance_kd,
+            "mpc": p.mpc,
+            "flight_kp": p.flight_kp,
+            "flight_kd": p.flight_kd,
+            "touchdown_force": p.touchdown_force,
+            "rate_hz": p.rate_hz,
         }
 
     # ------------------------------------------------------------------ set-up
     def _standing(self, robot: RobotModel) -> np.ndarray:
         """The standing posture, its foot height and lateral positions scaled to the
         robot's legs."""
-        scale = leg_scale(robot, self.design_leg_length)
-        foot_y = (scale * self.foot_y[0], scale * self.foot_y[1])
-        return standing_posture(robot, scale * self.foot_height, foot_y=foot_y)
+        p = self.params
+        scale = leg_scale(robot, p.design_leg_length)
+        foot_y = (scale * p.foot_y[0], scale * p.foot_y[1])
+        return standing_posture(robot, scale * p.foot_height, foot_y=foot_y)
 
     def initial_posture(self, robot: RobotModel) -> np.ndarray:
         return self._standing(robot)
 
-    def _scaled(self, robot: RobotModel) -> tuple[dict[str, float], PlannerParams]:
+    def _scaled(self, scale: float) -> tuple[dict[str, float], PlannerParams]:
         """The fixed reference's durations and sink, and the planner's parameters, with
-        their lengths (and the lift's least speed) on ``robot``'s legs."""
-        scale = leg_scale(robot, self.design_leg_length)
-        p = self.planner_params
+        their lengths (and the lift's least speed) times ``scale``, the robot's leg over
+        the design leg (:func:`~harpy_control.walking.bezier_gait.leg_scale`)."""
+        p = self.params.planner_params()
         planner = dataclasses.replace(
             p,
             margin=scale * p.margin,
@@ -219,8 +199,8 @@ class JumpController(Controller):
             lift_off_reach=(scale * p.lift_off_reach[0], scale * p.lift_off_reach[1]),
             lift_off_step=scale * p.lift_off_step,
         )
-        self.speed_scale = scale  # times are kept: speeds scale as lengths
-        return {**self.reference, "sink": scale * self.reference["sink"]}, planner
+        reference = self.params.reference_options
+        return {**reference, "sink": scale * reference["sink"]}, planner
 
     def reset(self, robot: RobotModel, observation: Observation) -> None:
         """A new jump from ``observation``. What derives from the robot and this
@@ -244,22 +224,20 @@ class JumpController(Controller):
 
     def _build(self, robot: RobotModel) -> None:
         """Everything :meth:`reset` derives from ``robot`` and the parameters."""
+        p = self.params
         self.robot = robot
         self.data = robot.model.createData()
-        self.fixed_reference, planner_params = self._scaled(robot)
+        # the lengths on the robot's legs; times are kept: speeds scale as lengths
+        self.speed_scale = leg_scale(robot, p.design_leg_length)
+        self.fixed_reference, planner_params = self._scaled(self.speed_scale)
         self.stand_joints = self._standing(robot)
         left, right = (float(self.stand_joints[leg.v_index[0] - 6]) for leg in robot.params.legs)
         frontal = (left, right)
         self.flight = FlightStack(
-            robot, self.knee, frontal, self.q_c, self.mpc_options, self.flight_kp, self.flight_kd
+            robot, p.knee, frontal, p.q_c, p.mpc, p.flight_kp, p.flight_kd, backend=self.backend
         )
         self.flight_joints = self.flight.posture(self.flight.hover_hip())
-        n = robot.nv - 6
-        self.kp_vec, self.kd_vec = np.zeros(n), np.zeros(n)
-        for leg in robot.params.legs:
-            for kind, vi in zip(_KINDS, leg.v_index, strict=True):
-                self.kp_vec[vi - 6] = self.kp[kind]
-                self.kd_vec[vi - 6] = self.kd[kind]
+        self.kp_vec, self.kd_vec = self._joint_gains(robot)
         self.n_thrusters = len(robot.thruster_ids)
         self.planner = JumpPlanner(
             self._envelope(),
@@ -270,6 +248,18 @@ class JumpController(Controller):
             planner_params,
             hang_pitch=self.flight.mpc.theta_h,
         )
+
+    def _joint_gains(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+        """The ground PD's stiffness [N m/rad] and damping [N m s/rad] per actuated joint
+        (nv - 6,), from ``kp`` and ``kd`` by joint kind."""
+        kp, kd = self.params.kp or {}, self.params.kd or {}
+        n = robot.nv - 6
+        kp_vec, kd_vec = np.zeros(n), np.zeros(n)
+        for leg in robot.params.legs:
+            for kind, vi in zip(_KINDS, leg.v_index, strict=True):
+                kp_vec[vi - 6] = kp[kind]
+                kd_vec[vi - 6] = kd[kind]
+        return kp_vec, kd_vec
 
     # ------------------------------------------------------------------ planning
     def _envelope(self) -> RobotEnvelope:
@@ -296,12 +286,13 @@ class JumpController(Controller):
         Raises:
             JumpInfeasible: ``over`` names no obstacle of the terrain.
         """
-        if self.over is not None:
+        over = self.params.over
+        if over is not None:
             for o in terrain.obstacles:
-                if o.name == self.over:
+                if o.name == over:
                     return o
             names = sorted(o.name for o in terrain.obstacles)
-            raise JumpInfeasible(f"jump over '{self.over}': no such obstacle; obstacles: {names}")
+            raise JumpInfeasible(f"jump over '{over}': no such obstacle; obstacles: {names}")
         ahead = [o for o in terrain.obstacles if o.upper[0] > x]
         return min(ahead, key=lambda o: o.lower[0]) if ahead else None
 
@@ -311,11 +302,11 @@ class JumpController(Controller):
         Raises:
             JumpInfeasible: Naming the obstacle and what it would need.
         """
-        if target is None or self.fixed is not None:
+        if target is None or self.params.fixed is not None:
             return
         height, _ = self.flight_posture_offsets()
         plan = self.planner.feasible_somewhere(
-            target, height, self.reference["period"], terrain.obstacles
+            target, height, self.params.period, terrain.obstacles
         )
         if not plan.found:
             raise self.planner.refuse(target, plan)
@@ -333,25 +324,26 @@ class JumpController(Controller):
         """The CoM's x at lift-off [m] where this jump over ``target`` is cheapest
         (:meth:`JumpPlanner.preferred_lift_off`); ``None`` for a fixed ``a, b``, free
         ground, or an obstacle no lift-off clears."""
-        if target is None or self.fixed is not None:
+        if target is None or self.params.fixed is not None:
             return None
         height, _ = self.flight_posture_offsets()
         best = self.planner.preferred_lift_off(
-            target, height, self.reference["period"], terrain.obstacles
+            target, height, self.params.period, terrain.obstacles
         )
         return None if best is None else best[0]
 
     def _reference(self, obs: Observation) -> FlightReference:
         """The flight from here: the fixed ``a``, ``b``, or the plan over the terrain."""
         start = self.flight.lift_off_com(obs)
-        if self.fixed is not None:
-            return FlightReference(start, *self.fixed, **self.fixed_reference)
+        fixed = self.params.fixed
+        if fixed is not None:
+            return FlightReference(start, *fixed, **self.fixed_reference)
         target = self.target(obs.terrain, start[0])
         obstacles = obs.terrain.obstacles
         if target is None:  # free ground: the least jump the planner allows
-            plan = self.planner.plan(start, self.reference["period"], ())
+            plan = self.planner.plan(start, self.params.period, ())
         else:
-            plan = self.planner.plan(start, self.reference["period"], obstacles, target=target)
+            plan = self.planner.plan(start, self.params.period, obstacles, target=target)
         self.plan = plan
         if plan.reference is None:
             s = self.speed_scale  # the paper's speeds are for Harpy's leg
@@ -365,7 +357,7 @@ class JumpController(Controller):
 
     def start(self, observation: Observation) -> None:
         """Begin the jump now (the supervisor's entry; otherwise at ``start_time``)."""
-        self._enter("crouch", observation, self.flight_joints, self.t_crouch)
+        self._enter("crouch", observation, self.flight_joints, self.params.t_crouch)
 
     def _enter(self, phase: str, obs: Observation, target: np.ndarray, duration: float) -> None:
         self.phase = phase
@@ -377,11 +369,31 @@ class JumpController(Controller):
     # ------------------------------------------------------------------ ground
     def _ground(self, obs: Observation, mode: str) -> Command:
         """Joint PD along the blend, static feed-forward, CoM-over-feet thrust balance."""
-        robot, q, v = self.robot, obs.q, obs.v
-        s = (obs.t - self.t_phase) / self.blend_time
+        q_ref, qd_ref = self._blend(obs.t)
+        tau_ff = self._static_feed_forward(obs)
+        targets = JointTargets(q_ref, qd_ref, self.kp_vec, self.kd_vec)  # the loop's servo
+        thrust, offset = self._balance_thrust(obs)
+        signals = {"com_offset_x": offset}
+        if math.isfinite(self.foot_ahead):  # from the first touchdown on
+            signals["landing_foot_ahead_m"] = self.foot_ahead
+        return Command(
+            joint_torques=tau_ff[6:], thrust=thrust, mode=mode, signals=signals,
+            joint_targets=targets,
+        )  # fmt: skip
+
+    def _blend(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The joints' set-points [rad] and rates [rad/s] at time ``t`` [s] along the
+        current phase's smoothstep blend."""
+        s = (t - self.t_phase) / self.blend_time
         _, f, df, _ = smoothstep(s)
         q_ref = self.blend_from + f * (self.blend_to - self.blend_from)
         qd_ref = (df / self.blend_time) * (self.blend_to - self.blend_from)  # 0 once blended
+        return q_ref, qd_ref
+
+    def _static_feed_forward(self, obs: Observation) -> np.ndarray:
+        """The generalised gravity (nv,) [N, N m], less the weight the feet carry, shared by
+        their measured normal loads (once the feet are loaded)."""
+        robot, q = self.robot, obs.q
         data = self.data
         tau_ff = pin.computeGeneralizedGravity(robot.model, data, q).copy()
         loads = np.maximum(obs.foot_force[:, 2], 0.0)
@@ -392,48 +404,64 @@ class JumpController(Controller):
                     robot.model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
                 )[:3]
                 tau_ff -= (loads[k] / loads.sum()) * weight * jac[2]
-        targets = JointTargets(q_ref, qd_ref, self.kp_vec, self.kd_vec)  # the loop's servo
-        com, vcom = robot.com(q, v)
+        return tau_ff
+
+    def _balance_thrust(self, obs: Observation) -> tuple[np.ndarray, float]:
+        """The thrusters' forces (n, 3) [N], world frame, that bring the CoM over the
+        touching feet fore and aft (over itself when none touches), and the CoM's offset
+        ahead of them [m]."""
+        robot, p = self.robot, self.params
+        com, vcom = robot.com(obs.q, obs.v)
         touching = obs.foot_contact
         support = obs.foot_position[touching].mean(axis=0) if touching.any() else com
         offset = float(com[0] - support[0])
-        u_x = -robot.params.total_mass * (self.balance_kp * offset + self.balance_kd * vcom[0])
+        u_x = -robot.params.total_mass * (p.balance_kp * offset + p.balance_kd * vcom[0])
         thrust = np.zeros((self.n_thrusters, 3))
         thrust[:, 0] = u_x / self.n_thrusters
-        signals = {"com_offset_x": offset}
-        if math.isfinite(self.foot_ahead):  # from the first touchdown on
-            signals["landing_foot_ahead_m"] = self.foot_ahead
-        return Command(
-            joint_torques=tau_ff[6:], thrust=thrust, mode=mode, signals=signals,
-            joint_targets=targets,
-        )  # fmt: skip
+        return thrust, offset
 
     # ------------------------------------------------------------------ tick
     def step(self, observation: Observation) -> Command:
         obs, t = observation, observation.t
-        if self.phase == "stand" and not self.done and t >= self.start_time:
-            self.start(obs)
-        if self.phase == "crouch" and t - self.t_phase >= self.t_crouch:
-            self.phase = "flight"
-            self.flight.start(obs, self._reference(obs))
+        self._take_off(obs)
         if self.phase == "flight":
-            landing = self.flight.phase(t) in ("landing", "done")
-            loaded = obs.foot_force[:, 2].max() > self.touchdown_force
-            if landing and loaded:
-                com, _ = self.robot.com(obs.q)
-                self.foot_ahead = float(obs.foot_position[:, 0].min() - com[0])
-                self._enter("recover", obs, self.stand_joints, self.t_recover)
-            else:
-                cmd = self.flight.step(obs)
-                cmd.mode = "flight"
-                ref = self.flight.reference
-                cmd.signals.update(
-                    jump_a=ref.a, jump_b=ref.b, jump_t_takeoff=ref.t_takeoff,
-                    jump_t_landing=ref.t_landing, jump_period=ref.period,
-                    jump_planned=float(self.plan.found) if self.plan is not None else math.nan,
-                )  # fmt: skip
+            cmd = self._fly(obs)
+            if cmd is not None:
                 return cmd
-        if self.phase == "recover" and t - self.t_phase >= self.t_recover:
+        if self.phase == "recover" and t - self.t_phase >= self.params.t_recover:
             self.phase = "stand"
             self.done = True
         return self._ground(obs, self.phase)
+
+    def _take_off(self, obs: Observation) -> None:
+        """Stage 1: the crouch at ``start_time``, and the flight (its reference chosen now)
+        once the crouch has lasted ``t_crouch``."""
+        t = obs.t
+        if self.phase == "stand" and not self.done and t >= self.start_time:
+            self.start(obs)
+        if self.phase == "crouch" and t - self.t_phase >= self.params.t_crouch:
+            self.phase = "flight"
+            self.flight.start(obs, self._reference(obs))
+
+    def _fly(self, obs: Observation) -> Command | None:
+        """Stage 2, in flight: the flight stack's command; or, at touchdown (a foot loaded
+        in the landing phase), the recovery entered and ``None`` (the ground's command)."""
+        landing = self.flight.phase(obs.t) in ("landing", "done")
+        loaded = obs.foot_force[:, 2].max() > self.params.touchdown_force
+        if landing and loaded:
+            com, _ = self.robot.com(obs.q)
+            self.foot_ahead = float(obs.foot_position[:, 0].min() - com[0])
+            self._enter("recover", obs, self.stand_joints, self.params.t_recover)
+            return None
+        cmd = self.flight.step(obs)
+        cmd.mode = "flight"
+        ref = self.flight.reference
+        cmd.signals.update(
+            jump_a=ref.a, jump_b=ref.b, jump_t_takeoff=ref.t_takeoff,
+            jump_t_landing=ref.t_landing, jump_period=ref.period,
+            jump_planned=float(self.plan.found) if self.plan is not None else math.nan,
+        )  # fmt: skip
+        return cmd
+
+
+JumpController.__signature__ = _signature()  # type: ignore[attr-defined]

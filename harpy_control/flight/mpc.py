@@ -33,7 +33,8 @@ Three departures from the paper's cost, each needed for this robot (measured in
   the rigid tilt that keeps the thrust line through the CoM, as a quadrotor's attitude
   follows its acceleration). The paper's ballistic phase has no horizontal acceleration,
   so there the targets are its own; the take-off and landing phases
-  (:class:`JumpReference`) accelerate and brake.
+  (:class:`~harpy_control.flight.jump_planner.FlightReference`'s ease-in and ease-out)
+  accelerate and brake.
 
 A tick: the linearisation in closed form (:meth:`FlightMPC._affine_model`), the
 condensing into arrays allocated once (:class:`~harpy_control.flight.condensing.Condensing`),
@@ -59,8 +60,10 @@ dense solve (the C++ solver the ``proxsuite`` binding wraps) with the same setti
 and fallback. It exists for ProxQP only; any other solver runs the Python tick, this class's
 readable reference.
 
-The references (:class:`BallisticReference`, :class:`JumpReference`) live in
-:mod:`harpy_control.flight.references` and are importable from here.
+The paper's reference (:class:`BallisticReference`) lives in
+:mod:`harpy_control.flight.references` and is importable from here; a jump's
+(:class:`~harpy_control.flight.jump_planner.FlightReference`) in
+:mod:`harpy_control.flight.jump_planner`.
 """
 
 from __future__ import annotations
@@ -82,12 +85,11 @@ from harpy_control.flight.qp_solvers import (
     make_qp_solver,
     polish_box_qp,
 )
-from harpy_control.flight.references import BallisticReference, JumpReference
+from harpy_control.flight.references import BallisticReference
 from harpy_control.flight.two_body_model import TwoBodyModel
 
 __all__ = [
     "BallisticReference",
-    "JumpReference",
     "MPCResult",
     "FlightMPC",
     "PAPER_W_E",
@@ -230,10 +232,27 @@ class FlightMPC:
         self.terminal = bool(terminal)
         self.deadline_us = float(deadline_us)
         self.hot_start = bool(hot_start)
-        N, n = self.N, 3 * self.N
+        self._build_box_and_solver(solver, max_iter)
+        self._build_work_arrays()
+        patterns = self._build_error_basis()
+        self._P = self._terminal_cost() if self.terminal else None
+        self._build_error_weighting(patterns)
+        self.condensing = Condensing(self.N, self.w_u)
+        self._guess = np.empty(3 * self.N)
+        self._H: np.ndarray | None = None
+        self._g: np.ndarray | None = None
+        self._build_kernel(backend, solver)
+        self.reset()
+
+    def _build_box_and_solver(self, solver: str, max_iter: int) -> None:
+        """The QP's box ``|U| <= u_max`` over the horizon, and its solver."""
+        N = self.N
         self._lower = np.tile(-self.u_max, N)
         self._upper = np.tile(self.u_max, N)
         self.solver = make_qp_solver(str(solver), self._lower, self._upper, int(max_iter))
+
+    def _build_work_arrays(self) -> None:
+        """The linearisation's arrays (:meth:`_affine_model`), allocated once."""
         # work arrays of each tick, their fixed entries set once (see _affine_model)
         self._Z = np.zeros((9, 12))
         self._Z[:4, 4:8] = np.eye(4)  # d position / dt = rate
@@ -243,6 +262,10 @@ class FlightMPC:
         self._dtI9 = self.dt * np.eye(9)
         self._K = np.empty((9, 9))
         self._F = np.empty((9, 12))
+
+    def _build_error_basis(self) -> np.ndarray:
+        """The fixed patterns of :meth:`error_map` (7, 8, 9), returned, and
+        ``_error_basis``, the same as (7, 72) (see :meth:`_error_terms`)."""
         # [E | e0] (see error_map) = sum_i s_i patterns_i over the terms s of _error_terms:
         # the entries that do not move, then where the CoM Jacobian's l_x, t_x, l_z, t_z (on
         # the positions and on the rates) and the offset e0 go
@@ -254,7 +277,12 @@ class FlightMPC:
             patterns[i, [row, row + 4], [col, col + 4]] = 1.0
         patterns[5, 0, 8] = patterns[6, 1, 8] = 1.0
         self._error_basis = patterns.reshape(7, 72)
-        self._P = self._terminal_cost() if self.terminal else None
+        return patterns
+
+    def _build_error_weighting(self, patterns: np.ndarray) -> None:
+        """The error cost's square roots (``_sqrt_w``, ``_LT``) and the error patterns
+        weighted by them (``_weighted_error_basis``), from the ``patterns`` of
+        :meth:`_build_error_basis` and the terminal cost ``_P``."""
         # The error cost as a sum of squares: e_k^T W e_k = |W^1/2 e_k|^2, and at the
         # horizon's end e_N^T (W + P_e) e_N = |L^T e_N|^2 for any L L^T = W + P_e (from its
         # eigenvectors, which also factor the semi-definite weights of a cost without some
@@ -267,10 +295,10 @@ class FlightMPC:
         Ew = np.vstack((np.diag(self._sqrt_w), self._LT))
         # (Ew [E | e0])^T, (9, 16), as s @ this: the projection of step in one product
         self._weighted_error_basis = (Ew @ patterns).transpose(0, 2, 1).reshape(7, 144)
-        self.condensing = Condensing(N, self.w_u)
-        self._guess = np.empty(n)
-        self._H: np.ndarray | None = None
-        self._g: np.ndarray | None = None
+
+    def _build_kernel(self, backend: str | None, solver: str) -> None:
+        """The compiled tick where ``backend`` chooses it and the solver is ProxQP
+        (:data:`MPC`), else none: the ticks run in Python."""
         module = MPC.load(backend)
         if solver != DEFAULT_SOLVER:
             module = None  # the compiled tick is ProxQP's
@@ -283,7 +311,6 @@ class FlightMPC:
             self._kernel.set_hot_start(self.hot_start)
         self._kernel_ticked = False
         self.compiled = self._kernel is not None
-        self.reset()
 
     def _compiled(self, module: Any) -> Any:
         """The compiled tick (``kernel/mpc_kernel.cpp``), handed this MPC's numbers once: the
@@ -475,7 +502,8 @@ class FlightMPC:
         Args:
             reference: The CoM reference over the horizon, ``k = 1..N``: positions [m],
                 rates [m/s] and, optionally, accelerations [m/s^2] as (N, 2) arrays
-                (e.g. :meth:`JumpReference.horizon`), or a callable ``k -> (c, c'[, c''])``.
+                (e.g. :meth:`~harpy_control.flight.jump_planner.FlightReference.horizon`),
+                or a callable ``k -> (c, c'[, c''])``.
                 With the accelerations, the attitude targets lean with them (:meth:`tilt`);
                 the paper's ballistic phase has none in x.
         """

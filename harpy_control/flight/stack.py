@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from harpy_control.control.contract import Command, JointTargets, Observation
-from harpy_control.flight.mpc import FlightMPC, JumpReference
+from harpy_control.flight.mpc import FlightMPC
 from harpy_control.flight.two_body_model import TwoBodyModel
 from harpy_control.robot.model import RobotModel
 
@@ -65,6 +65,12 @@ class FlightStack:
         mpc_options: Keyword arguments of :class:`FlightMPC` (e.g. ``solver``, the QP
             solver's ``qpsolvers`` name, ``"proxqp"`` by default).
         kp, kd: Gains of the held joints and of the legs' difference [N m/rad, N m s/rad].
+        backend: The MPC's tick, :class:`FlightMPC`'s ``backend``: ``"compiled"``,
+            ``"python"`` or ``"auto"``; ``None``: ``mpc_options``' own, else the
+            environment's default (``$HARPY_MPC``).
+
+    Raises:
+        ValueError: ``backend`` given both here and in ``mpc_options``.
     """
 
     def __init__(
@@ -76,10 +82,17 @@ class FlightStack:
         mpc_options: dict[str, Any] | None = None,
         kp: float = 80.0,
         kd: float = 2.0,
+        backend: str | None = None,
     ) -> None:
         self.robot = robot
+        self.backend = backend
         self.model = TwoBodyModel.from_robot(robot, knee, hip_frontal)
-        self.mpc = FlightMPC(self.model, q_c=q_c, **(mpc_options or {}))
+        options = dict(mpc_options or {})
+        if backend is not None:
+            if "backend" in options:
+                raise ValueError("give the MPC's backend once: as backend or in mpc_options")
+            options["backend"] = backend
+        self.mpc = FlightMPC(self.model, q_c=q_c, **options)
         self.knee = float(knee)
         self.hip_frontal = tuple(float(a) for a in hip_frontal)
         self.kp, self.kd = float(kp), float(kd)
@@ -123,13 +136,10 @@ class FlightStack:
         com = self.model.com(x[:4])
         return float(com[0]), float(com[1])
 
-    def start(self, observation: Observation, reference: Any = None, **kwargs: float) -> None:
+    def start(self, observation: Observation, reference: Any) -> None:
         """Begin a flight along ``reference`` (anything with ``horizon``, ``state`` and
         ``phase`` on the flight's clock, e.g.
-        :class:`~harpy_control.flight.jump_planner.FlightReference`), or a :class:`JumpReference`
-        of keyword arguments ``kwargs`` (all but ``start``) from the current CoM."""
-        if reference is None:
-            reference = JumpReference(self.lift_off_com(observation), **kwargs)
+        :class:`~harpy_control.flight.jump_planner.FlightReference`)."""
         self.reference = reference
         self.t0 = observation.t
         self.mpc.reset()

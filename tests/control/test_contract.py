@@ -44,7 +44,7 @@ def run_alone(name: str):
     robot = RobotModel.load()
     ctrl = Counting(available_controllers()[name]())
     sim = Simulator(robot, [ctrl], dt=5e-4)
-    q0, v0 = InitialState().state(robot, sim.physics.ground.params, [ctrl])
+    q0, v0 = InitialState().state(robot, sim.ground.params, [ctrl])
     return robot, ctrl, sim.run(q0, v0, DURATION)
 
 

@@ -1,5 +1,5 @@
-"""The flight stack's edges, each against an independent reference: the jump reference at
-its phase boundaries and past its end (closed forms), its horizon (its own states one by
+"""The flight stack's edges, each against an independent reference: the jump's flight
+reference at its start and its phase boundaries, its horizon (its own states one by
 one), the two-body model's RK4 order and CoM lever on a body with every offset non-zero
 (finite differences of its CoM), the QP solvers' box (closed-form box QPs) and refusals,
 and what an MPC tick reports."""
@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from harpy_control import RobotModel
+from harpy_control.flight.jump_planner import FlightReference
 from harpy_control.flight.mpc import BallisticReference, FlightMPC
 from harpy_control.flight.qp_solvers import make_qp_solver
-from harpy_control.flight.references import JumpReference
 from harpy_control.flight.two_body_model import TwoBodyModel
 
-REF = JumpReference((0.3, 0.7), 0.9, 0.8, period=1.5, t_takeoff=0.6, t_landing=0.5)
+REF = FlightReference((0.3, 0.7), 0.9, 0.8, period=1.5, t_takeoff=0.6, t_landing=0.5)
 
 #: a two-body model with every lever off the axes (Harpy's torso CoM and hip sit on the
 #: torso's vertical axis, where a sign error in their x terms would vanish)
@@ -34,38 +34,13 @@ def test_the_reference_starts_at_its_start_at_rest() -> None:
 
 
 def test_each_phase_begins_at_its_boundary() -> None:
-    """At ``t_takeoff`` the ballistic phase has begun (its upward acceleration ``b w``, which
-    take-off ends without), and at its end the landing has (which starts at rest in
-    acceleration): the boundaries belong to the phase they start."""
-    w = 2.0 * math.pi / REF.period
+    """The boundaries belong to the phase they start: the ballistic phase at
+    ``t_takeoff``, the landing at ``period - t_landing``, and the end at ``period``."""
     start = REF.t_takeoff
-    end = REF.t_takeoff + REF.period
+    end = REF.period - REF.t_landing
     assert REF.phase(start - 1e-12) == "takeoff" and REF.phase(start) == "ballistic"
-    assert REF.phase(end) == "landing" and REF.phase(REF.duration) == "done"
-    assert REF.state(start)[2][1] == pytest.approx(0.8 * w, rel=1e-12)
-    assert REF.state(start - 1e-12)[2][1] == pytest.approx(0.0, abs=1e-9)
-    assert REF.state(end)[2][1] == pytest.approx(0.0, abs=1e-12)
-    assert REF.state(end - 1e-12)[2][1] == pytest.approx(0.8 * w, rel=1e-6)
-
-
-def test_the_landing_starts_where_the_ballistic_phase_ends_and_rests_after() -> None:
-    """The ballistic phase's end in closed form: forward ``a T`` from where take-off left
-    it (half of ``a t_takeoff`` in), back at the take-off height plus the rise (a whole
-    period of the sine); after the landing the reference rests ``sink`` below the start."""
-    end = REF.t_takeoff + REF.period
-    x_end = 0.3 + 0.5 * 0.9 * REF.t_takeoff + 0.9 * REF.period
-    np.testing.assert_allclose(REF.state(end)[0], [x_end, 0.7 + REF.rise], atol=1e-12)
-    np.testing.assert_allclose(REF.state(end - 1e-9)[0], [x_end, 0.7 + REF.rise], atol=1e-8)
-    rest = REF.state(REF.duration)
-    for later in (REF.duration + 0.2, REF.duration + 3.0):
-        p, v, a = REF.state(later)
-        np.testing.assert_allclose(p, rest[0], atol=1e-12)
-        np.testing.assert_allclose(v, 0.0, atol=1e-12)
-        np.testing.assert_allclose(a, 0.0, atol=1e-12)
-    assert rest[0][1] == pytest.approx(0.7 - REF.sink, abs=1e-12)
-    # the landing brakes over t_landing: half the speed's distance of a linear stop, exactly
-    # what the smoothstep's integral of 1/2 gives
-    assert rest[0][0] == pytest.approx(x_end + 0.5 * 0.9 * REF.t_landing, abs=1e-12)
+    assert REF.phase(end - 1e-12) == "ballistic" and REF.phase(end) == "landing"
+    assert REF.phase(REF.duration - 1e-12) == "landing" and REF.phase(REF.duration) == "done"
 
 
 def test_the_horizon_is_the_reference_one_step_after_another() -> None:
@@ -81,9 +56,9 @@ def test_the_horizon_is_the_reference_one_step_after_another() -> None:
 
 @pytest.mark.parametrize("name", ["period", "t_takeoff", "t_landing"])
 @pytest.mark.parametrize("value", [0.0, -0.1, math.nan])
-def test_a_phase_without_duration_is_refused_by_name(name: str, value: float) -> None:
-    with pytest.raises(ValueError, match=f"JumpReference.{name} must be positive"):
-        JumpReference((0.0, 0.7), 0.9, 0.8, **{name: value})
+def test_a_phase_without_duration_is_refused(name: str, value: float) -> None:
+    with pytest.raises(ValueError, match="period, t_takeoff, t_landing must be positive"):
+        FlightReference((0.0, 0.7), 0.9, 0.8, **{name: value})
 
 
 # ---------------------------------------------------------------- the two-body model

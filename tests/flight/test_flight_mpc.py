@@ -213,17 +213,17 @@ def test_hover_input_holds_the_balanced_hover(model) -> None:
     assert u[1] == pytest.approx(model.gravity * (model.m1 + model.m2))
 
 
-def test_jump_reference_is_smooth_and_its_rates_are_its_derivatives() -> None:
-    from harpy_control.flight.mpc import JumpReference
+def test_flight_reference_is_smooth_and_its_rates_are_its_derivatives() -> None:
+    from harpy_control.flight.jump_planner import FlightReference
 
-    ref = JumpReference((0.2, 0.6), 0.9, 0.8)
+    ref = FlightReference((0.2, 0.6), 0.9, 0.8)
     h = 1e-5
     for t in np.linspace(0.0, ref.duration - 1e-3, 400):
         p, v, a = ref.state(t)
         p2, v2, _ = ref.state(t + h)
         np.testing.assert_allclose((p2 - p) / h, v, atol=1e-3)
         np.testing.assert_allclose((v2 - v) / h, a, atol=2e-3)
-    for edge in (ref.t_takeoff, ref.t_takeoff + ref.period):
+    for edge in (ref.t_takeoff, ref.period - ref.t_landing):
         before, after = ref.state(edge - 1e-9), ref.state(edge + 1e-9)
         np.testing.assert_allclose(before[0], after[0], atol=1e-6)  # position
         np.testing.assert_allclose(before[1], after[1], atol=1e-6)  # velocity
@@ -331,7 +331,7 @@ def test_condensed_qp_is_the_cost_along_the_linear_prediction(
     every error and P_e on the last, W_u on the input changes. The horizons exercise every
     pattern of the doubled propagation and of the Toeplitz gather; ``light`` weights keep
     every entry of H below 1, where the unit scale leaves it as it is."""
-    from harpy_control.flight.mpc import JumpReference
+    from harpy_control.flight.jump_planner import FlightReference
 
     light_weights = {"scale": 1e-7, "w_u": (1e-4, 1e-4, 1e-4)} if light else {}
     mpc = FlightMPC(model, horizon=horizon, terminal=terminal, **light_weights)
@@ -339,7 +339,9 @@ def test_condensed_qp_is_the_cost_along_the_linear_prediction(
     x = hover_state(mpc)
     x[4:] = (0.9, 0.2, 0.5, -0.3)
     u_prev = np.array([1.0, 40.0, 0.2])
-    reference = JumpReference(tuple(model.com(x[:4]) + [0.02, 0.01]), 0.9, 0.8)
+    reference = FlightReference(
+        tuple(model.com(x[:4]) + [0.02, 0.01]), 0.9, 0.8, t_takeoff=0.6, t_landing=0.6
+    )
     horizon_ref = reference.horizon(0.4, mpc.dt, N)  # take-off: the targets tilt
     mpc.step(x, u_prev, horizon_ref)
     H, g = mpc.qp_matrices()

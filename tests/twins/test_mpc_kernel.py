@@ -11,12 +11,14 @@ import numpy as np
 import pytest
 from test_flight_mpc import KNEE, fly, hover_state
 
-from harpy_control import RobotModel, compiled_mpc
+from harpy_control import RobotModel, backend
 from harpy_control.exceptions import ScenarioError
-from harpy_control.flight.mpc import BallisticReference, FlightMPC, JumpReference
+from harpy_control.flight import mpc as flight_mpc
+from harpy_control.flight.jump_planner import FlightReference
+from harpy_control.flight.mpc import BallisticReference, FlightMPC
 from harpy_control.flight.two_body_model import TwoBodyModel
 
-_ERROR = compiled_mpc.compiled_mpc_error()
+_ERROR = flight_mpc.MPC.error()
 needs_kernel = pytest.mark.skipif(
     _ERROR is not None, reason=f"the compiled MPC tick is not built here ({_ERROR})"
 )
@@ -41,7 +43,7 @@ def random_ticks(mpc: FlightMPC, model: TwoBodyModel, count: int, seed: int):
     targets tilt, or do not)."""
     rng = np.random.default_rng(seed)
     x0, u0 = mpc.hover_state(height=0.7)
-    reference = JumpReference(tuple(model.com(x0[:4])), 0.9, 0.8)
+    reference = FlightReference(tuple(model.com(x0[:4])), 0.9, 0.8)
     for _ in range(count):
         x = x0 + rng.normal(scale=(0.1, 0.1, 0.4, 0.4, 0.8, 0.8, 2.0, 2.0))
         u = u0 + rng.normal(scale=(3.0, 5.0, 1.0))
@@ -269,27 +271,35 @@ def test_harpy_mpc_chooses_the_tick(model, monkeypatch) -> None:
     """``HARPY_MPC``: compiled by default where built, ``python`` forces the Python tick;
     another solver than ProxQP always runs the Python tick; the argument wins over the
     variable."""
-    monkeypatch.delenv(compiled_mpc.MPC_ENV, raising=False)
+    monkeypatch.delenv(flight_mpc.MPC_ENV, raising=False)
     assert FlightMPC(model).compiled
-    monkeypatch.setenv(compiled_mpc.MPC_ENV, "python")
+    monkeypatch.setenv(flight_mpc.MPC_ENV, "python")
     assert not FlightMPC(model).compiled
     assert FlightMPC(model, backend="compiled").compiled
-    monkeypatch.setenv(compiled_mpc.MPC_ENV, "Compiled")
+    monkeypatch.setenv(flight_mpc.MPC_ENV, "Compiled")
     assert FlightMPC(model).compiled
     assert not FlightMPC(model, solver="daqp").compiled
-    monkeypatch.setenv(compiled_mpc.MPC_ENV, "fortran")
+    monkeypatch.setenv(flight_mpc.MPC_ENV, "fortran")
     with pytest.raises(ScenarioError, match="HARPY_MPC.*'fortran'.*expected 'python'"):
         FlightMPC(model)
 
 
-def test_without_the_module_the_python_tick_runs(model, monkeypatch) -> None:
-    """Where the module is not built: ``auto`` runs the Python tick without a word, and
-    ``compiled`` is a one-line error that says why."""
-    monkeypatch.setattr(compiled_mpc.MPC, "_load", lambda: None)
-    monkeypatch.setattr(compiled_mpc.MPC, "_error", "No module named 'harpy_control._harpy_mpc'")
+def test_without_the_module_the_python_tick_runs(model, monkeypatch, capsys) -> None:
+    """Where the module is not built: ``auto`` runs the Python tick with one line on stderr
+    that says so, and ``compiled`` is a one-line error that says why."""
+    monkeypatch.setattr(flight_mpc.MPC, "_load", lambda: None)
+    monkeypatch.setattr(flight_mpc.MPC, "_error", "No module named 'harpy_control._harpy_mpc'")
+    monkeypatch.delenv("HARPY_MPC", raising=False)
+    monkeypatch.setattr(backend, "_TOLD", set())  # nothing said yet in this process
     mpc = FlightMPC(model, backend="auto")
+    notice = capsys.readouterr().err.splitlines()  # one line, naming the twin
+    assert len(notice) == 1 and "compiled MPC tick unavailable" in notice[0]
+    assert "Python path" in notice[0]
+    FlightMPC(model, backend="auto")
+    assert capsys.readouterr().err == ""  # said once
     assert not mpc.compiled and mpc.kernel is None
-    with pytest.raises(ScenarioError, match="HARPY_MPC=compiled, but .*_harpy_mpc") as error:
+    expected = "backend=compiled, but the compiled MPC tick does not load: .*_harpy_mpc"
+    with pytest.raises(ScenarioError, match=expected) as error:
         FlightMPC(model, backend="compiled")
     assert "\n" not in str(error.value)
 
@@ -345,7 +355,7 @@ def test_an_input_cost_of_any_band_enters_the_hessian(model) -> None:
     far = np.zeros_like(hessian)
     far[n - 3 :, :3] = [[0.5, 0.1, 0.0], [0.2, -0.3, 0.1], [0.0, 0.4, 0.2]]
     far += far.T
-    module = compiled_mpc.load_mpc_kernel("compiled")
+    module = flight_mpc.MPC.load("compiled")
 
     def kernel_with(cost: np.ndarray):
         class Costs:
