@@ -36,6 +36,7 @@ def standing_posture(
     foot_height: float,
     iterations: int = 20,
     foot_y: tuple[float, float] | None = None,
+    backend: str | None = None,
 ) -> np.ndarray:
     """Joint angles that stand the robot with its whole-body CoM over its feet, side by side.
 
@@ -46,6 +47,8 @@ def standing_posture(
         iterations: Fixed-point iterations on the foot's fore-aft position.
         foot_y: Lateral foot positions from the centreline, left then right [m]; ``None``
             keeps the hip frontal joints at zero (feet straight below the hips).
+        backend: The IK's with ``foot_y`` (:class:`~harpy_control.robot.leg_ik.LegIK`):
+            ``"compiled"``, ``"python"`` or ``"auto"``; ``None``: the environment's default.
 
     Returns:
         Actuated joint angles [rad], shape (nv - 6,).
@@ -53,7 +56,7 @@ def standing_posture(
     params = robot.params
     joints = np.zeros(robot.nv - 6)
     foot_x = 0.0
-    ik = LegIK(robot) if foot_y is not None else None
+    ik = LegIK(robot, backend=backend) if foot_y is not None else None
     for _ in range(iterations):
         for k, leg in enumerate(params.legs):
             i = leg.v_index[0] - 6

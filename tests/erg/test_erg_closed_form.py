@@ -125,7 +125,9 @@ def finite_difference_rows(
             out[:, 2] = split(out.sum(axis=0))
         return out
 
-    rows = GRFConstraints.from_feet(foot_forces, MU, ctrl.min_normal_force, support, around=x_w)
+    rows = GRFConstraints.from_feet(
+        foot_forces, MU, ctrl.params.min_normal_force, support, around=x_w
+    )
     return rows, split is not None
 
 
@@ -158,7 +160,7 @@ class CheckedWalking(WalkingController):
         x_w, support = args[3], args[7]
         forces, jacobians = super()._foot_force_model(*args)
         closed = GRFConstraints.from_affine_feet(
-            forces, jacobians, x_w, MU, self.min_normal_force, support
+            forces, jacobians, x_w, MU, self.params.min_normal_force, support
         )
         fd, split = finite_difference_rows(self, *args)
         for a, b in ((closed.J, fd.J), (closed.d, fd.d), (closed.f0, fd.f0), (closed.G, fd.G)):
