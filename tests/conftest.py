@@ -107,8 +107,11 @@ def run_harpy(
 #: scenario or the ``harpy`` command: such a test is marked ``slow`` (``-m "not slow"`` is the
 #: quick pass of the unit tests).
 RUNS_A_SCENARIO = frozenset(
-    {"run_harpy", "run_scenario", "Simulator", "run_sweep", "run_sample", "simulate", "main"}
-)
+    {
+        "run_harpy", "run_scenario", "Simulator", "simulator", "run_sweep", "run_sample",
+        "simulate", "main", "subprocess",
+    }
+)  # fmt: skip
 
 
 def _runs_a_scenario(code, globals_: dict, seen: set) -> bool:
@@ -118,14 +121,15 @@ def _runs_a_scenario(code, globals_: dict, seen: set) -> bool:
         return False
     seen.add(code)
     for name in code.co_names:
-        if name in RUNS_A_SCENARIO:
-            return True
         obj = globals_.get(name)
+        if name in RUNS_A_SCENARIO or getattr(obj, "__name__", None) in RUNS_A_SCENARIO:
+            return True
         if callable(obj) and getattr(obj, "__module__", "").startswith(("test_", "conftest")):
             inner = getattr(obj, "__code__", None) or getattr(
                 getattr(obj, "__init__", None), "__code__", None
             )
-            if inner is not None and _runs_a_scenario(inner, obj.__globals__ if hasattr(obj, "__globals__") else globals_, seen):
+            inner_globals = getattr(obj, "__globals__", globals_)
+            if inner is not None and _runs_a_scenario(inner, inner_globals, seen):
                 return True
     return any(
         _runs_a_scenario(c, globals_, seen) for c in code.co_consts if hasattr(c, "co_names")
