@@ -41,12 +41,11 @@ import time
 from typing import Any
 
 import numpy as np
-from harpy_control.flight.compiled_mpc import compiled_mpc_error, load_mpc_kernel
 
 from bench.report import add_quick, emit, require_ok
 from harpy_control import RobotModel
 from harpy_control.exceptions import ScenarioError
-from harpy_control.flight.mpc import BallisticReference, FlightMPC
+from harpy_control.flight.mpc import MPC, BallisticReference, FlightMPC
 from harpy_control.flight.qp_solvers import available_qp_solvers, make_qp_solver
 from harpy_control.flight.two_body_model import TwoBodyModel
 from sim.loop.simulator import Simulator
@@ -259,48 +258,8 @@ def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
     except ImportError:
         return None
     tb, N, dt = mpc.model, mpc.N, mpc.dt
-
-    def rot(a, v):
-        return ca.vertcat(ca.cos(a) * v[0] + ca.sin(a) * v[1], -ca.sin(a) * v[0] + ca.cos(a) * v[1])
-
-    def drot(a, v):
-        return ca.vertcat(
-            -ca.sin(a) * v[0] + ca.cos(a) * v[1], -ca.cos(a) * v[0] - ca.sin(a) * v[1]
-        )
-
-    a1, hip, a2 = (ca.DM(v) for v in (tb.a1, tb.hip, tb.a2))
-    x = ca.SX.sym("x", 8)
-    u = ca.SX.sym("u", 3)
-    q, th, dq, dth = x[2], x[3], x[6], x[7]
-    eye2 = ca.SX.eye(2)
-    j1 = ca.horzcat(eye2, ca.SX.zeros(2, 1), drot(th, a1))
-    dleg = drot(th + q, a2)
-    j2 = ca.horzcat(eye2, dleg, drot(th, hip) + dleg)
-    rot2 = ca.DM([0, 0, 1, 1])
-    M = tb.m1 * j1.T @ j1 + tb.m2 * j2.T @ j2 + tb.I2 * rot2 @ rot2.T
-    M[3, 3] += tb.I1
-    g = ca.DM([0, tb.gravity])
-    acc1 = -rot(th, a1) * dth**2
-    acc2 = -rot(th, hip) * dth**2 - rot(th + q, a2) * (dth + dq) ** 2
-    h = tb.m1 * j1.T @ (acc1 + g) + tb.m2 * j2.T @ (acc2 + g)
-    Bu = ca.vertcat(u, 0)
-    f = ca.Function("f", [x, u], [ca.vertcat(x[4:], ca.solve(M, Bu - h))])
-    com = (tb.m1 * (x[:2] + rot(th, a1)) + tb.m2 * (x[:2] + rot(th, hip) + rot(th + q, a2))) / (
-        tb.m1 + tb.m2
-    )
-    Jc = ca.jacobian(com, x[:4])
-    err = ca.vertcat(com, -(q + th + mpc.psi0), th, Jc @ x[4:], -(dq + dth), dth)
-    err_f = ca.Function("e", [x], [err])
-    # one 10 ms step: two RK4 sub-steps
-    xs, us = ca.SX.sym("xs", 8), ca.SX.sym("us", 3)
-    xn = xs
-    for _ in range(2):
-        k1 = f(xn, us)
-        k2 = f(xn + dt / 4 * k1, us)
-        k3 = f(xn + dt / 4 * k2, us)
-        k4 = f(xn + dt / 2 * k3, us)
-        xn = xn + dt / 12 * (k1 + 2 * k2 + 2 * k3 + k4)
-    step = ca.Function("step", [xs, us], [xn])
+    f, err_f = _nlp_dynamics(ca, tb, mpc.psi0)
+    step = _nlp_step(ca, f, dt)
 
     X = ca.SX.sym("X", 8, N + 1)
     U = ca.SX.sym("U", 3, N)
@@ -335,19 +294,123 @@ def _nlp(mpc: FlightMPC) -> tuple[Any, Any] | None:
     return solver, (N, ca)
 
 
+def _nlp_dynamics(ca: Any, tb: TwoBodyModel, psi0: float) -> tuple[Any, Any]:
+    """The two-body dynamics and the MPC's tracked error, as CasADi functions.
+
+    Args:
+        ca: The ``casadi`` module.
+        tb: The two-body model.
+        psi0: The MPC's body-angle offset [rad] (``FlightMPC.psi0``).
+
+    Returns:
+        ``f(x, u)``, the state's derivative, and ``e(x)``, the error the cost weighs (CoM,
+        angles and their rates).
+    """
+
+    def rot(a, v):
+        return ca.vertcat(ca.cos(a) * v[0] + ca.sin(a) * v[1], -ca.sin(a) * v[0] + ca.cos(a) * v[1])
+
+    def drot(a, v):
+        return ca.vertcat(
+            -ca.sin(a) * v[0] + ca.cos(a) * v[1], -ca.cos(a) * v[0] - ca.sin(a) * v[1]
+        )
+
+    a1, hip, a2 = (ca.DM(v) for v in (tb.a1, tb.hip, tb.a2))
+    x = ca.SX.sym("x", 8)
+    u = ca.SX.sym("u", 3)
+    q, th, dq, dth = x[2], x[3], x[6], x[7]
+    eye2 = ca.SX.eye(2)
+    j1 = ca.horzcat(eye2, ca.SX.zeros(2, 1), drot(th, a1))
+    dleg = drot(th + q, a2)
+    j2 = ca.horzcat(eye2, dleg, drot(th, hip) + dleg)
+    rot2 = ca.DM([0, 0, 1, 1])
+    M = tb.m1 * j1.T @ j1 + tb.m2 * j2.T @ j2 + tb.I2 * rot2 @ rot2.T
+    M[3, 3] += tb.I1
+    g = ca.DM([0, tb.gravity])
+    acc1 = -rot(th, a1) * dth**2
+    acc2 = -rot(th, hip) * dth**2 - rot(th + q, a2) * (dth + dq) ** 2
+    h = tb.m1 * j1.T @ (acc1 + g) + tb.m2 * j2.T @ (acc2 + g)
+    Bu = ca.vertcat(u, 0)
+    f = ca.Function("f", [x, u], [ca.vertcat(x[4:], ca.solve(M, Bu - h))])
+    com = (tb.m1 * (x[:2] + rot(th, a1)) + tb.m2 * (x[:2] + rot(th, hip) + rot(th + q, a2))) / (
+        tb.m1 + tb.m2
+    )
+    Jc = ca.jacobian(com, x[:4])
+    err = ca.vertcat(com, -(q + th + psi0), th, Jc @ x[4:], -(dq + dth), dth)
+    err_f = ca.Function("e", [x], [err])
+    return f, err_f
+
+
+def _nlp_step(ca: Any, f: Any, dt: float) -> Any:
+    """One MPC step of ``dt`` [s] of the dynamics ``f``, as a CasADi function of the state
+    and the input: two RK4 sub-steps of ``dt / 2``."""
+    # one 10 ms step: two RK4 sub-steps
+    xs, us = ca.SX.sym("xs", 8), ca.SX.sym("us", 3)
+    xn = xs
+    for _ in range(2):
+        k1 = f(xn, us)
+        k2 = f(xn + dt / 4 * k1, us)
+        k3 = f(xn + dt / 4 * k2, us)
+        k4 = f(xn + dt / 2 * k3, us)
+        xn = xn + dt / 12 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("step", [xs, us], [xn])
+
+
 def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None) -> dict[str, Any]:
+    """Every figure of the bench (see the module docstring).
+
+    Args:
+        repeats: Closed-loop flights (and solver passes) per figure.
+        quick: Short flights, no ``paper`` run, no IPOPT, a shorter horizon scan.
+        solvers: The solvers of the table; ``None``: :func:`default_solvers`.
+
+    Returns:
+        The figures, by name (times in microseconds, errors in metres).
+    """
     flight = 20 if quick else 150  # MPC ticks of each flight
     tb = TwoBodyModel.from_robot(RobotModel.load(), KNEE)
     # the closed-loop tick runs on the caches the loop's RK4 leaves, and on a shared machine
     # on those other jobs leave: the load says which the figures met
     res: dict[str, Any] = {"horizon": 10, "knee_rad": KNEE, "load_1min": [os.getloadavg()[0]]}
+    res.update(_mpc_tick_figures(tb, repeats, flight, quick))
+    mpc = FlightMPC(tb)
 
+    # -- the solver table: the same recorded QPs, and each solver flying the jump
+    names = default_solvers() if solvers is None else solvers
+    res["solvers"] = solver_table(tb, names, repeats, flight)
+
+    # -- the nonlinear MPC by IPOPT
+    res.update(_ipopt_figures(tb, mpc, repeats, quick, res["mpc_tick_us_p50"]))
+
+    # -- the tick against the horizon
+    res["horizon_scan"] = _horizon_scan(tb, quick)
+    res["load_1min"].append(os.getloadavg()[0])
+    return res
+
+
+def _mpc_tick_figures(tb: TwoBodyModel, repeats: int, flight: int, quick: bool) -> dict[str, Any]:
+    """The MPC tick's figures on each tick path, its variants, inside ``paper``, and the
+    default path's headline figures.
+
+    Args:
+        tb: The two-body model.
+        repeats: Closed-loop flights per figure.
+        flight: MPC ticks of each flight.
+        quick: No ``paper`` run.
+
+    Returns:
+        ``mpc_compiled_error``, ``mpc_numpy_fields``, ``mpc_paths``, ``mpc_variants``,
+        ``mpc_in_paper``, the default path's ``mpc_tick_us_p50`` and the like,
+        ``mpc_default_tick``, ``linearise_us``, ``flight_rms_m`` and ``solver_failures``, in
+        that order.
+    """
+    res: dict[str, Any] = {}
     # -- the MPC tick over the flight, p50/p99 over every tick of every repeat, on each tick:
     # as FlightMPC runs by default (with the hot start), with every QP given to ProxQP, and
     # on a box tight enough that bounds are taken and released along the flight
-    paths = ["python"] if compiled_mpc_error() is not None else ["compiled", "python"]
-    res["mpc_compiled_error"] = compiled_mpc_error()
-    module = load_mpc_kernel("auto")
+    paths = ["python"] if MPC.error() is not None else ["compiled", "python"]
+    res["mpc_compiled_error"] = MPC.error()
+    module = MPC.load("auto")
     # the compiled tick reads numpy arrays from their fields, and makes its results with
     # numpy's C API, where built with numpy's headers
     res["mpc_numpy_fields"] = bool(getattr(module, "NUMPY_FAST_PATH", False))
@@ -367,55 +430,90 @@ def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None)
         flight_rms_m=default["flight_rms_m"],
         solver_failures=default["failures"],
     )
-    mpc = FlightMPC(tb)
+    return res
 
-    # -- the solver table: the same recorded QPs, and each solver flying the jump
-    names = default_solvers() if solvers is None else solvers
-    res["solvers"] = solver_table(tb, names, repeats, flight)
 
-    # -- the nonlinear MPC by IPOPT
+def _ipopt_figures(
+    tb: TwoBodyModel, mpc: FlightMPC, repeats: int, quick: bool, mpc_tick_us_p50: float
+) -> dict[str, Any]:
+    """The nonlinear MPC by IPOPT, flying the jump: its tick and its first input against
+    the QP MPC's.
+
+    Args:
+        tb: The two-body model.
+        mpc: The default MPC, whose NLP is built (:func:`_nlp`).
+        repeats: More than one: a flight of 150 ticks, else of 40.
+        quick: No IPOPT.
+        mpc_tick_us_p50: The default MPC tick's p50 [us], for the ratio.
+
+    Returns:
+        ``ipopt_tick_us_p50`` (``None`` when quick or without casadi) and, where it ran,
+        ``ipopt_tick_us_p99``, ``ratio_ipopt_to_mpc_tick`` and
+        ``ipopt_vs_qp_first_input_max_diff``, in that order.
+    """
+    res: dict[str, Any] = {}
     built = None if quick else _nlp(mpc)
     if built is not None:
         solver, (N, ca) = built
-        nlp_us: list[float] = []
-        first_input_diff = 0.0
-        warm = None
-        probe = FlightMPC(tb)
-
-        def ipopt_tick(k: int, x: np.ndarray, u: np.ndarray, ref_fn) -> None:
-            nonlocal warm, first_input_diff
-            rows = [ref_fn(j) for j in range(1, N + 1)]
-            targets = probe.targets(*(np.array([r[i] for r in rows]) for i in range(2))).T
-            p = np.concatenate((x, u, targets.ravel(order="F")))
-            if warm is None:
-                warm = np.concatenate((np.tile(x, N + 1), np.tile(u, N)))
-            n_x = 8 * (N + 1)
-            t0 = time.perf_counter()
-            sol = solver(
-                x0=warm,
-                p=p,
-                lbg=0,
-                ubg=0,
-                lbx=np.concatenate((np.full(n_x, -np.inf), np.tile(-probe.u_max, N))),
-                ubx=np.concatenate((np.full(n_x, np.inf), np.tile(probe.u_max, N))),
-            )
-            nlp_us.append((time.perf_counter() - t0) * 1e6)
-            warm = np.array(sol["x"]).ravel()
-            qp = probe.step(x, u, ref_fn)
-            first_input_diff = max(
-                first_input_diff, float(np.abs(warm[n_x : n_x + 3] - qp.u).max())
-            )
-
-        mpc = FlightMPC(tb)
-        fly(mpc, 150 if repeats > 1 else 40, on_tick=ipopt_tick)
+        nlp_us, first_input_diff = _ipopt_flight(tb, solver, N, repeats)
         res["ipopt_tick_us_p50"] = _pct(nlp_us, 50)
         res["ipopt_tick_us_p99"] = _pct(nlp_us, 99)
-        res["ratio_ipopt_to_mpc_tick"] = res["ipopt_tick_us_p50"] / res["mpc_tick_us_p50"]
+        res["ratio_ipopt_to_mpc_tick"] = res["ipopt_tick_us_p50"] / mpc_tick_us_p50
         res["ipopt_vs_qp_first_input_max_diff"] = first_input_diff
     else:
         res["ipopt_tick_us_p50"] = None
+    return res
 
-    # -- the tick against the horizon
+
+def _ipopt_flight(tb: TwoBodyModel, solver: Any, N: int, repeats: int) -> tuple[list[float], float]:
+    """Fly the jump with the QP MPC, solving the NLP at each tick too (warm-started from
+    its previous solution).
+
+    Args:
+        tb: The two-body model.
+        solver: The NLP's IPOPT solver, from :func:`_nlp`.
+        N: The horizon [steps].
+        repeats: More than one: a flight of 150 ticks, else of 40.
+
+    Returns:
+        Each NLP solve's time [us], and the largest difference of its first input from the
+        QP MPC's [N].
+    """
+    nlp_us: list[float] = []
+    first_input_diff = 0.0
+    warm = None
+    probe = FlightMPC(tb)
+
+    def ipopt_tick(k: int, x: np.ndarray, u: np.ndarray, ref_fn) -> None:
+        nonlocal warm, first_input_diff
+        rows = [ref_fn(j) for j in range(1, N + 1)]
+        targets = probe.targets(*(np.array([r[i] for r in rows]) for i in range(2))).T
+        p = np.concatenate((x, u, targets.ravel(order="F")))
+        if warm is None:
+            warm = np.concatenate((np.tile(x, N + 1), np.tile(u, N)))
+        n_x = 8 * (N + 1)
+        t0 = time.perf_counter()
+        sol = solver(
+            x0=warm,
+            p=p,
+            lbg=0,
+            ubg=0,
+            lbx=np.concatenate((np.full(n_x, -np.inf), np.tile(-probe.u_max, N))),
+            ubx=np.concatenate((np.full(n_x, np.inf), np.tile(probe.u_max, N))),
+        )
+        nlp_us.append((time.perf_counter() - t0) * 1e6)
+        warm = np.array(sol["x"]).ravel()
+        qp = probe.step(x, u, ref_fn)
+        first_input_diff = max(first_input_diff, float(np.abs(warm[n_x : n_x + 3] - qp.u).max()))
+
+    mpc = FlightMPC(tb)
+    fly(mpc, 150 if repeats > 1 else 40, on_tick=ipopt_tick)
+    return nlp_us, first_input_diff
+
+
+def _horizon_scan(tb: TwoBodyModel, quick: bool) -> dict[int, dict[str, float]]:
+    """The tick and solve p50 [us] against the horizon length (10, 20, 40, 80; 10 and 20
+    when quick), over a short flight each."""
     scan = {}
     for n in (10, 20) if quick else (10, 20, 40, 80):
         mpc = FlightMPC(tb, horizon=n)
@@ -424,9 +522,7 @@ def run(repeats: int = 3, quick: bool = False, solvers: list[str] | None = None)
             "tick_us_p50": _pct(out["tick_us"], 50),
             "solve_us_p50": _pct(out["solve_us"], 50),
         }
-    res["horizon_scan"] = scan
-    res["load_1min"].append(os.getloadavg()[0])
-    return res
+    return scan
 
 
 def default_solvers() -> list[str]:

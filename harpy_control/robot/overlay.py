@@ -112,6 +112,26 @@ def _name(entry: dict, key: str, where: str) -> str:
     return value
 
 
+def _link(links: set[str], name: str, where: str, origin: str) -> str:
+    """Check that a name the overlay gives is a link of the URDF, and return it.
+
+    Args:
+        links: The names of the URDF's links.
+        name: The name the overlay gives.
+        where: What the name is for (e.g. "left foot"), for the message.
+        origin: Where the overlay came from, for the message.
+
+    Raises:
+        MissingRoleError: The URDF has no link of that name.
+    """
+    if name not in links:
+        raise MissingRoleError(
+            f"roles overlay {origin}: {where} '{name}' is not a link of the URDF "
+            f"(links: {sorted(links)})"
+        )
+    return name
+
+
 def apply_overlay(urdf_text: str, overlay: dict[str, Any], origin: str = "overlay") -> str:
     """The URDF text with the overlay's roles and thrusters written into it.
 
@@ -126,33 +146,75 @@ def apply_overlay(urdf_text: str, overlay: dict[str, Any], origin: str = "overla
             ``position``, or a key is unknown.
         RobotDescriptionError: The URDF already has a ``<harpy>`` element.
     """
+    _check_overlay_keys(overlay, origin)
+    root = _parse_bare_urdf(urdf_text, origin)
+    links = {str(el.get("name")) for el in root.findall("link")}
+    joints = {str(el.get("name")) for el in root.findall("joint")}
+    parents = {str(p.get("link")) for j in root.findall("joint") for p in j.findall("parent")}
+
+    harpy = ET.Element("harpy")
+    _add_feet(harpy, overlay, origin, links, parents)
+    new_links = _add_thrusters(harpy, overlay, origin, links, joints)
+    _add_legs(harpy, overlay, origin, joints)
+    _drop_massless_inertials(root, overlay, origin, links)
+
+    root.insert(0, harpy)
+    _add_thruster_links(root, new_links)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _check_overlay_keys(overlay: dict[str, Any], origin: str) -> None:
+    """Check that the overlay has no top-level key but the known ones.
+
+    Raises:
+        MissingRoleError: A key is unknown.
+    """
     unknown = sorted(set(overlay) - _KEYS)
     if unknown:
         raise MissingRoleError(
             f"roles overlay {origin}: unknown key(s) {unknown} (allowed: {sorted(_KEYS)})"
         )
+
+
+def _parse_bare_urdf(urdf_text: str, origin: str) -> ET.Element:
+    """Parse the URDF text, checking that it has no ``<harpy>`` element yet.
+
+    Returns:
+        The URDF's root element.
+
+    Raises:
+        RobotDescriptionError: The URDF already has a ``<harpy>`` element.
+    """
     root = parse_urdf_tree(urdf_text)
     if root.find("harpy") is not None:
         raise RobotDescriptionError(
             f"roles overlay {origin}: the URDF already has a <harpy> element; use one or the other"
         )
-    links = {str(el.get("name")) for el in root.findall("link")}
-    joints = {str(el.get("name")) for el in root.findall("joint")}
-    parents = {str(p.get("link")) for j in root.findall("joint") for p in j.findall("parent")}
+    return root
 
-    def link(name: str, where: str) -> str:
-        if name not in links:
-            raise MissingRoleError(
-                f"roles overlay {origin}: {where} '{name}' is not a link of the URDF "
-                f"(links: {sorted(links)})"
-            )
-        return name
 
-    harpy = ET.Element("harpy")
+def _add_feet(
+    harpy: ET.Element, overlay: dict[str, Any], origin: str, links: set[str], parents: set[str]
+) -> None:
+    """Write a ``<foot>`` per side into ``harpy``, each a leaf link of the URDF.
+
+    Args:
+        harpy: The ``<harpy>`` element being built.
+        overlay: The overlay.
+        origin: Where the overlay came from, for messages.
+        links: The names of the URDF's links.
+        parents: The names of the links some joint hangs from.
+
+    Raises:
+        MissingRoleError: A foot is missing, is not a link, or is not a leaf link.
+    """
     feet = _entries(overlay, "feet", _FOOT_KEYS, origin)
     for side in SIDES:
         where = f"{side} foot"
-        frame = link(_name(feet[side], "frame", f"roles overlay {origin}: {where}"), where)
+        frame = _link(
+            links, _name(feet[side], "frame", f"roles overlay {origin}: {where}"), where, origin
+        )
         if frame in parents:
             raise MissingRoleError(
                 f"roles overlay {origin}: {where} '{frame}' is not a leaf link "
@@ -160,38 +222,93 @@ def apply_overlay(urdf_text: str, overlay: dict[str, Any], origin: str = "overla
             )
         ET.SubElement(harpy, "foot", side=side, frame=frame)
 
+
+def _add_thrusters(
+    harpy: ET.Element, overlay: dict[str, Any], origin: str, links: set[str], joints: set[str]
+) -> list[tuple[str, str, list[float]]]:
+    """Write a ``<thruster>`` per side into ``harpy``.
+
+    Args:
+        harpy: The ``<harpy>`` element being built.
+        overlay: The overlay.
+        origin: Where the overlay came from, for messages.
+        links: The names of the URDF's links.
+        joints: The names of the URDF's joints.
+
+    Returns:
+        Per side, the thruster link to add: its name, its parent link and its position [m]
+        in the parent link's frame.
+
+    Raises:
+        MissingRoleError: A thruster is missing, its parent is not a link, its ``max_force``
+            or ``position`` is bad, or its name is taken.
+    """
     thrusters = _entries(overlay, "thrusters", _THRUSTER_KEYS, origin)
     new_links = []
     for side in SIDES:
         entry = thrusters[side]
         where = f"roles overlay {origin}: {side} thruster"
-        parent = link(_name(entry, "parent", where), f"{side} thruster parent")
-        if "max_force" not in entry:
-            raise MissingRoleError(f"{where} has no max_force [N] (its thrust limit)")
-        max_force = entry["max_force"]
-        if (
-            isinstance(max_force, bool)
-            or not isinstance(max_force, int | float)
-            or not math.isfinite(max_force)
-            or max_force <= 0
-        ):
-            raise MissingRoleError(f"{where}: max_force {max_force!r} N is not a positive number")
-        position = entry.get("position")
-        if (
-            not isinstance(position, list)
-            or len(position) != 3
-            or not all(
-                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                for x in position
-            )
-        ):
-            raise MissingRoleError(f"{where}: position must be 3 finite numbers [m]")
+        parent = _link(links, _name(entry, "parent", where), f"{side} thruster parent", origin)
+        max_force = _thruster_max_force(entry, where)
+        position = _thruster_position(entry, where)
         name = entry.get("name", f"{side}_thruster")
         if not isinstance(name, str) or name in links or name in joints:
             raise MissingRoleError(f"{where}: name {name!r} is taken or not a name")
         ET.SubElement(harpy, "thruster", side=side, frame=name, max_force=repr(float(max_force)))
         new_links.append((name, parent, [float(x) for x in position]))
+    return new_links
 
+
+def _thruster_max_force(entry: dict, where: str) -> Any:
+    """A thruster entry's ``max_force`` [N], checked to be a positive finite number.
+
+    Raises:
+        MissingRoleError: There is none, or it is not a positive finite number.
+    """
+    if "max_force" not in entry:
+        raise MissingRoleError(f"{where} has no max_force [N] (its thrust limit)")
+    max_force = entry["max_force"]
+    if (
+        isinstance(max_force, bool)
+        or not isinstance(max_force, int | float)
+        or not math.isfinite(max_force)
+        or max_force <= 0
+    ):
+        raise MissingRoleError(f"{where}: max_force {max_force!r} N is not a positive number")
+    return max_force
+
+
+def _thruster_position(entry: dict, where: str) -> list:
+    """A thruster entry's ``position`` [m], checked to be 3 finite numbers.
+
+    Raises:
+        MissingRoleError: It is not a list of 3 finite numbers.
+    """
+    position = entry.get("position")
+    if (
+        not isinstance(position, list)
+        or len(position) != 3
+        or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            for x in position
+        )
+    ):
+        raise MissingRoleError(f"{where}: position must be 3 finite numbers [m]")
+    return position
+
+
+def _add_legs(harpy: ET.Element, overlay: dict[str, Any], origin: str, joints: set[str]) -> None:
+    """Write a ``<leg>`` per side into ``harpy``, each of its three joints a joint of the URDF.
+
+    Args:
+        harpy: The ``<harpy>`` element being built.
+        overlay: The overlay.
+        origin: Where the overlay came from, for messages.
+        joints: The names of the URDF's joints.
+
+    Raises:
+        MissingRoleError: A leg is missing or names a joint the URDF does not have.
+    """
     legs = _entries(overlay, "legs", _LEG_KEYS, origin)
     for side in SIDES:
         where = f"roles overlay {origin}: {side} leg"
@@ -204,11 +321,27 @@ def apply_overlay(urdf_text: str, overlay: dict[str, Any], origin: str = "overla
                 )
         ET.SubElement(harpy, "leg", side=side, **names)
 
+
+def _drop_massless_inertials(
+    root: ET.Element, overlay: dict[str, Any], origin: str, links: set[str]
+) -> None:
+    """Remove the zero-mass ``<inertial>`` of each link the overlay calls massless.
+
+    Args:
+        root: The URDF's root element, changed in place.
+        overlay: The overlay.
+        origin: Where the overlay came from, for messages.
+        links: The names of the URDF's links.
+
+    Raises:
+        MissingRoleError: ``massless`` is not a list of link names, names a link the URDF does
+            not have, or names a link whose mass is not zero.
+    """
     massless = overlay.get("massless", [])
     if not isinstance(massless, list) or not all(isinstance(m, str) for m in massless):
         raise MissingRoleError(f"roles overlay {origin}: massless must be a list of link names")
     for name in massless:
-        link(name, "massless link")
+        _link(links, name, "massless link", origin)
     for el in root.findall("link"):
         if el.get("name") in massless:
             inertial = el.find("inertial")
@@ -221,7 +354,15 @@ def apply_overlay(urdf_text: str, overlay: dict[str, Any], origin: str = "overla
                 )
             el.remove(inertial)
 
-    root.insert(0, harpy)
+
+def _add_thruster_links(root: ET.Element, new_links: list[tuple[str, str, list[float]]]) -> None:
+    """Append each thruster's link (a small sphere, no mass) and its fixed mount joint.
+
+    Args:
+        root: The URDF's root element, changed in place.
+        new_links: Per thruster, its link's name, its parent link and its position [m] in
+            the parent link's frame.
+    """
     for name, parent, pos in new_links:
         link_el = ET.SubElement(root, "link", name=name)
         visual = ET.SubElement(link_el, "visual")  # a small sphere, for the viewer
@@ -232,5 +373,3 @@ def apply_overlay(urdf_text: str, overlay: dict[str, Any], origin: str = "overla
         ET.SubElement(joint, "parent", link=parent)
         ET.SubElement(joint, "child", link=name)
         ET.SubElement(joint, "origin", xyz=" ".join(repr(x) for x in pos), rpy="0 0 0")
-    ET.indent(root)
-    return ET.tostring(root, encoding="unicode") + "\n"

@@ -278,6 +278,30 @@ class Simulator:
             raise ScenarioError(f"observe_every = {observe_every!r} must be a positive integer")
         dt = self.dt
         n = max(1, int(round(duration / dt)))
+        run, cs0 = self._start_run(q0, v0, n)
+        status, message = self._reset_controllers(self._observation(run, 0.0, cs0))
+        wall0 = time.perf_counter()
+        status, message = self._loop(
+            run, n, status, message, progress, observer, observe_every, should_stop
+        )
+        wall = time.perf_counter() - wall0
+        status, message = self._close_run(run, q0, v0, cs0, progress, status, message)
+        return run.log.record(
+            self, duration, wall, scenario or {}, run.commands.mode_names, status, message
+        )
+
+    def _start_run(self, q0: np.ndarray, v0: np.ndarray, n: int) -> tuple[_Run, ContactState]:
+        """A run's moving parts, its kernel reset to ``(q0, v0)``, for ``n`` steps.
+
+        Args:
+            q0: The initial configuration, (nq,).
+            v0: The initial velocity, (nv,).
+            n: The number of steps the log holds.
+
+        Returns:
+            The run's parts and the feet's contact state at the initial state.
+        """
+        dt = self.dt
         kernel = make_kernel(
             self._kernel_type, self.robot, self.terrain, self.ground, dt,
             self.robot.params.effort_limits, self._checks, self.pushes,
@@ -290,8 +314,39 @@ class Simulator:
             NoisySensors(self.noise, self.seed) if self.noise is not None else None,
         )  # fmt: skip
         cs0 = kernel.observe()
-        status, message = self._reset_controllers(self._observation(run, 0.0, cs0))
-        wall0 = time.perf_counter()
+        return run, cs0
+
+    def _loop(
+        self,
+        run: _Run,
+        n: int,
+        status: str,
+        message: str,
+        progress: Callable[[float], None] | None,
+        observer: StepObserver | None,
+        observe_every: int,
+        should_stop: Callable[[], bool] | None,
+    ) -> tuple[str, str]:
+        """The steps of a run, from step 0 while the status is ``"ok"``, up to ``n``.
+
+        At each step where a controller is due, :meth:`_tick`; between ticks the kernel
+        takes the steps of a stretch of held inputs; a step it hands back is judged by
+        :meth:`_verdict`. The arguments after ``message`` are :meth:`run`'s.
+
+        Args:
+            run: The run's moving parts, from :meth:`_start_run`.
+            n: The number of steps [-].
+            status: The status before the first step (the controllers' reset's).
+            message: Its message.
+            progress: Told the fraction done every :data:`STRETCH` steps, or ``None``.
+            observer: Gets a sample of every ``observe_every``-th step, or ``None``.
+            observe_every: Steps between observations.
+            should_stop: Polled after each stretch, or ``None``.
+
+        Returns:
+            The status and message at the end of the loop.
+        """
+        dt, kernel, log = self.dt, run.kernel, run.log
         i, next_tick = 0, 0
         while status == "ok" and i < n:
             if self.pushes:
@@ -317,7 +372,34 @@ class Simulator:
                 progress(i / n)
             if status == "ok" and should_stop is not None and should_stop():
                 status, message = "interrupted", f"stopped on request at t = {i * dt:.4f} s"
-        wall = time.perf_counter() - wall0
+        return status, message
+
+    def _close_run(
+        self,
+        run: _Run,
+        q0: np.ndarray,
+        v0: np.ndarray,
+        cs0: ContactState,
+        progress: Callable[[float], None] | None,
+        status: str,
+        message: str,
+    ) -> tuple[str, str]:
+        """Finish a run after its loop: the initial row if none was stored, the progress's
+        end, the warning of an early stop, and the status of replaced commands.
+
+        Args:
+            run: The run's moving parts.
+            q0: The initial configuration, (nq,).
+            v0: The initial velocity, (nv,).
+            cs0: The feet's contact state at the initial state.
+            progress: Told 1.0 at the end, or ``None``.
+            status: The status at the end of the loop.
+            message: Its message.
+
+        Returns:
+            The run's status and message.
+        """
+        log = run.log
         if log.rows == 0:  # failed before its first step was stored: keep the initial state
             log.initial_row(np.asarray(q0, dtype=float), np.asarray(v0, dtype=float), cs0)
         if progress is not None:
@@ -326,9 +408,7 @@ class Simulator:
             logger.warning("run stopped: %s", message)
         if run.commands.replaced and status == "ok":
             status, message = "commands_replaced", run.commands.replaced_message()
-        return log.record(
-            self, duration, wall, scenario or {}, run.commands.mode_names, status, message
-        )
+        return status, message
 
     # ------------------------------------------------------------------ the loop's parts
     def _reset_controllers(self, obs0: Observation) -> tuple[str, str]:

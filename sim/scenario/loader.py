@@ -78,7 +78,7 @@ from harpy_control.walking.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from sim.loop.faults import ThrusterFault, parse_faults
 from sim.loop.noise import SensorNoise, parse_noise
 from sim.physics.disturbances import Disturbance, parse_disturbances
-from sim.physics.friction_patches import parse_patches
+from sim.physics.friction_patches import FrictionPatch, parse_patches
 from sim.physics.ground import GroundParams
 from sim.physics.terrain import Box, Terrain
 
@@ -236,70 +236,12 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
         ScenarioError: Naming the key at fault.
     """
     _table(raw, origin, _TOP_KEYS)
-    name = raw.get("name", Path(origin).stem)
-    if not isinstance(name, str):
-        raise ScenarioError(f"{origin}: name must be a string")
-    duration = _number(raw.get("duration", 2.0), "duration", positive=True)
-    dt = _number(raw.get("dt", 5e-4), "dt", positive=True)
-    if dt > 0.01:
-        raise ScenarioError(f"dt = {dt} s is too large for the ground contact (max 0.01 s)")
-    cycle = _number(raw.get("cycle_period", 0.75), "cycle_period", positive=True)
-
-    ini = _table(raw.get("initial", {}), "initial", _INITIAL_KEYS)
-    posture = ini.get("posture", "controller")
-    if posture not in _POSTURES:
-        raise ScenarioError(f"initial.posture = {posture!r}; available: {sorted(_POSTURES)}")
-    initial = InitialState(
-        posture=posture,
-        foot_height=_number(ini.get("foot_height", -0.60), "initial.foot_height"),
-        base_xy=_vector(ini.get("base_xy", [0.0, 0.0]), 2, "initial.base_xy"),  # type: ignore[arg-type]
-        base_yaw=_number(ini.get("base_yaw", 0.0), "initial.base_yaw"),
-        base_velocity=_vector(
-            ini.get("base_velocity", [0.0, 0.0, 0.0]), 3, "initial.base_velocity"
-        ),  # type: ignore[arg-type]
-        drop_height=_number(ini.get("drop_height", 0.0), "initial.drop_height"),
-    )
-
-    ground_keys = {f.name for f in fields(GroundParams)}
-    ground_raw = _table(raw.get("ground", {}), "ground", ground_keys)
-    ground = GroundParams(**{k: _number(v, f"ground.{k}") for k, v in ground_raw.items()})
-
-    terrain_raw = _table(raw.get("terrain", {}), "terrain", {"boxes", "patches"})
-    patches = parse_patches(terrain_raw.get("patches", []))
-    boxes_raw = terrain_raw.get("boxes", [])
-    if not isinstance(boxes_raw, list):
-        raise ScenarioError("terrain.boxes must be an array of tables")
-    boxes = []
-    for i, b in enumerate(boxes_raw):
-        where = f"terrain.boxes[{i}]"
-        b = _table(b, where, {"name", "center", "size"})
-        boxes.append(
-            Box(
-                center=_vector(b.get("center"), 3, f"{where}.center"),  # type: ignore[arg-type]
-                size=_vector(b.get("size"), 3, f"{where}.size"),  # type: ignore[arg-type]
-                name=str(b.get("name", f"box{i}")),
-            )
-        )
-
-    plot_raw = _table(raw.get("plot", {}), "plot", {"window"})  # read by viz (Fig. 5)
-    if "window" in plot_raw:
-        t0, t1 = _vector(plot_raw["window"], 2, "plot.window")
-        if not 0.0 <= t0 < t1:
-            raise ScenarioError(f"plot.window = {plot_raw['window']!r} needs 0 <= t0 < t1 [s]")
-
-    ctrl_raw = raw.get("controllers", [])
-    if not isinstance(ctrl_raw, list) or not ctrl_raw:
-        raise ScenarioError("scenario needs at least one [[controllers]] entry")
-    controllers = []
-    for i, c in enumerate(ctrl_raw):
-        c = _table(c, f"controllers[{i}]", {"spec", "params"})
-        spec = c.get("spec")
-        if not isinstance(spec, str) or not spec:
-            raise ScenarioError(f"controllers[{i}].spec must be a non-empty string")
-        params = c.get("params", {})
-        if not isinstance(params, dict):
-            raise ScenarioError(f"controllers[{i}].params must be a table")
-        controllers.append(ControllerSpec(spec, dict(params)))
+    name, duration, dt, cycle = _name_and_timing(raw, origin)
+    initial = _parse_initial(raw)
+    ground = _parse_ground(raw)
+    boxes, patches = _parse_terrain(raw)
+    _check_plot(raw)
+    controllers = _parse_controllers(raw)
 
     return Scenario(
         name=name,
@@ -317,6 +259,128 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
         noise=parse_noise(raw.get("noise")),
         disturbances=parse_disturbances(raw.get("disturbances", [])),
     )
+
+
+def _name_and_timing(raw: dict[str, Any], origin: str) -> tuple[str, float, float, float]:
+    """A scenario's name (its file's stem by default), duration, step and cycle period.
+
+    Args:
+        raw: The scenario dict.
+        origin: Where it came from (its file); the default name and the messages.
+
+    Returns:
+        The name, the duration [s], the RK4 step ``dt`` [s] and the gait cycle period [s].
+
+    Raises:
+        ScenarioError: The name is not a string, a time is not a positive number, or ``dt``
+            is too large for the ground contact.
+    """
+    name = raw.get("name", Path(origin).stem)
+    if not isinstance(name, str):
+        raise ScenarioError(f"{origin}: name must be a string")
+    duration = _number(raw.get("duration", 2.0), "duration", positive=True)
+    dt = _number(raw.get("dt", 5e-4), "dt", positive=True)
+    if dt > 0.01:
+        raise ScenarioError(f"dt = {dt} s is too large for the ground contact (max 0.01 s)")
+    cycle = _number(raw.get("cycle_period", 0.75), "cycle_period", positive=True)
+    return name, duration, dt, cycle
+
+
+def _parse_initial(raw: dict[str, Any]) -> InitialState:
+    """The scenario's ``[initial]`` table, checked, as the state the robot starts from.
+
+    Raises:
+        ScenarioError: An unknown key or posture, or a value of the wrong type.
+    """
+    ini = _table(raw.get("initial", {}), "initial", _INITIAL_KEYS)
+    posture = ini.get("posture", "controller")
+    if posture not in _POSTURES:
+        raise ScenarioError(f"initial.posture = {posture!r}; available: {sorted(_POSTURES)}")
+    return InitialState(
+        posture=posture,
+        foot_height=_number(ini.get("foot_height", -0.60), "initial.foot_height"),
+        base_xy=_vector(ini.get("base_xy", [0.0, 0.0]), 2, "initial.base_xy"),  # type: ignore[arg-type]
+        base_yaw=_number(ini.get("base_yaw", 0.0), "initial.base_yaw"),
+        base_velocity=_vector(
+            ini.get("base_velocity", [0.0, 0.0, 0.0]), 3, "initial.base_velocity"
+        ),  # type: ignore[arg-type]
+        drop_height=_number(ini.get("drop_height", 0.0), "initial.drop_height"),
+    )
+
+
+def _parse_ground(raw: dict[str, Any]) -> GroundParams:
+    """The scenario's ``[ground]`` table, checked, as the ground model's parameters.
+
+    Raises:
+        ScenarioError: A key that is no :class:`GroundParams` field, or a value that is not
+            a finite number.
+    """
+    ground_keys = {f.name for f in fields(GroundParams)}
+    ground_raw = _table(raw.get("ground", {}), "ground", ground_keys)
+    return GroundParams(**{k: _number(v, f"ground.{k}") for k, v in ground_raw.items()})
+
+
+def _parse_terrain(raw: dict[str, Any]) -> tuple[list[Box], tuple[FrictionPatch, ...]]:
+    """The scenario's ``[terrain]`` table, checked: its obstacle boxes and friction patches.
+
+    Returns:
+        The boxes and the friction patches.
+
+    Raises:
+        ScenarioError: An unknown key, or a malformed box or patch.
+    """
+    terrain_raw = _table(raw.get("terrain", {}), "terrain", {"boxes", "patches"})
+    patches = parse_patches(terrain_raw.get("patches", []))
+    boxes_raw = terrain_raw.get("boxes", [])
+    if not isinstance(boxes_raw, list):
+        raise ScenarioError("terrain.boxes must be an array of tables")
+    boxes = []
+    for i, b in enumerate(boxes_raw):
+        where = f"terrain.boxes[{i}]"
+        b = _table(b, where, {"name", "center", "size"})
+        boxes.append(
+            Box(
+                center=_vector(b.get("center"), 3, f"{where}.center"),  # type: ignore[arg-type]
+                size=_vector(b.get("size"), 3, f"{where}.size"),  # type: ignore[arg-type]
+                name=str(b.get("name", f"box{i}")),
+            )
+        )
+    return boxes, patches
+
+
+def _check_plot(raw: dict[str, Any]) -> None:
+    """Check the scenario's ``[plot]`` table (read by viz, for Fig. 5).
+
+    Raises:
+        ScenarioError: An unknown key, or a ``window`` that is not ``0 <= t0 < t1`` [s].
+    """
+    plot_raw = _table(raw.get("plot", {}), "plot", {"window"})  # read by viz (Fig. 5)
+    if "window" in plot_raw:
+        t0, t1 = _vector(plot_raw["window"], 2, "plot.window")
+        if not 0.0 <= t0 < t1:
+            raise ScenarioError(f"plot.window = {plot_raw['window']!r} needs 0 <= t0 < t1 [s]")
+
+
+def _parse_controllers(raw: dict[str, Any]) -> list[ControllerSpec]:
+    """The scenario's ``[[controllers]]``, checked, as specs to build.
+
+    Raises:
+        ScenarioError: No controller, an unknown key, or a spec or params of the wrong type.
+    """
+    ctrl_raw = raw.get("controllers", [])
+    if not isinstance(ctrl_raw, list) or not ctrl_raw:
+        raise ScenarioError("scenario needs at least one [[controllers]] entry")
+    controllers = []
+    for i, c in enumerate(ctrl_raw):
+        c = _table(c, f"controllers[{i}]", {"spec", "params"})
+        spec = c.get("spec")
+        if not isinstance(spec, str) or not spec:
+            raise ScenarioError(f"controllers[{i}].spec must be a non-empty string")
+        params = c.get("params", {})
+        if not isinstance(params, dict):
+            raise ScenarioError(f"controllers[{i}].params must be a table")
+        controllers.append(ControllerSpec(spec, dict(params)))
+    return controllers
 
 
 def _seed(value: Any) -> int:

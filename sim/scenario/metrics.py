@@ -139,17 +139,7 @@ def compute_metrics(record: Record) -> dict[str, Any]:
     q = record["q"]
     n = len(t)
     if n == 0:  # failed before its first step: only what the record can say
-        return {
-            "scenario": record.scenario.get("name"),
-            "status": record.status,
-            "message": record.message,
-            "duration_s": 0.0,
-            "cycles_completed": 0,
-            "fell": record.status == "fell",
-            "diverged": record.status == "diverged",
-            "wall_s": float(record.meta.get("wall_s", 0.0)),
-            "rtf": 0.0,
-        }
+        return _empty_run_metrics(record)
     duration = n * dt
     period = float(record.scenario.get("cycle_period", 0.75))
     rpy = quaternion_to_rpy(q[:, 3:7])
@@ -161,29 +151,13 @@ def compute_metrics(record: Record) -> dict[str, Any]:
     settled = float(z[tail].mean())
     signals = record.signals
     modes = record["mode"]
-    walk_rows = np.zeros(n, dtype=bool)
-    if "walk" in record.mode_names:
-        walk_rows = modes == record.mode_names.index("walk")
+    walk_rows = _walking_rows(record, modes, n)
     thrust_sum = record["thrust"].sum(axis=1)  # net thruster force: differential parts cancel
     thrust_total = np.linalg.norm(thrust_sum, axis=1)
     slips, slip = _stance_analysis(record, dt)
-    obstacle = 0
-    surf = record["foot_surface"]
-    for k in range(surf.shape[1]):
-        on_box = surf[:, k] >= 1
-        obstacle += int(on_box[0]) + int(np.count_nonzero(on_box[1:] & ~on_box[:-1]))
+    obstacle = _obstacle_contacts(record)
     metrics: dict[str, Any] = {
-        "scenario": record.scenario.get("name"),
-        "status": record.status,
-        "message": record.message,
-        "duration_s": duration,
-        "cycles_completed": (
-            int(np.nanmax(signals["cycles_completed"]))
-            if "cycles_completed" in signals
-            else int(math.floor(duration / period + 1e-9))
-        ),
-        "fell": record.status == "fell",
-        "diverged": record.status == "diverged",
+        **_run_outcome(record, signals, duration, period),
         "max_abs_roll_deg": float(np.degrees(np.abs(rpy[:, 0]).max())),
         "max_abs_pitch_deg": float(np.degrees(np.abs(rpy[:, 1]).max())),
         "max_abs_yaw_deg": float(np.degrees(np.abs(yaw).max())),
@@ -197,15 +171,7 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "max_stance_slip_m": slip,
         "obstacle_contacts": obstacle,
         "min_box_clearance_m": min_box_clearance(record),
-        "mean_walking_thrust_to_weight": (
-            float(thrust_total[walk_rows].mean() / weight) if walk_rows.any() else None
-        ),
-        "mean_walking_vertical_thrust_to_weight": (
-            float(np.abs(thrust_sum[walk_rows, 2]).mean() / weight) if walk_rows.any() else None
-        ),
-        "max_thrust_to_weight": float(thrust_total.max() / weight),
-        "torque_limit_steps": int(np.count_nonzero(record["tau_saturated"].any(axis=1))),
-        "thrust_limit_steps": int(np.count_nonzero(record["thrust_saturated"].any(axis=1))),
+        **_effort_metrics(record, thrust_sum, thrust_total, walk_rows, weight),
         **_flight_metrics(record, modes, dt),
         "erg_us_p50": _percentile(signals.get("erg_us"), 50),
         # per thruster: the delivered impulse, integral of |f| dt [N s] (shows a fault)
@@ -217,6 +183,114 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "rtf": float(record.meta["rtf"]),
     }
     return metrics
+
+
+def _empty_run_metrics(record: Record) -> dict[str, Any]:
+    """The metrics of a run that failed before its first step: only what the record can
+    say."""
+    return {
+        "scenario": record.scenario.get("name"),
+        "status": record.status,
+        "message": record.message,
+        "duration_s": 0.0,
+        "cycles_completed": 0,
+        "fell": record.status == "fell",
+        "diverged": record.status == "diverged",
+        "wall_s": float(record.meta.get("wall_s", 0.0)),
+        "rtf": 0.0,
+    }
+
+
+def _walking_rows(record: Record, modes: np.ndarray, n: int) -> np.ndarray:
+    """Which of the ``n`` rows are in the ``walk`` mode (none if the run has no such mode).
+
+    Args:
+        record: The run.
+        modes: The record's mode index per row, (n,).
+        n: The number of rows.
+
+    Returns:
+        A boolean mask, (n,).
+    """
+    walk_rows = np.zeros(n, dtype=bool)
+    if "walk" in record.mode_names:
+        walk_rows = modes == record.mode_names.index("walk")
+    return walk_rows
+
+
+def _obstacle_contacts(record: Record) -> int:
+    """How many times a foot lands on an obstacle box (a foot on one at the start counts)."""
+    obstacle = 0
+    surf = record["foot_surface"]
+    for k in range(surf.shape[1]):
+        on_box = surf[:, k] >= 1
+        obstacle += int(on_box[0]) + int(np.count_nonzero(on_box[1:] & ~on_box[:-1]))
+    return obstacle
+
+
+def _run_outcome(
+    record: Record, signals: dict[str, np.ndarray], duration: float, period: float
+) -> dict[str, Any]:
+    """The run's name, status, length and whether it fell or diverged.
+
+    Args:
+        record: The run.
+        signals: The record's controller signals.
+        duration: The run's length [s].
+        period: One gait cycle [s], for ``cycles_completed`` when no controller counts
+            them.
+
+    Returns:
+        ``scenario``, ``status``, ``message``, ``duration_s``, ``cycles_completed``,
+        ``fell`` and ``diverged``, in that order.
+    """
+    return {
+        "scenario": record.scenario.get("name"),
+        "status": record.status,
+        "message": record.message,
+        "duration_s": duration,
+        "cycles_completed": (
+            int(np.nanmax(signals["cycles_completed"]))
+            if "cycles_completed" in signals
+            else int(math.floor(duration / period + 1e-9))
+        ),
+        "fell": record.status == "fell",
+        "diverged": record.status == "diverged",
+    }
+
+
+def _effort_metrics(
+    record: Record,
+    thrust_sum: np.ndarray,
+    thrust_total: np.ndarray,
+    walk_rows: np.ndarray,
+    weight: float,
+) -> dict[str, Any]:
+    """The thrust used, relative to the weight, and the steps at a torque or thrust limit.
+
+    Args:
+        record: The run.
+        thrust_sum: The net thruster force per row [N], (n, 3).
+        thrust_total: Its magnitude per row [N], (n,).
+        walk_rows: Which rows are in the ``walk`` mode, (n,).
+        weight: The robot's weight [N].
+
+    Returns:
+        ``mean_walking_thrust_to_weight``, ``mean_walking_vertical_thrust_to_weight``,
+        ``max_thrust_to_weight``, ``torque_limit_steps`` and ``thrust_limit_steps``, in that
+        order.
+    """
+    return {
+        "mean_walking_thrust_to_weight": (
+            float(thrust_total[walk_rows].mean() / weight) if walk_rows.any() else None
+        ),
+        "mean_walking_vertical_thrust_to_weight": (
+            float(np.abs(thrust_sum[walk_rows, 2]).mean() / weight) if walk_rows.any() else None
+        ),
+        "max_thrust_to_weight": float(thrust_total.max() / weight),
+        "torque_limit_steps": int(np.count_nonzero(record["tau_saturated"].any(axis=1))),
+        "thrust_limit_steps": int(np.count_nonzero(record["thrust_saturated"].any(axis=1))),
+    }
 
 
 def write_metrics(metrics: dict[str, Any], path: str | Path) -> Path:

@@ -41,7 +41,7 @@ from harpy_control.io.atomic_file import write_atomic
 from harpy_control.io.signals import sigterm_as_interrupt
 from harpy_control.robot.library import robot_source
 from harpy_control.robot.model import DEFAULT_URDF
-from harpy_control.robot.urdf_validation import read_urdf
+from harpy_control.robot.urdf_validation import UrdfSource, read_urdf
 from sim.sweep.distributions import Distribution, Scaled, parse_distribution
 from sim.sweep.report import plot_success, summarize, write_results_csv, write_summary
 from sim.sweep.sample import apply_values, run_seed, sample_seed
@@ -401,6 +401,49 @@ def run_sweep(
             that holds another sweep, or no scheduler at the address.
         HarpyError: The scenario or the URDF cannot be loaded.
     """
+    spec, raw, origin, source = _load_sweep(spec)
+    urdf = source.text
+    out = spec.out
+    _claim_out(out, spec, raw, urdf)
+
+    journal = out / JOURNAL
+    held_rows = _read_journal(journal).items()
+    rows = {i: r for i, r in held_rows if i < spec.samples and r.get("cause") != LOST}
+    todo = [i for i in range(spec.samples) if i not in rows]
+    tasks = [
+        {
+            "sample": i,
+            "seed": s,
+            "values": values,
+            "scenario": raw,
+            "origin": origin,
+            "urdf": urdf,
+            "urdf_origin": source.origin,
+        }
+        for i, s, values in plan_samples(spec, todo)
+    ]
+    ran, interrupted = _run_pending(spec, tasks, rows, journal, progress, client)
+    files = _write_outputs(spec, rows, interrupted)
+    return SweepResult(
+        summary=json.loads(files[1].read_text()), ran=ran, interrupted=interrupted, files=files
+    )
+
+
+def _load_sweep(spec: SweepSpec) -> tuple[SweepSpec, dict[str, Any], str, UrdfSource]:
+    """Load the sweep's scenario and robot, and check its keys and distributions.
+
+    Args:
+        spec: The sweep.
+
+    Returns:
+        The sweep (``ground.mu_c`` tied to ``ground.mu_s`` where only that is varied), the
+        scenario's raw table (with its name), the scenario's origin (its file) and the
+        robot's URDF source.
+
+    Raises:
+        SweepError: A bad key or distribution.
+        HarpyError: The scenario or the URDF cannot be loaded.
+    """
     from sim.scenario.loader import SCENARIO_DIR, load_scenario
 
     scenario = load_scenario(spec.scenario, robot_params(spec.robot))  # Harpy's by default
@@ -418,8 +461,22 @@ def run_sweep(
     )
     spec = _tie_coulomb_friction(spec, scenario.ground.mu_c / scenario.ground.mu_s)
     _check(spec, raw, origin, urdf)
+    return spec, raw, origin, source
 
-    out = spec.out
+
+def _claim_out(out: Path, spec: SweepSpec, raw: dict[str, Any], urdf: str) -> None:
+    """Create the output folder, and write the sweep's identity (:func:`_identity`) there or
+    check it against the one it holds.
+
+    Args:
+        out: The output folder.
+        spec: The sweep.
+        raw: The scenario's raw table.
+        urdf: The robot's URDF text.
+
+    Raises:
+        SweepError: The folder cannot be created or holds another sweep.
+    """
     try:
         (out / "failures").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -440,22 +497,28 @@ def run_sweep(
         text = json.dumps(identity, indent=1, sort_keys=True).encode("utf-8")
         write_atomic(spec_path, lambda fh: fh.write(text), "sweep spec", SweepError)
 
-    journal = out / JOURNAL
-    held_rows = _read_journal(journal).items()
-    rows = {i: r for i, r in held_rows if i < spec.samples and r.get("cause") != LOST}
-    todo = [i for i in range(spec.samples) if i not in rows]
-    tasks = [
-        {
-            "sample": i,
-            "seed": s,
-            "values": values,
-            "scenario": raw,
-            "origin": origin,
-            "urdf": urdf,
-            "urdf_origin": source.origin,
-        }
-        for i, s, values in plan_samples(spec, todo)
-    ]
+
+def _run_pending(
+    spec: SweepSpec,
+    tasks: list[dict[str, Any]],
+    rows: dict[int, dict[str, Any]],
+    journal: Path,
+    progress: Callable[[int, int], None] | None,
+    client: Any,
+) -> tuple[int, bool]:
+    """Run the tasks on Dask (Ctrl-C or SIGTERM stops them), each result into ``rows``.
+
+    Args:
+        spec: The sweep.
+        tasks: The samples to run.
+        rows: The rows held so far, by sample; the new ones are added.
+        journal: The journal file.
+        progress: Called with ``(done, total)`` as samples finish.
+        client: A ``distributed.Client``, or ``None`` for the one ``spec`` asks for.
+
+    Returns:
+        How many samples ran, and whether the sweep was interrupted.
+    """
     ran = 0
     interrupted = False
     if progress is not None:
@@ -466,14 +529,11 @@ def run_sweep(
                 with contextlib.ExitStack() as stack:
                     if client is None:
                         client = stack.enter_context(_dask_client(spec))
-                    ran = _run_tasks(client, tasks, rows, journal, out, spec.samples, progress)
+                    ran = _run_tasks(client, tasks, rows, journal, spec.out, spec.samples, progress)
     except KeyboardInterrupt:
         interrupted = True
         ran = sum(1 for t in tasks if t["sample"] in rows)
-    files = _write_outputs(spec, rows, interrupted)
-    return SweepResult(
-        summary=json.loads(files[1].read_text()), ran=ran, interrupted=interrupted, files=files
-    )
+    return ran, interrupted
 
 
 def _run_tasks(

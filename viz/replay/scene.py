@@ -374,92 +374,13 @@ def build_scene(
     if not links:
         raise RobotDescriptionError("the record's URDF has no visual geometry to draw")
 
-    # terrain: the ground's top face at z = 0, spanning the run and the obstacles
     boxes = scenario_boxes(record)
-    xy = [q[:, :2].min(axis=0), q[:, :2].max(axis=0)]
-    for box in boxes:
-        xy.append(box["center"][:2] - 0.5 * box["size"][:2])
-        xy.append(box["center"][:2] + 0.5 * box["size"][:2])
-    lo = np.min(xy, axis=0) - style.ground_margin
-    hi = np.max(xy, axis=0) + style.ground_margin
-    thickness = 0.02
-    ground = np.eye(4)
-    ground[:3, 3] = [*(0.5 * (lo + hi)), -0.5 * thickness - 1e-3]  # just below the grid
-    size = [*(hi - lo), thickness]
-    colors = style.colors
-    b.add(
-        node_path("terrain", "ground"),
-        mg.Mesh(mg.Box(size), mg.MeshPhongMaterial(color=colors["ground"])),
-        ground,
-    )
-    obstacles: dict[str, str] = {}
-    taken: set[str] = set()
-    for box in boxes:
-        path = node_path("terrain", "obstacles", _safe_name(box["name"], taken))
-        pose = np.eye(4)
-        pose[:3, 3] = box["center"]
-        material = mg.MeshPhongMaterial(color=colors["obstacle"])
-        b.add(path, mg.Mesh(mg.Box(box["size"].tolist()), material), pose)
-        obstacles[box["name"]] = path
-    # friction patches: a thin slab on the ground's top face
-    patches: dict[str, str] = {}
-    taken = set()
-    for patch in scenario_patches(record):
-        path = node_path("terrain", "patches", _safe_name(patch["name"], taken))
-        pose = np.eye(4)
-        pose[:3, 3] = [*(0.5 * (patch["lower"] + patch["upper"])), 0.0]  # on the top face
-        slab = mg.Box([*(patch["upper"] - patch["lower"]).tolist(), 2e-3])
-        b.add(path, mg.Mesh(slab, mg.MeshPhongMaterial(color=colors["patch"])), pose)
-        patches[patch["name"]] = path
-
-    # force arrows, hidden until the animation shows them
-    taken = set()
-    thrusters = robot.description.thruster_frames
-    thrust_arrows = tuple(node_path("forces", "thrust", _safe_name(n, taken)) for n in thrusters)
-    taken = set()
-    feet = robot.description.feet
-    grf_arrows = tuple(node_path("forces", "grf", _safe_name(n, taken)) for n in feet)
-    for path in thrust_arrows:
-        _arrow(b, path, colors["thrust"], style.arrow_radius)
-    for path in grf_arrows:
-        _arrow(b, path, colors["grf"], style.arrow_radius)
-    pushes = record.arrays.get("disturbance_force")
-    push_arrows = tuple(
-        node_path("forces", "push", f"{k:02d}")
-        for k in range(0 if pushes is None else pushes.shape[1])
-    )
-    for path in push_arrows:
-        _arrow(b, path, colors["push"], 1.5 * style.arrow_radius)
-
-    # CoM: a marker and a trail in segments, each shown from its first frame on
-    com_marker = node_path("com", "marker")
-    first = np.eye(4)
-    first[:3, 3] = com_points[0]
-    b.add(com_marker, mg.Mesh(mg.Sphere(0.02), mg.MeshPhongMaterial(color=colors["com"])), first)
-    per = max(1, int(round(style.trail_segment / max(_frame_step(frame_times), 1e-9))))
-    segments = []
-    for k, start in enumerate(range(0, max(1, len(com_points) - 1), per)):
-        pts = com_points[start : start + per + 1]
-        if len(pts) < 2:
-            break
-        path = node_path("com", "trail", f"{k:03d}")
-        b.add(path, _line(pts, colors["com"]))
-        if start > 0:
-            b.hide(path)
-        segments.append(TrailSegment(path, start))
-
-    # the body reference, where the record has one: its whole path, and a marker
-    reference_marker = None
-    if reference_points is not None:
-        finite = np.all(np.isfinite(reference_points), axis=1)
-        if finite.sum() >= 2:
-            b.add(
-                node_path("reference", "path"), _line(reference_points[finite], colors["reference"])
-            )
-        reference_marker = node_path("reference", "marker")
-        material = mg.MeshPhongMaterial(color=colors["reference"], opacity=0.7)
-        b.add(reference_marker, mg.Mesh(mg.Sphere(0.015), material))
-        b.hide(reference_marker)
+    _ground(b, q, boxes, style)
+    obstacles = _obstacles(b, boxes, style.colors)
+    patches = _patches(b, record, style.colors)
+    thrust_arrows, grf_arrows, push_arrows = _force_arrows(b, record, robot, style)
+    com_marker, segments = _com_marker_and_trail(b, com_points, frame_times, style)
+    reference_marker = _reference(b, reference_points, style.colors)
 
     if camera is not None:  # on the robot (viz.replay.camera)
         _camera_commands(b, camera)
@@ -479,6 +400,183 @@ def build_scene(
         patches=patches,
         push_arrows=push_arrows,
     )
+
+
+def _ground(b: _Builder, q: np.ndarray, boxes: list[dict[str, Any]], style: SceneStyle) -> None:
+    """Add the ground, its top face at z = 0, spanning the run and the obstacles.
+
+    Args:
+        b: The scene being built.
+        q: The record's configurations, (N, nq); the base's x, y [m] are its first two.
+        boxes: The scenario's obstacle boxes, from :func:`scenario_boxes`.
+        style: The ground's margin [m] and colour.
+    """
+    # terrain: the ground's top face at z = 0, spanning the run and the obstacles
+    xy = [q[:, :2].min(axis=0), q[:, :2].max(axis=0)]
+    for box in boxes:
+        xy.append(box["center"][:2] - 0.5 * box["size"][:2])
+        xy.append(box["center"][:2] + 0.5 * box["size"][:2])
+    lo = np.min(xy, axis=0) - style.ground_margin
+    hi = np.max(xy, axis=0) + style.ground_margin
+    thickness = 0.02
+    ground = np.eye(4)
+    ground[:3, 3] = [*(0.5 * (lo + hi)), -0.5 * thickness - 1e-3]  # just below the grid
+    size = [*(hi - lo), thickness]
+    colors = style.colors
+    b.add(
+        node_path("terrain", "ground"),
+        mg.Mesh(mg.Box(size), mg.MeshPhongMaterial(color=colors["ground"])),
+        ground,
+    )
+
+
+def _obstacles(b: _Builder, boxes: list[dict[str, Any]], colors: dict[str, int]) -> dict[str, str]:
+    """Add every obstacle box of the scenario.
+
+    Args:
+        b: The scene being built.
+        boxes: The scenario's obstacle boxes, from :func:`scenario_boxes`.
+        colors: The style's colours.
+
+    Returns:
+        Obstacle name -> node path.
+    """
+    obstacles: dict[str, str] = {}
+    taken: set[str] = set()
+    for box in boxes:
+        path = node_path("terrain", "obstacles", _safe_name(box["name"], taken))
+        pose = np.eye(4)
+        pose[:3, 3] = box["center"]
+        material = mg.MeshPhongMaterial(color=colors["obstacle"])
+        b.add(path, mg.Mesh(mg.Box(box["size"].tolist()), material), pose)
+        obstacles[box["name"]] = path
+    return obstacles
+
+
+def _patches(b: _Builder, record: Record, colors: dict[str, int]) -> dict[str, str]:
+    """Add every friction patch of the scenario, a thin slab on the ground's top face.
+
+    Args:
+        b: The scene being built.
+        record: The run.
+        colors: The style's colours.
+
+    Returns:
+        Friction patch name -> node path.
+
+    Raises:
+        RecordError: The scenario's friction patches are malformed.
+    """
+    # friction patches: a thin slab on the ground's top face
+    patches: dict[str, str] = {}
+    taken: set[str] = set()
+    for patch in scenario_patches(record):
+        path = node_path("terrain", "patches", _safe_name(patch["name"], taken))
+        pose = np.eye(4)
+        pose[:3, 3] = [*(0.5 * (patch["lower"] + patch["upper"])), 0.0]  # on the top face
+        slab = mg.Box([*(patch["upper"] - patch["lower"]).tolist(), 2e-3])
+        b.add(path, mg.Mesh(slab, mg.MeshPhongMaterial(color=colors["patch"])), pose)
+        patches[patch["name"]] = path
+    return patches
+
+
+def _force_arrows(
+    b: _Builder, record: Record, robot: RobotModel, style: SceneStyle
+) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """Add the force arrows (thrust, ground reaction, pushes), hidden until shown.
+
+    Args:
+        b: The scene being built.
+        record: The run; a push arrow per column of its ``disturbance_force``, if any.
+        robot: The model; an arrow per thruster frame and per foot.
+        style: The arrows' radius [m] and colours.
+
+    Returns:
+        The node paths of the thrust, ground reaction and push arrows.
+    """
+    colors = style.colors
+    # force arrows, hidden until the animation shows them
+    taken: set[str] = set()
+    thrusters = robot.description.thruster_frames
+    thrust_arrows = tuple(node_path("forces", "thrust", _safe_name(n, taken)) for n in thrusters)
+    taken = set()
+    feet = robot.description.feet
+    grf_arrows = tuple(node_path("forces", "grf", _safe_name(n, taken)) for n in feet)
+    for path in thrust_arrows:
+        _arrow(b, path, colors["thrust"], style.arrow_radius)
+    for path in grf_arrows:
+        _arrow(b, path, colors["grf"], style.arrow_radius)
+    pushes = record.arrays.get("disturbance_force")
+    push_arrows = tuple(
+        node_path("forces", "push", f"{k:02d}")
+        for k in range(0 if pushes is None else pushes.shape[1])
+    )
+    for path in push_arrows:
+        _arrow(b, path, colors["push"], 1.5 * style.arrow_radius)
+    return thrust_arrows, grf_arrows, push_arrows
+
+
+def _com_marker_and_trail(
+    b: _Builder, com_points: np.ndarray, frame_times: np.ndarray, style: SceneStyle
+) -> tuple[str, list[TrailSegment]]:
+    """Add the CoM marker and its trail, in segments each shown from its first frame on.
+
+    Args:
+        b: The scene being built.
+        com_points: Whole-body CoM at each animation frame, world frame [m], (K, 3).
+        frame_times: Time of each animation frame [s], (K,).
+        style: The trail's segment duration [s] and the colours.
+
+    Returns:
+        The marker's node path and the trail's segments.
+    """
+    colors = style.colors
+    # CoM: a marker and a trail in segments, each shown from its first frame on
+    com_marker = node_path("com", "marker")
+    first = np.eye(4)
+    first[:3, 3] = com_points[0]
+    b.add(com_marker, mg.Mesh(mg.Sphere(0.02), mg.MeshPhongMaterial(color=colors["com"])), first)
+    per = max(1, int(round(style.trail_segment / max(_frame_step(frame_times), 1e-9))))
+    segments = []
+    for k, start in enumerate(range(0, max(1, len(com_points) - 1), per)):
+        pts = com_points[start : start + per + 1]
+        if len(pts) < 2:
+            break
+        path = node_path("com", "trail", f"{k:03d}")
+        b.add(path, _line(pts, colors["com"]))
+        if start > 0:
+            b.hide(path)
+        segments.append(TrailSegment(path, start))
+    return com_marker, segments
+
+
+def _reference(
+    b: _Builder, reference_points: np.ndarray | None, colors: dict[str, int]
+) -> str | None:
+    """Add the body reference, where the record has one: its whole path, and a marker.
+
+    Args:
+        b: The scene being built.
+        reference_points: Body reference ``x_r`` at each frame [m], (K, 3) (NaN where not
+            yet set), or ``None``.
+        colors: The style's colours.
+
+    Returns:
+        The marker's node path, or ``None`` without a reference.
+    """
+    # the body reference, where the record has one: its whole path, and a marker
+    reference_marker = None
+    if reference_points is not None:
+        finite = np.all(np.isfinite(reference_points), axis=1)
+        if finite.sum() >= 2:
+            b.add(
+                node_path("reference", "path"), _line(reference_points[finite], colors["reference"])
+            )
+        reference_marker = node_path("reference", "marker")
+        material = mg.MeshPhongMaterial(color=colors["reference"], opacity=0.7)
+        b.add(reference_marker, mg.Mesh(mg.Sphere(0.015), material))
+        b.hide(reference_marker)
+    return reference_marker
 
 
 def _camera_commands(b: _Builder, camera: CameraPlan) -> None:
