@@ -31,7 +31,14 @@ import pinocchio as pin  # first: the twins on libpinocchio link the one it load
 
 from harpy_control.exceptions import ScenarioError
 
-__all__ = ["BACKENDS", "CompiledTwin", "choose_backend", "fallback_notice", "twins"]
+__all__ = [
+    "BACKENDS",
+    "CompiledTwin",
+    "check_backend",
+    "choose_backend",
+    "fallback_notice",
+    "twins",
+]
 
 BACKENDS = ("auto", "compiled", "python")
 """The values of a ``backend`` argument (and of the twins' environment variables)."""
@@ -53,6 +60,18 @@ def choose_backend(backend: str | None, env: str) -> str:
     if choice not in BACKENDS:
         raise ScenarioError(f"{source} = {raw!r}: expected 'python', 'compiled' or 'auto'")
     return choice
+
+
+def check_backend(backend: str | None) -> str | None:
+    """``backend`` as a class that holds twins takes it (``None``: each twin's default),
+    checked when the class is made rather than when its first twin loads.
+
+    Raises:
+        ScenarioError: Not ``None`` nor one of :data:`BACKENDS`.
+    """
+    if backend is not None:
+        choose_backend(backend, "")
+    return backend
 
 
 class CompiledTwin:

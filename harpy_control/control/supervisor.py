@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from harpy_control.backend import check_backend
 from harpy_control.control.contract import Command, Controller, Observation
 from harpy_control.control.registry import register_controller
 from harpy_control.flight.jump import JumpController
@@ -155,7 +156,7 @@ class ModeSupervisor(Controller):
             raise ValueError(f"stride_range = {list(stride_range)!r} must hold 1, within (0, inf)")
         self.stride_range = (lo, hi)
         self.rate_hz = rate_hz
-        self.backend = backend
+        self.backend = check_backend(backend)
         self._t_crouch = self._jump({}, math.inf).t_crouch
 
     def parameters(self) -> dict[str, Any]:

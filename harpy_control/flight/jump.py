@@ -28,7 +28,6 @@ as :class:`~harpy_control.control.standing.StandingController` does.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import logging
 import math
 from typing import Any
@@ -36,12 +35,18 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.backend import check_backend
 from harpy_control.control.contract import (
     Command,
     Controller,
     JointTargets,
     Observation,
     loaded_force,
+)
+from harpy_control.control.keywords import (
+    BACKEND,
+    keyword_signature,
+    parameters_from_keywords,
 )
 from harpy_control.control.registry import register_controller
 from harpy_control.control.standing import standing_posture
@@ -68,20 +73,6 @@ __all__ = ["JumpController"]
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
 
 
-def _signature() -> inspect.Signature:
-    """:class:`JumpController`'s keywords: the fields of :class:`JumpParams` (their defaults
-    and annotations), then ``backend``; what the registry and the supervisor read to refuse
-    unknown parameters (``inspect.signature``)."""
-    keyword = inspect.Parameter.KEYWORD_ONLY
-    params = [
-        inspect.Parameter(f.name, keyword, default=f.default, annotation=f.type)
-        for f in dataclasses.fields(JumpParams)
-    ]
-    params.append(inspect.Parameter("backend", keyword, default=None, annotation="str | None"))
-    return inspect.Signature(params, return_annotation="None")
-
-
-_PARAM_NAMES = frozenset(f.name for f in dataclasses.fields(JumpParams))
 
 
 @register_controller
@@ -119,16 +110,14 @@ class JumpController(Controller):
 
     name = "jump"
 
+    # what the registry and the supervisor read: the fields of JumpParams, then backend
+    __signature__ = keyword_signature(JumpParams, BACKEND)
+
     def __init__(self, *, backend: str | None = None, **params: Any) -> None:
-        for key in params:  # the message of a constructor with these keywords spelled out
-            if key not in _PARAM_NAMES:
-                raise TypeError(
-                    f"JumpController.__init__() got an unexpected keyword argument '{key}'"
-                )
-        self.params = JumpParams(**params)
+        self.params = parameters_from_keywords("JumpController", JumpParams, params)
         if backend is not None and "backend" in (self.params.mpc or {}):
             raise ValueError("give the MPC's backend once: as backend or as mpc.backend")
-        self.backend = backend
+        self.backend = check_backend(backend)
         self.rate_hz = self.params.rate_hz
 
     @property
@@ -463,5 +452,3 @@ class JumpController(Controller):
         )  # fmt: skip
         return cmd
 
-
-JumpController.__signature__ = _signature()  # type: ignore[attr-defined]

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.backend import check_backend
 from harpy_control.control.contract import Command, JointTargets, Observation
 from harpy_control.flight.mpc import FlightMPC
 from harpy_control.flight.two_body_model import TwoBodyModel
@@ -85,7 +86,7 @@ class FlightStack:
         backend: str | None = None,
     ) -> None:
         self.robot = robot
-        self.backend = backend
+        self.backend = check_backend(backend)
         self.model = TwoBodyModel.from_robot(robot, knee, hip_frontal)
         options = dict(mpc_options or {})
         if backend is not None:

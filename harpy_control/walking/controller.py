@@ -44,8 +44,6 @@ parameters: :class:`~harpy_control.walking.params.WalkingParams`.
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
 import math
 import time
 from typing import Any, NamedTuple
@@ -53,12 +51,18 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from harpy_control.backend import check_backend
 from harpy_control.control.contract import (
     Command,
     Controller,
     JointTargets,
     Observation,
     loaded_force,
+)
+from harpy_control.control.keywords import (
+    BACKEND,
+    keyword_signature,
+    parameters_from_keywords,
 )
 from harpy_control.control.registry import register_controller
 from harpy_control.control.standing import standing_posture
@@ -217,21 +221,6 @@ class JointReferences(NamedTuple):
     unreachable: int
 
 
-def _signature() -> inspect.Signature:
-    """:class:`WalkingController`'s keywords: the fields of :class:`WalkingParams` (their
-    defaults and annotations), then ``backend``; what the registry and the supervisor read
-    to refuse unknown parameters and counts that are not whole numbers
-    (``inspect.signature``)."""
-    keyword = inspect.Parameter.KEYWORD_ONLY
-    params = [
-        inspect.Parameter(f.name, keyword, default=f.default, annotation=f.type)
-        for f in dataclasses.fields(WalkingParams)
-    ]
-    params.append(inspect.Parameter("backend", keyword, default=None, annotation="str | None"))
-    return inspect.Signature(params, return_annotation="None")
-
-
-_PARAM_NAMES = frozenset(f.name for f in dataclasses.fields(WalkingParams))
 
 
 @register_controller
@@ -275,16 +264,12 @@ class WalkingController(Controller):
     """
 
     name = "walking"
-    __signature__ = _signature()
+    # what the registry and the supervisor read: the fields of WalkingParams, then backend
+    __signature__ = keyword_signature(WalkingParams, BACKEND)
 
     def __init__(self, *, backend: str | None = None, **params: Any) -> None:
-        for key in params:  # the message of a constructor with these keywords spelled out
-            if key not in _PARAM_NAMES:
-                raise TypeError(
-                    f"WalkingController.__init__() got an unexpected keyword argument '{key}'"
-                )
-        self.params = WalkingParams(**params)
-        self.backend = backend
+        self.params = parameters_from_keywords("WalkingController", WalkingParams, params)
+        self.backend = check_backend(backend)
         self.rate_hz = self.params.rate_hz
         # the gait's lengths as given, for a leg of design_leg_length (scaled by _fit)
         self._given_gait = self.params.gait()

@@ -189,6 +189,12 @@ class Simulator:
         self._checks = StepChecks(self.limits.max_speed, self.limits.fall_height, self._tilt_quick)
         self._kernel_type = kernel_class(backend)  # the compiled twin, or Python
 
+    @property
+    def kernel_name(self) -> str:
+        """The step kernel chosen: ``"compiled"`` or ``"python"`` (a run whose robot model
+        the compiled kernel cannot stand for still takes the Python one, with a warning)."""
+        return self._kernel_type.name
+
     def _decimation(self, controller: Controller) -> int:
         if controller.rate_hz is None:
             return 1

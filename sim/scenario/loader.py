@@ -194,15 +194,18 @@ class Scenario:
     def build_controllers(self) -> list[Controller]:
         return [c.build() for c in self.controllers]
 
-    def simulator(self, robot: RobotModel, controllers: Sequence[Controller]) -> Simulator:
+    def simulator(
+        self, robot: RobotModel, controllers: Sequence[Controller], backend: str | None = None
+    ) -> Simulator:
         """The loop of this scenario on ``robot``: its terrain, ground, step, pushes,
-        faults, noise and seed (what ``harpy run`` and ``harpy sweep`` simulate)."""
+        faults, noise and seed (what ``harpy run`` and ``harpy sweep`` simulate), on the
+        step kernel ``backend`` chooses (:class:`~sim.loop.simulator.Simulator`)."""
         from sim.loop.simulator import Simulator
 
         return Simulator(
             robot, list(controllers), self.terrain, self.ground, dt=self.dt,
             faults=self.faults, noise=self.noise, seed=self.seed,
-            disturbances=self.disturbances,
+            disturbances=self.disturbances, backend=backend,
         )  # fmt: skip
 
 

@@ -130,18 +130,20 @@ def test_the_kernel_steps_and_logs_as_the_reference(robot) -> None:
 
 
 @needs_kernel
-def test_paper_metrics_agree_on_both_paths(monkeypatch) -> None:
-    """The first 3 s of ``paper`` (walking, standing, the crouch) on both kernels: the same
-    record to 1e-9."""
+def test_paper_metrics_agree_on_both_paths() -> None:
+    """The first 3 s of ``paper`` (walking, standing, the crouch) on both kernels, chosen
+    by the simulator's ``backend``: the same record to 1e-9."""
     from sim.scenario.metrics import compute_metrics
 
     records = []
     for path in ("compiled", "python"):
-        monkeypatch.setenv(KERNEL_ENV, path)
         scenario = load_scenario("paper")
         robot = RobotModel.load()
         controllers = scenario.build_controllers()
-        sim = Simulator(robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt)
+        sim = Simulator(
+            robot, controllers, scenario.terrain, scenario.ground, dt=scenario.dt, backend=path
+        )
+        assert sim.kernel_name == path
         q0, v0 = scenario.initial.state(robot, scenario.ground, controllers)
         records.append(sim.run(q0, v0, 3.0, scenario=scenario.raw))
     a, b = records
@@ -157,6 +159,18 @@ def test_paper_metrics_agree_on_both_paths(monkeypatch) -> None:
 def test_harpy_kernel_python_forces_the_python_path(monkeypatch) -> None:
     monkeypatch.setenv(KERNEL_ENV, "python")
     assert kernel_class() is PythonStepKernel
+
+
+@needs_kernel
+def test_the_backend_argument_wins_over_the_environment(monkeypatch) -> None:
+    """``HARPY_KERNEL`` sets the default only: the simulator's ``backend`` chooses."""
+    monkeypatch.setenv(KERNEL_ENV, "python")
+    assert Simulator(RobotModel.load(), []).kernel_name == "python"
+    assert Simulator(RobotModel.load(), [], backend="compiled").kernel_name == "compiled"
+    monkeypatch.setenv(KERNEL_ENV, "compiled")
+    assert Simulator(RobotModel.load(), [], backend="python").kernel_name == "python"
+    with pytest.raises(Exception, match="backend = 'fortran': expected 'python'"):
+        Simulator(RobotModel.load(), [], backend="fortran")
 
 
 def test_a_bad_kernel_choice_is_refused_in_one_line(monkeypatch) -> None:
@@ -200,9 +214,7 @@ def test_a_model_changed_after_loading_runs_on_the_python_kernel(robot, caplog) 
     with caplog.at_level("WARNING", logger="sim.physics.kernels"):
         refused = Simulator(robot, [], dt=5e-4).run(q0, v0, 0.05)
     assert "takes the Python step kernel" in caplog.text
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv(KERNEL_ENV, "python")
-        python = Simulator(robot, [], dt=5e-4).run(q0, v0, 0.05)
+    python = Simulator(robot, [], dt=5e-4, backend="python").run(q0, v0, 0.05)
     np.testing.assert_array_equal(refused["q"], python["q"])
     # a heavier torso under the Moon's gravity: the free fall is the Moon's
     assert refused["q"][-1, 2] == pytest.approx(1.0 - 0.5 * 1.62 * 0.0495**2, abs=1e-9)
