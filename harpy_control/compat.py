@@ -5,6 +5,10 @@ works: it imports the module at its new path (:data:`harpy_control.compat.MOVED`
 tables of ``sim`` and ``viz``), warns once with :class:`DeprecationWarning` naming the new
 path, and binds the old name to the same module object, so a class is the same class
 under either name. Nothing is imported until an old name is asked for.
+
+Three old modules' paths are now packages' (``sim.scenario``, ``sim.sweep``, ``viz.live``):
+those packages forward the old module's names to its new path (:func:`forward_names`), so
+``from sim.scenario import load_scenario`` works too, with the same warning.
 """
 
 from __future__ import annotations
@@ -14,10 +18,11 @@ import importlib.abc
 import importlib.machinery
 import sys
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from types import ModuleType
+from typing import Any
 
-__all__ = ["MOVED", "install_aliases"]
+__all__ = ["MOVED", "forward_names", "install_aliases"]
 
 #: harpy_control's old module paths -> their new ones.
 MOVED: dict[str, str] = {
@@ -91,6 +96,29 @@ class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
 def install_aliases(moved: Mapping[str, str]) -> None:
     """Make each old module path of ``moved`` import the module at its new path."""
     sys.meta_path.append(_Alias(moved))
+
+
+
+def forward_names(old: str, new: str) -> Callable[[str], Any]:
+    """A module ``__getattr__`` for the package ``old`` that took an old module's path:
+    the names of that module, now ``new``, with a warning; anything else is an
+    ``AttributeError`` (so that a submodule of the package still imports)."""
+
+    def __getattr__(name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(f"module {old!r} has no attribute {name!r}")
+        try:
+            value = getattr(importlib.import_module(new), name)
+        except AttributeError:
+            raise AttributeError(f"module {old!r} has no attribute {name!r}") from None
+        warnings.warn(
+            f"'{old}.{name}' is now '{new}.{name}'; the old path will go",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return value
+
+    return __getattr__
 
 
 install_aliases(MOVED)

@@ -3,8 +3,7 @@
 The subpackages: ``physics`` (ground, terrain, dynamics, RK4, the step kernels), ``loop`` (the
 multi-rate loop, its faults, noise and perception), ``scenario`` (the TOML language, options,
 metrics, the built-in scenarios), ``sweep`` (Dask sweeps); ``cli`` is the ``harpy`` command.
-The modules' paths from before the subpackages still import, but for ``sim.scenario`` and
-``sim.sweep``, which are now the packages (:mod:`harpy_control.compat`).
+The modules' paths from before the subpackages still import (:mod:`harpy_control.compat`).
 """
 
 from harpy_control.compat import install_aliases

@@ -56,5 +56,20 @@ class _none:  # an old path imported before (by another test): no second warning
         return None
 
 
+def test_an_old_module_whose_path_is_now_a_package_forwards_its_names() -> None:
+    """``sim.scenario`` was a module and is a package: its old names still come, with the
+    warning, and its submodules still import."""
+    import sim.scenario
+    from sim.scenario.loader import load_scenario
+
+    with pytest.warns(DeprecationWarning, match="'sim.scenario.load_scenario' is now"):
+        assert sim.scenario.load_scenario is load_scenario
+    from sim.scenario import metrics  # a submodule, not a forwarded name
+
+    assert metrics.__name__ == "sim.scenario.metrics"
+    with pytest.raises(AttributeError, match="has no attribute 'nosuch'"):
+        sim.scenario.nosuch  # noqa: B018
+
+
 def test_harpy_model_is_the_robot_model() -> None:
     assert harpy_control.HarpyModel is harpy_control.RobotModel

@@ -6,8 +6,7 @@ loads matplotlib, neither loads the other), so ``import viz`` alone loads neithe
 
 The subpackages: ``replay`` (the scene, animation, camera and static HTML export), ``live``
 (the viewer's server and page, a run shown live) and ``figures`` (plots, the paper's Fig. 5).
-The modules' paths from before the subpackages still import, but for ``viz.live``, which is
-now the package (:mod:`harpy_control.compat`).
+The modules' paths from before the subpackages still import (:mod:`harpy_control.compat`).
 """
 
 from __future__ import annotations

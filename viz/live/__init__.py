@@ -2,3 +2,9 @@
 
 Modules: ``server``, ``page``, ``run``.
 """
+
+from harpy_control.compat import forward_names
+
+__all__: list[str] = []
+# the old module of this path: its names, forwarded
+__getattr__ = forward_names("viz.live", "viz.live.server")
