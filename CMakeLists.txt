@@ -1,8 +1,9 @@
 # scikit-build-core's entry (pyproject.toml): the package is pure Python plus four optional
 # compiled modules (kernel/, nanobind): the step kernel on the pin wheel's libpinocchio
-# (installed as sim/_harpy_kernel), the legs' IK on the same (harpy_control/_harpy_ik), the
-# flight MPC's tick on ProxQP's headers (harpy_control/_harpy_mpc) and the ERG's update on
-# Eigen (harpy_control/_harpy_erg).
+# (installed as sim/physics/_harpy_kernel), the legs' IK on the same (harpy_control/robot/_harpy_ik),
+# the flight MPC's tick on ProxQP's headers (harpy_control/flight/_harpy_mpc) and the ERG's update
+# on Eigen (harpy_control/erg/_harpy_erg): each beside its Python reference; kernel/ has their
+# C++, one folder each (step/, ik/, mpc/, erg/).
 #
 # They are configured and built here as a project of their own, at configure time, so
 # that any failure (no compiler, no Pinocchio CMake config, a compile error) leaves an

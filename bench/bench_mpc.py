@@ -7,7 +7,7 @@ on the nonlinear two-body model (RK4, 0.5 ms; MPC at 100 Hz, horizon 10):
 
 * the MPC tick (linearisation, condensing, the hot start, else ProxQP's update and solve)
   with p50 and p99, the ticks the hot start solved, and its parts, on both ticks: the
-  compiled one (``kernel/mpc_kernel.cpp``, where built; the default) and the Python one
+  compiled one (``kernel/mpc/mpc_kernel.cpp``, where built; the default) and the Python one
   (``HARPY_MPC=python``, its reference); the same ticks replayed back to back on the
   flight's recorded states (warm caches: the loop's RK4 in between is what makes the first
   figure larger);

@@ -51,7 +51,7 @@ says so in the result. The budget is a count of iterations, not a time, so a run
 not depend on how busy the machine is; a solve slower than its deadline is applied all the
 same and flagged ``late``.
 
-With ProxQP the whole tick also exists in compiled code (``kernel/mpc_kernel.cpp``, the same
+With ProxQP the whole tick also exists in compiled code (``kernel/mpc/mpc_kernel.cpp``, the same
 steps and the same C++ solver, held to this one by ``tests/twins/test_mpc_kernel.py``), which runs
 where it is built and loads (:data:`MPC`, :mod:`harpy_control.backend`): ``backend`` chooses,
 ``HARPY_MPC`` sets its default. The compiled tick is :meth:`FlightMPC.step` on its default
@@ -313,7 +313,7 @@ class FlightMPC:
         self.compiled = self._kernel is not None
 
     def _compiled(self, module: Any) -> Any:
-        """The compiled tick (``kernel/mpc_kernel.cpp``), handed this MPC's numbers once: the
+        """The compiled tick (``kernel/mpc/mpc_kernel.cpp``), handed this MPC's numbers once: the
         two-body table's basis and levers, the error patterns and both weightings, the input
         changes' cost, the box and the ProxQP solver's settings."""
         tb = self.model
@@ -330,7 +330,7 @@ class FlightMPC:
 
     @property
     def kernel(self) -> Any:
-        """The compiled tick (``harpy_control._harpy_mpc.MPCKernel``: ``linearise``,
+        """The compiled tick (``harpy_control.flight._harpy_mpc.MPCKernel``: ``linearise``,
         ``error_map``, ``targets``, ``condense`` for checks against this class's methods), or
         ``None`` where the ticks run in Python."""
         return self._kernel

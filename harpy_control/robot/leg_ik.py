@@ -7,7 +7,7 @@ the step would push past is dropped from that step (an active set), and the resu
 projected on the limits. A target the leg cannot reach gives the closest posture it found
 (least-squares), ``reachable = False``, and never NaN.
 
-The iteration runs compiled where it is built (``kernel/leg_ik.cpp``, the same steps on the
+The iteration runs compiled where it is built (``kernel/ik/leg_ik.cpp``, the same steps on the
 same Pinocchio, held to this module's Python by ``tests/twins/test_ik_kernel.py``) unless
 ``LegIK(backend="python")`` (``HARPY_IK`` sets the default; :mod:`harpy_control.backend`).
 The Python (:meth:`LegIK.solve_python`) is the reference and the fallback.

@@ -524,7 +524,7 @@ class WalkingController(Controller):
         """The governor's rows ``J x_w + d >= 0`` on the feet's forces: each support foot's
         friction pyramid, and ``u_z,min`` on those ``carrying``
         (:meth:`GRFConstraints.from_affine_feet` on :meth:`_foot_force_model`). Compiled
-        beside the compiled governor (``kernel/erg_kernel.cpp``, ``FootRows``; held to
+        beside the compiled governor (``kernel/erg/erg_kernel.cpp``, ``FootRows``; held to
         :meth:`_constraint_rows_python` by ``tests/twins/test_erg_kernel.py``)."""
         if self._rows_kernel is None:
             return self._constraint_rows_python(

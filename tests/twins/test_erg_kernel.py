@@ -1,4 +1,4 @@
-"""The compiled ERG update (``kernel/erg_kernel.cpp``) against the Python update, its oracle
+"""The compiled ERG update (``kernel/erg/erg_kernel.cpp``) against the Python update, its oracle
 (``ExplicitReferenceGovernor(backend="python")``, whose law the closed-form and edge
 tests check): the same applied reference, constraint values, Lyapunov value, branch, cut and
 carried fraction, and the same law rate carried from update to update, to rounding, on
@@ -175,7 +175,7 @@ def test_harpy_erg_chooses_the_update(monkeypatch) -> None:
 
 def test_without_the_module_the_python_update_runs(monkeypatch, capsys) -> None:
     monkeypatch.setattr(ERG, "_load", lambda: None)
-    monkeypatch.setattr(ERG, "_error", "No module named 'harpy_control._harpy_erg'")
+    monkeypatch.setattr(ERG, "_error", "No module named 'harpy_control.erg._harpy_erg'")
     monkeypatch.delenv("HARPY_ERG", raising=False)
     monkeypatch.setattr(backend, "_TOLD", set())  # nothing said yet in this process
     erg = ExplicitReferenceGovernor(1, backend="auto")

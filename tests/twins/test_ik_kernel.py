@@ -1,4 +1,4 @@
-"""The compiled leg IK (``kernel/leg_ik.cpp``) against the Python IK, its oracle
+"""The compiled leg IK (``kernel/ik/leg_ik.cpp``) against the Python IK, its oracle
 (:meth:`LegIK.solve_python`, whose laws ``tests/robot/test_inverse_kinematics.py`` checks step by
 step): the same joints, error, iterations and Jacobian bit for bit, on random targets
 (reachable and not), starts inside and outside the limits, joints on their limits, every
@@ -166,7 +166,7 @@ def test_without_the_module_the_python_ik_runs(
     """Where the module is not built: ``auto`` runs the Python IK with one line on stderr
     that says so, and ``compiled`` is a one-line error that says why."""
     monkeypatch.setattr(IK, "_load", lambda: None)
-    monkeypatch.setattr(IK, "_error", "No module named 'harpy_control._harpy_ik'")
+    monkeypatch.setattr(IK, "_error", "No module named 'harpy_control.robot._harpy_ik'")
     monkeypatch.delenv("HARPY_IK", raising=False)
     monkeypatch.setattr(backend, "_TOLD", set())  # nothing said yet in this process
     ik = LegIK(robot, backend="auto")

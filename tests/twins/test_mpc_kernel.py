@@ -1,4 +1,4 @@
-"""The compiled MPC tick (``kernel/mpc_kernel.cpp``) against the Python tick, its oracle: the
+"""The compiled MPC tick (``kernel/mpc/mpc_kernel.cpp``) against the Python tick, its oracle: the
 linearisation, the error map, the targets and the condensed QP to rounding, the ProxQP plan
 to the solver's accuracy, the same statuses and fallbacks, the same closed-loop flight; and
 the choice of tick (``HARPY_MPC``)."""
@@ -288,7 +288,8 @@ def test_without_the_module_the_python_tick_runs(model, monkeypatch, capsys) -> 
     """Where the module is not built: ``auto`` runs the Python tick with one line on stderr
     that says so, and ``compiled`` is a one-line error that says why."""
     monkeypatch.setattr(flight_mpc.MPC, "_load", lambda: None)
-    monkeypatch.setattr(flight_mpc.MPC, "_error", "No module named 'harpy_control._harpy_mpc'")
+    missing = "No module named 'harpy_control.flight._harpy_mpc'"
+    monkeypatch.setattr(flight_mpc.MPC, "_error", missing)
     monkeypatch.delenv("HARPY_MPC", raising=False)
     monkeypatch.setattr(backend, "_TOLD", set())  # nothing said yet in this process
     mpc = FlightMPC(model, backend="auto")
