@@ -3,5 +3,5 @@ solvers, the flight stack on the full robot, the jump planner and the jump contr
 
 Modules: ``two_body_model`` (eq:eom_accel_dp), ``references``, ``condensing``, ``qp_solvers``,
 ``mpc`` (:class:`FlightMPC`, with a compiled twin of its tick), ``stack`` (:class:`FlightStack`),
-``jump_planner``, ``jump`` (:class:`JumpController`).
+``jump_planner``, ``jump_params`` (:class:`JumpParams`), ``jump`` (:class:`JumpController`).
 """

@@ -2,5 +2,5 @@
 controller that ties them to the leg IK and the ERG.
 
 Modules: ``bezier_gait``, ``step_clock`` (a step ends on touchdown), ``vlip`` (eq:model_vlip),
-``controller`` (:class:`WalkingController`).
+``params`` (:class:`WalkingParams`), ``controller`` (:class:`WalkingController`).
 """
