@@ -78,6 +78,8 @@ TESTS = (
     "tests/flight/test_flight_mpc.py",
     "tests/flight/test_flight_edges.py",
     "tests/twins/test_mpc_kernel.py",
+    "tests/twins/test_ik_kernel.py",
+    "tests/twins/test_erg_kernel.py",
     "tests/physics/test_friction_patches.py",
     "tests/physics/test_disturbances.py",
     "tests/numerics/test_linalg3.py",
@@ -100,12 +102,15 @@ def copy_tree(workdir: Path) -> None:
         dst = workdir / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(src, dst)
-    # the compiled MPC tick, where it is built: so that the tests of its Python side
-    # (tests/twins/test_mpc_kernel.py, which choose the compiled tick themselves) reach it
-    spec = importlib.util.find_spec("harpy_control.flight._harpy_mpc")
-    if spec is not None and spec.origin:
-        built = Path(spec.origin)
-        shutil.copy2(built, workdir / "harpy_control" / "flight" / built.name)
+    # the controllers' compiled twins, where they are built: so that the tests of the code
+    # that hands them their numbers and checks them (tests/twins/, which choose the compiled
+    # twin themselves) reach it; the Python references run as HARPY_* = python says
+    for twin in ("harpy_control.flight._harpy_mpc", "harpy_control.robot._harpy_ik",
+                 "harpy_control.erg._harpy_erg"):  # fmt: skip
+        spec = importlib.util.find_spec(twin)
+        if spec is not None and spec.origin:
+            built = Path(spec.origin)
+            shutil.copy2(built, workdir.joinpath(*twin.split(".")[:-1], built.name))
 
 
 def configure(workdir: Path, modules: list[str], tests: list[str]) -> None:

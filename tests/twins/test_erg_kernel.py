@@ -81,9 +81,9 @@ def test_the_compiled_update_is_the_python_update(weighted: bool) -> None:
 
 
 def _walker(**options):
-    """A walking controller with the ERG, reset on ``walk``'s first state."""
+    """A walking controller with the compiled ERG, reset on ``walk``'s first state."""
     params = load_scenario("walk").controllers[0].params
-    walking = WalkingController(**dict(params, erg=True, **options))
+    walking = WalkingController(backend="compiled", **dict(params, erg=True, **options))
     assert run_scenario("walk", 0.01, [walking])[0].status == "ok"
     return walking
 
