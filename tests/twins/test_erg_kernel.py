@@ -80,6 +80,23 @@ def test_the_compiled_update_is_the_python_update(weighted: bool) -> None:
     assert min(seen.values()) > 0, seen  # every branch was taken
 
 
+@needs_kernel
+def test_the_compiled_update_takes_what_the_python_update_takes() -> None:
+    """Integer arrays for the references, rows and offsets, and neither a rate nor a
+    deceleration given (none: no brake), toward two rows: the compiled update converts them
+    itself and takes the Python update's steps."""
+    python = ExplicitReferenceGovernor(2, backend="python")
+    compiled = ExplicitReferenceGovernor(2, backend="compiled")
+    J, d = np.array([[1, 0], [0, -1]]), np.array([1, 2])  # x >= -1, y <= 2
+    x_r = np.array([-3, 4])  # beyond both rows
+    xp = xc = np.array([0, 0])
+    for _ in range(40):
+        a, b = python.update(xp, x_r, J, d), compiled.update(xc, x_r, J, d)
+        np.testing.assert_allclose(b.x_w, a.x_w, rtol=1e-12, atol=1e-12)
+        xp, xc = a.x_w, b.x_w
+    np.testing.assert_allclose(xp, [-1.0, 2.0], atol=1e-3)  # it came to rest on both rows
+
+
 def _walker(**options):
     """A walking controller with the compiled ERG, reset on ``walk``'s first state."""
     params = load_scenario("walk").controllers[0].params

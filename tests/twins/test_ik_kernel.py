@@ -146,8 +146,8 @@ def test_harpy_ik_chooses_the_ik(robot: RobotModel, monkeypatch) -> None:
 @needs_kernel
 def test_a_model_changed_after_loading_runs_the_python_ik(caplog, monkeypatch) -> None:
     """The compiled IK builds its model from the URDF text: where ``robot.model`` was
-    changed since (a longer shank), ``auto`` runs the Python IK with a logged warning, and
-    ``compiled`` refuses with a message that says why."""
+    changed since (a longer shank), ``auto`` runs the Python IK with a logged warning that
+    says so, and ``compiled`` refuses with a message that says why."""
     monkeypatch.delenv(IK_ENV, raising=False)
     robot = RobotModel.load()
     knee = robot.model.getJointId(robot.model.names[robot.params.legs[0].v_index[2] - 5])
@@ -155,7 +155,8 @@ def test_a_model_changed_after_loading_runs_the_python_ik(caplog, monkeypatch) -
     with caplog.at_level(logging.WARNING, logger=ik_module.__name__):
         ik = LegIK(robot)
     assert not ik.compiled
-    assert "not the one its URDF text builds" in caplog.text
+    assert "compiled leg IK: the robot's model is not the one its URDF text builds" in caplog.text
+    assert caplog.text.rstrip().endswith("; the IK runs in Python")
     with pytest.raises(ScenarioError, match="HARPY_IK=compiled: the robot's model is not"):
         LegIK(robot, backend="compiled")
 
