@@ -129,7 +129,7 @@ class CompiledTwin:
                 raise ScenarioError(
                     f"{source}=compiled, but the {self.what} does not load: {self._error}"
                 )
-            notice = fallback_notice()
+            notice = fallback_notice(self)
             if notice is not None:
                 print(notice, file=sys.stderr)
         return module
@@ -140,9 +140,10 @@ def twins() -> tuple[CompiledTwin, ...]:
     return tuple(_TWINS)
 
 
-def fallback_notice() -> str | None:
+def fallback_notice(falling: CompiledTwin | None = None) -> str | None:
     """One line naming every declared twin that does not load here and whose default
-    (its environment variable) is ``auto``, or ``None`` where there is none not said yet.
+    (its environment variable) is ``auto``, and ``falling`` (a twin asked for with
+    ``"auto"`` that did not load), or ``None`` where there is none not said yet.
 
     Each twin is named once per process: the first twin to fall back prints the line on
     stderr; the command line asks for it first and prints it with a run's output on
@@ -150,12 +151,10 @@ def fallback_notice() -> str | None:
     """
     pending = []
     for twin in _TWINS:
-        if twin.what in _TOLD or os.environ.get(twin.env, "auto").strip().lower() not in (
-            "",
-            "auto",
-        ):
+        if twin.what in _TOLD:
             continue
-        if twin.error() is not None:
+        by_default = os.environ.get(twin.env, "auto").strip().lower() in ("", "auto")
+        if (by_default or twin is falling) and twin.error() is not None:
             pending.append(twin)
             _TOLD.add(twin.what)
     if not pending:

@@ -56,3 +56,21 @@ def test_a_bad_backend_is_refused_when_the_controller_is_made(name: str) -> None
     params = {"schedule": [{"mode": "stand", "cycles": 1}]} if name == "supervisor" else {}
     with pytest.raises(Exception, match=expected):
         make_controller(name, {**params, "backend": "gpu"})
+
+
+def test_a_twin_asked_for_auto_says_when_it_falls_back_whatever_the_default(
+    monkeypatch, capsys
+) -> None:
+    """``backend="auto"`` where the environment's default is ``python`` and the twin does
+    not load: the Python runs, and the one notice names that twin."""
+    from harpy_control import backend
+    from harpy_control.erg.governor import ERG, ExplicitReferenceGovernor
+
+    monkeypatch.setattr(ERG, "_tried", True)  # as if it had failed to load
+    monkeypatch.setattr(ERG, "_module", None)
+    monkeypatch.setattr(ERG, "_error", "not built")
+    monkeypatch.setenv("HARPY_ERG", "python")
+    monkeypatch.setattr(backend, "_TOLD", set())
+    assert not ExplicitReferenceGovernor(1, backend="auto").compiled
+    notice = capsys.readouterr().err.splitlines()
+    assert len(notice) == 1 and "compiled ERG update unavailable (not built)" in notice[0]
