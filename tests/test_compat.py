@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib
 import subprocess
 import sys
+from contextlib import nullcontext
 
 import pytest
 
@@ -43,17 +44,11 @@ def test_an_old_module_path_is_the_new_module_with_a_warning() -> None:
 
 @pytest.mark.parametrize("old", sorted(MOVED))
 def test_every_old_path_of_harpy_control_imports(old: str) -> None:
-    with pytest.warns(DeprecationWarning, match=MOVED[old]) if old not in sys.modules else _none():
+    # an old path imported before (by another test) warns no second time
+    fresh = old not in sys.modules
+    with pytest.warns(DeprecationWarning, match=MOVED[old]) if fresh else nullcontext():
         module = importlib.import_module(old)
     assert module is importlib.import_module(MOVED[old])
-
-
-class _none:  # an old path imported before (by another test): no second warning
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, *exc: object) -> None:
-        return None
 
 
 def test_an_old_module_whose_path_is_now_a_package_forwards_its_names() -> None:

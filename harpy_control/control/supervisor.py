@@ -179,13 +179,12 @@ class ModeSupervisor(Controller):
             for key, default in (("swing", PAPER_SWING), ("stance", PAPER_STANCE)):
                 points = options.get(key, default)
                 options[key] = [(stride_scale * x, z) for x, z in points]
-        if self.backend is not None:  # else the walking controller's own default
-            options["backend"] = self.backend
         return WalkingController(
             steps=steps,
             stand_time=0.0,
             period=self.cycle_period,
             rate_hz=self.rate_hz,
+            backend=self.backend,
             **options,
         )
 
