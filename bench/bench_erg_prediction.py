@@ -13,6 +13,12 @@ goal is on: at most 0.03 RMS), and, to say where it comes from, the same split b
 (one governed foot or two) and by the time since the last touchdown (the impact of a
 landing foot is not in the model); and at each update, the previous update's prediction
 against the force measured there.
+
+It also prints two floors that no prediction held through an update's hold can beat, taken
+from the measured ratios themselves: the best constant over each hold (each foot's mean
+measured ratio over the hold) and the best affine function of the time in the hold (a
+least-squares line per hold). A model that predicts one force per update is bounded below
+by the first; the second is what predicting the force's course over the hold could reach.
 """
 
 from __future__ import annotations
@@ -35,6 +41,38 @@ GOAL_RMS = 0.03
 
 def _rms(values: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(values**2))) if values.size else None
+
+
+def hold_floors(
+    ratio: np.ndarray, mask: np.ndarray, ticks: np.ndarray, t: np.ndarray
+) -> tuple[float | None, float | None]:
+    """The RMS of the measured ratio ``ratio`` (samples, feet, 2) about its best constant
+    and its best affine function of time within each hold (updates at sample indices
+    ``ticks``), over the samples in ``mask`` (samples, feet): the least error a prediction
+    held through each hold, and one affine in the hold's time, could have."""
+    bounds = np.r_[ticks, len(t)]
+    const_sq: list[np.ndarray] = []
+    line_sq: list[np.ndarray] = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        for k in range(ratio.shape[1]):
+            sel = mask[a:b, k]
+            if not sel.any():
+                continue
+            y = ratio[a:b, k][sel]
+            const_sq.append(np.sum((y - y.mean(axis=0)) ** 2, axis=-1))
+            tt = t[a:b][sel] - t[a]
+            if len(tt) > 2:
+                basis = np.column_stack([np.ones_like(tt), tt])
+                coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
+                line_sq.append(np.sum((y - basis @ coef) ** 2, axis=-1))
+            else:  # two points or one: a line goes through them
+                line_sq.append(np.zeros(len(tt)))
+    if not const_sq:
+        return None, None
+    return (
+        float(np.sqrt(np.mean(np.concatenate(const_sq)))),
+        float(np.sqrt(np.mean(np.concatenate(line_sq)))),
+    )
 
 
 def run(scenario: str = "paper") -> dict[str, Any]:
@@ -62,6 +100,10 @@ def run(scenario: str = "paper") -> dict[str, Any]:
         "within 0.1 s of a touchdown": ok & (since < 0.1),
         "later than 0.1 s after a touchdown": ok & ~(since < 0.1),
     }
+    ticks = np.flatnonzero(np.diff(record["signal/erg_tick"]) != 0) + 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        measured = grf[..., :2] / grf[..., 2:3]
+    floor_const, floor_line = hold_floors(measured, ok, ticks, t)
     return {
         "scenario": scenario,
         "status": m["status"],
@@ -73,6 +115,8 @@ def run(scenario: str = "paper") -> dict[str, Any]:
         "metric_max": m["erg_force_ratio_max"],
         "tick_rms": m["erg_force_ratio_tick_rms"],
         "coverage": m["erg_force_ratio_coverage"],
+        "floor_constant_per_hold": floor_const,
+        "floor_affine_per_hold": floor_line,
     }
 
 
@@ -97,6 +141,12 @@ def main(argv: list[str] | None = None) -> None:
         f"{res['metric_max']:.3f}; at each update {res['tick_rms']:.4f} RMS; "
         f"{100 * res['coverage']:.1f} % of loaded governed samples predicted"
     )
+    if res["floor_constant_per_hold"] is not None:
+        print(
+            f"floors from the measured ratios: the best constant over each hold "
+            f"{res['floor_constant_per_hold']:.4f} RMS, the best line in time over each hold "
+            f"{res['floor_affine_per_hold']:.4f} RMS"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
 
