@@ -98,7 +98,6 @@ def install_aliases(moved: Mapping[str, str]) -> None:
     sys.meta_path.append(_Alias(moved))
 
 
-
 def forward_names(old: str, new: str) -> Callable[[str], Any]:
     """A module ``__getattr__`` for the package ``old`` that took an old module's path:
     the names of that module, now ``new``, with a warning; anything else is an

@@ -145,7 +145,7 @@ def pytest_collection_modifyitems(items) -> None:
             continue
         codes = [(function.__code__, function.__globals__)]
         info = getattr(item, "_fixtureinfo", None)
-        for defs in (info.name2fixturedefs.values() if info is not None else ()):
+        for defs in info.name2fixturedefs.values() if info is not None else ():
             for fixture in defs:
                 func = getattr(fixture.func, "__wrapped__", fixture.func)
                 if hasattr(func, "__code__"):

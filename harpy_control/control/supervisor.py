@@ -12,8 +12,8 @@ A schedule is a list of segments, each a table with a ``mode``:
   (:class:`~harpy_control.flight.jump.JumpController`: crouch, the flight MPC, landing,
   recovery) over the named obstacle (the next one ahead without ``over``), planned from the
   terrain at lift-off; ``a`` and ``b`` fix the paper's reference instead. The flight, lift-off
-  to touchdown, takes its ``cycles`` gait cycles (the paper's two: 1.5 s); the jump lasts
-  until the robot stands again. A jump right after a stand crouches during the stand's last
+  to touchdown, takes at most its ``cycles`` gait cycles (the paper's two: 1.5 s); the jump
+  lasts until the robot stands again. A jump right after a stand crouches during the stand's last
   ``t_crouch`` seconds, so it lifts off as the standing cycle ends.
 
 Before the run (at :meth:`ModeSupervisor.reset`, with the terrain known), each planned jump
@@ -25,8 +25,14 @@ Each segment's controller is reset at the segment's start with the robot's curre
 so the hand-over never jumps the references: a walk starts from the feet where they are,
 a jump's crouch blends from the current joints, and a stand holds the previous segment's
 last posture. The mode recorded each step is the active controller's (``walk``, ``stand``,
-``crouch``, ``flight``, ``recover``); the signals add the segment index and the cycles
-completed so far.
+``crouch``, ``flight``, ``recover``); the signals add the segment index, the gait cycles
+completed so far (a walk's steps as it was shaped, a stand's cycles, and the cycles a jump
+lasted from lift-off to standing, to the nearest whole one) and whether the schedule is
+done (``schedule_done``).
+
+A walk followed by a planned jump (after stands only) is shaped when it starts
+(``stride_range``, ``step_slack``): its step count and stride are chosen so that it ends
+where the jump planner would lift off, among the lift-offs it can reach.
 """
 
 from __future__ import annotations
@@ -98,13 +104,17 @@ class ModeSupervisor(Controller):
         walking: Keyword arguments of every walking segment's controller.
         jump: Keyword arguments of every jump's controller (``a``, ``b`` per segment).
         stride_range: Bounds of the stride scale of a walk before a planned jump. The walk
-            ends where the jump planner would lift off
-            (:meth:`JumpController.preferred_lift_off`): its Bezier points' fore-aft
-            coordinates are scaled (within these bounds of the gait's own) so that its
-            travel, ``(steps - 1)`` strides from feet side by side to feet side by side
-            (each step lands the swing foot one stride past the last landing; the first
-            starts beside, the last ends beside), brings the feet under the crouch's
-            CoM at that lift-off.
+            is shaped, when it starts, to end where the jump planner would lift off
+            (:meth:`JumpController.preferred_lift_off`, among the lift-offs this walk can
+            reach): its Bezier points' fore-aft coordinates are scaled (within these bounds
+            of the gait's own) so that its travel, ``(steps - 1)`` strides past the first
+            stance foot (each step lands the swing foot one stride past the last landing,
+            the first past the first stance foot; the last lands beside), brings the feet
+            under the crouch's CoM at that lift-off. Where no stride of the scheduled step
+            count reaches a lift-off that clears, the nearest step count that does
+            (``step_slack`` either side) is taken; where none does, the walk runs as
+            scheduled (it stops short of a box in its way) and the jump refuses.
+        step_slack: How many steps a walk before a planned jump may gain or lose.
         rate_hz: Rate of the supervisor and the controllers it runs [Hz].
         backend: The compiled twins' choice for the controllers it builds (each jump's
             flight MPC, :class:`~harpy_control.flight.jump.JumpController`; each walk,
@@ -123,6 +133,7 @@ class ModeSupervisor(Controller):
         walking: Mapping[str, Any] | None = None,
         jump: Mapping[str, Any] | None = None,
         stride_range: Sequence[float] = (0.8, 1.2),
+        step_slack: int = 3,
         rate_hz: float | None = 100.0,
         backend: str | None = None,
     ) -> None:
@@ -155,10 +166,14 @@ class ModeSupervisor(Controller):
         if not (0.0 < lo <= 1.0 <= hi):
             raise ValueError(f"stride_range = {list(stride_range)!r} must hold 1, within (0, inf)")
         self.stride_range = (lo, hi)
+        if not isinstance(step_slack, int) or isinstance(step_slack, bool) or step_slack < 0:
+            raise ValueError(f"step_slack = {step_slack!r} must be a whole number >= 0")
+        self.step_slack = step_slack
         self.rate_hz = rate_hz
         self.backend = check_backend(backend)
         self._t_crouch = self._jump({}, math.inf).t_crouch
-        self._walking(1)  # its walking parameters' values checked now, not at the first walk
+        # its walking parameters' values checked now, not at the first walk
+        self.first_stance = self._walking(1).gait.first_stance
 
     def parameters(self) -> dict[str, Any]:
         return {
@@ -170,6 +185,7 @@ class ModeSupervisor(Controller):
             "walking": self.walking_options,
             "jump": self.jump_options,
             "stride_range": list(self.stride_range),
+            "step_slack": self.step_slack,
             "rate_hz": self.rate_hz,
         }
 
@@ -196,21 +212,55 @@ class ModeSupervisor(Controller):
         design = self.walking_options.get("design_leg_length", PAPER_LEG_LENGTH)
         return float(stance[0][0] - stance[-1][0]) * leg_scale(self.robot, float(design))
 
-    def _stride_scale(self, obs: Observation, steps: int) -> float:
-        """The stride scale of the walk that starts now (see ``stride_range``): 1 unless a
-        planned jump follows it, after stands only."""
-        goal = None
+    def _next_jump(self) -> int | None:
+        """The planned jump segment that follows the current one after stands only."""
         for k in range(self.index + 1, len(self.segments)):
             if self.segments[k].mode == "jump":
-                goal = self.feet_goals.get(k)
-                break
+                return k if k in self.targets else None
             if self.segments[k].mode != "stand":
-                break
-        if goal is None or steps < 2:
-            return 1.0
-        feet_x = float(np.mean(np.asarray(obs.foot_position)[:, 0]))
-        scale = (goal - feet_x) / ((steps - 1) * self._stride())
-        return float(np.clip(scale, *self.stride_range))
+                return None
+        return None
+
+    def _shape_walk(self, obs: Observation, steps: int) -> tuple[int, float]:
+        """The step count and stride scale of the walk that starts now (see
+        ``stride_range``): as scheduled, at the gait's stride, unless a planned jump
+        follows it after stands only."""
+        self.lift_off_goal = math.nan
+        k = self._next_jump()
+        if k is None:
+            return steps, 1.0
+        probe, target = self.prepared[k], self.targets[k]
+        # each step lands the swing foot a stride past the last landing, the first past the
+        # first stance foot, and the last beside: the feet end (steps - 1) strides past it
+        feet_x = float(np.asarray(obs.foot_position)[self.first_stance, 0])
+        offset = probe.flight_posture_offsets()[1]  # the CoM ahead of the feet, crouched
+        stride, (lo, hi) = self._stride(), self.stride_range
+        counts = sorted(
+            range(max(1, steps - self.step_slack), steps + self.step_slack + 1),
+            key=lambda n: (abs(n - steps), n),
+        )
+        # a lift-off a plateau clears from first, the most robust (its neighbours clear
+        # too), then the nearest step count to the schedule's
+        margins = range(probe.planner.params.lift_off_margin_steps, -1, -1)
+        for plateau, width in ((p, w) for p in (True, False) for w in margins):
+            for n in counts:
+                travel = (n - 1) * stride
+                if travel > 0.0:
+                    reach = (feet_x + lo * travel + offset, feet_x + hi * travel + offset)
+                else:  # one step: the swing foot comes beside the stance foot, where it is
+                    half = 0.5 * probe.planner.params.lift_off_step
+                    reach = (feet_x + offset - half, feet_x + offset + half)
+                lift_off = probe.preferred_lift_off(
+                    obs.terrain, target, within=reach, width=width, plateau=plateau
+                )
+                if lift_off is None:
+                    continue
+                self.lift_off_goal = lift_off
+                if travel <= 0.0:
+                    return n, 1.0
+                scale = (lift_off - offset - feet_x) / travel
+                return n, float(np.clip(scale, lo, hi))
+        return steps, 1.0
 
     def _jump(self, params: Mapping[str, Any], start: float, cycles: int = 2) -> JumpController:
         return JumpController(
@@ -249,6 +299,8 @@ class ModeSupervisor(Controller):
         self.finished = False
         self.pending: JumpController | None = None  # a jump crouching during a stand
         self.stride_scale = 1.0  # of the current (or last) walk
+        self.walk_steps = 0  # the steps of the current (or last) walk, as shaped
+        self.lift_off_goal = math.nan  # the CoM's x at lift-off that walk aims at [m]
         self.prepared: dict[int, JumpController] = {}  # jump segment -> its controller
         self._check_jumps(observation)
         self._next(observation)
@@ -268,7 +320,7 @@ class ModeSupervisor(Controller):
             key=lambda o: o.lower[0],
         )
         unnamed = 0
-        self.feet_goals: dict[int, float] = {}  # jump segment -> where its walk should end
+        self.targets: dict[int, Any] = {}  # planned jump segment -> its obstacle
         for k, seg in enumerate(self.segments):
             if seg.mode != "jump":
                 continue
@@ -283,14 +335,19 @@ class ModeSupervisor(Controller):
                 target = ahead[unnamed] if unnamed < len(ahead) else None
                 unnamed += 1
             probe.check(obs.terrain, target)
-            lift_off = probe.preferred_lift_off(obs.terrain, target)
-            if lift_off is not None:  # the feet's middle under that CoM, in the crouch
-                self.feet_goals[k] = lift_off - probe.flight_posture_offsets()[1]
+            if target is not None:
+                self.targets[k] = target
 
     def _next(self, obs: Observation) -> None:
         """Close the current segment and start the next one at ``obs``."""
         if 0 <= self.index < len(self.segments):
-            self.cycles_done += self.segments[self.index].count
+            seg = self.segments[self.index]
+            if seg.mode == "walk":  # its steps, as shaped
+                self.cycles_done += self.walk_steps
+            elif seg.mode == "jump":  # the gait cycles it lasted, lift-off to standing
+                self.cycles_done += max(1, math.floor((obs.t - self.t0) / self.cycle_period + 0.5))
+            else:
+                self.cycles_done += seg.count
         self.index += 1
         self.t0 = obs.t
         if self.index >= len(self.segments):
@@ -298,8 +355,8 @@ class ModeSupervisor(Controller):
             return
         seg = self.segments[self.index]
         if seg.mode == "walk":
-            self.stride_scale = self._stride_scale(obs, seg.count)
-            self.active = self._walking(seg.count, self.stride_scale)
+            self.walk_steps, self.stride_scale = self._shape_walk(obs, seg.count)
+            self.active = self._walking(self.walk_steps, self.stride_scale)
             self.active_t0 = obs.t
             self.active.reset(self.robot, self._local(obs))
         elif seg.mode == "jump":
@@ -323,7 +380,8 @@ class ModeSupervisor(Controller):
         if seg.mode == "jump":
             assert isinstance(self.active, JumpController)
             return self.active.done
-        return elapsed >= seg.count * self.cycle_period - 1e-9
+        count = self.walk_steps if seg.mode == "walk" else seg.count
+        return elapsed >= count * self.cycle_period - 1e-9
 
     # ------------------------------------------------------------------ tick
     def _crouch_early(self, obs: Observation) -> None:
@@ -357,6 +415,9 @@ class ModeSupervisor(Controller):
         cmd.signals["segment"] = float(seg)
         cmd.signals["stride_scale"] = self.stride_scale
         cmd.signals["cycles_completed"] = float(self.cycles_done)
+        cmd.signals["schedule_done"] = float(self.finished)
+        if math.isfinite(self.lift_off_goal):  # signals are finite: absent where none
+            cmd.signals["lift_off_goal"] = self.lift_off_goal
         return cmd
 
     def _step_active(self, observation: Observation) -> Command:

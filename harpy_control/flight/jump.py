@@ -61,6 +61,7 @@ from harpy_control.flight.jump_planner import (
 )
 from harpy_control.flight.stack import FlightStack
 from harpy_control.numerics.profiles import smoothstep
+from harpy_control.robot.energy import AIR_DENSITY
 from harpy_control.robot.link_geometry import LinkGeometry
 from harpy_control.robot.model import RobotModel
 from harpy_control.walking.bezier_gait import leg_scale
@@ -68,8 +69,6 @@ from harpy_control.walking.bezier_gait import leg_scale
 __all__ = ["JumpController"]
 
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
-
-
 
 
 @register_controller
@@ -153,6 +152,7 @@ class JumpController(Controller):
             "balance_kp": p.balance_kp,
             "balance_kd": p.balance_kd,
             "mpc": p.mpc,
+            "cruise_mpc": p.cruise_mpc,
             "flight_kp": p.flight_kp,
             "flight_kd": p.flight_kd,
             "touchdown_force": p.touchdown_force,
@@ -180,8 +180,9 @@ class JumpController(Controller):
             p,
             margin=scale * p.margin,
             allowance=scale * p.allowance,
+            fore_aft_allowance=scale * p.fore_aft_allowance,
             sink=scale * p.sink,
-            min_lift=scale * p.min_lift,
+            min_height=scale * p.min_height,
             lift_off_reach=(scale * p.lift_off_reach[0], scale * p.lift_off_reach[1]),
             lift_off_step=scale * p.lift_off_step,
         )
@@ -220,8 +221,9 @@ class JumpController(Controller):
         left, right = (float(self.stand_joints[leg.v_index[0] - 6]) for leg in robot.params.legs)
         frontal = (left, right)
         self.flight = FlightStack(
-            robot, p.knee, frontal, p.q_c, p.mpc, p.flight_kp, p.flight_kd, backend=self.backend
-        )
+            robot, p.knee, frontal, p.q_c, p.mpc, p.flight_kp, p.flight_kd, backend=self.backend,
+            cruise_options=p.cruise_mpc,
+        )  # fmt: skip
         self.flight_joints = self.flight.posture(self.flight.hover_hip())
         self.kp_vec, self.kd_vec = self._joint_gains(robot)
         self.n_thrusters = len(robot.thruster_ids)
@@ -233,7 +235,26 @@ class JumpController(Controller):
             (float(self.flight.mpc.u_max[0]), float(self.flight.mpc.u_max[1])),
             planner_params,
             hang_pitch=self.flight.mpc.theta_h,
+            power=self._thrusters_power(robot),
         )
+
+    @staticmethod
+    def _thrusters_power(robot: RobotModel) -> Any:
+        """The thrusters' total power [W] for a net thrust shared equally by them, by
+        momentum theory on the robot's disk areas and figures of merit
+        (:func:`~harpy_control.robot.energy.thruster_power`); ``None`` where the robot does
+        not give them (the planner then ranks by ``|T|^1.5``)."""
+        fans = [(t.disk_area, t.figure_of_merit) for t in robot.description.thrusters]
+        if not fans or any(a is None or fm is None for a, fm in fans):
+            return None
+        n = len(fans)
+        constants = [1.0 / (fm * math.sqrt(2.0 * AIR_DENSITY * a)) for a, fm in fans]  # type: ignore[operator]
+        total = sum(constants)
+
+        def power(thrust: np.ndarray) -> np.ndarray:
+            return (np.asarray(thrust, dtype=float) / n) ** 1.5 * total
+
+        return power
 
     def _joint_gains(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
         """The ground PD's stiffness [N m/rad] and damping [N m s/rad] per actuated joint
@@ -306,16 +327,26 @@ class JumpController(Controller):
         com = self.robot.com(q)[0]
         return float(com[2] - feet[:, 2].min()), float(com[0] - feet[:, 0].mean())
 
-    def preferred_lift_off(self, terrain: TerrainView, target: Obstacle | None) -> float | None:
+    def preferred_lift_off(
+        self,
+        terrain: TerrainView,
+        target: Obstacle | None,
+        within: tuple[float, float] | None = None,
+        width: int | None = None,
+        plateau: bool | None = None,
+    ) -> float | None:
         """The CoM's x at lift-off [m] where this jump over ``target`` is cheapest
-        (:meth:`JumpPlanner.preferred_lift_off`); ``None`` for a fixed ``a, b``, free
-        ground, or an obstacle no lift-off clears."""
+        (:meth:`JumpPlanner.preferred_lift_off`, its ``width`` and ``plateau``), within the
+        CoM's x range
+        ``within`` [m] (``None``: anywhere); ``None`` for a fixed ``a, b``, free ground, or
+        an obstacle no lift-off there clears."""
         if target is None or self.params.fixed is not None:
             return None
         height, _ = self.flight_posture_offsets()
         best = self.planner.preferred_lift_off(
-            target, height, self.params.period, terrain.obstacles
-        )
+            target, height, self.params.period, terrain.obstacles, within=within, width=width,
+            plateau=plateau,
+        )  # fmt: skip
         return None if best is None else best[0]
 
     def _reference(self, obs: Observation) -> FlightReference:
@@ -443,9 +474,10 @@ class JumpController(Controller):
         cmd.mode = "flight"
         ref = self.flight.reference
         cmd.signals.update(
-            jump_a=ref.a, jump_b=ref.b, jump_t_takeoff=ref.t_takeoff,
+            jump_a=ref.a, jump_b=ref.b, jump_height=ref.apex(), jump_t_takeoff=ref.t_takeoff,
             jump_t_landing=ref.t_landing, jump_period=ref.period,
             jump_planned=float(self.plan.found) if self.plan is not None else math.nan,
         )  # fmt: skip
+        if self.plan is not None and math.isfinite(self.plan.clearance):  # boxes in reach
+            cmd.signals["jump_planned_clearance"] = self.plan.clearance
         return cmd
-

@@ -21,12 +21,21 @@ from typing import Any
 from harpy_control.flight.jump_planner import FlightReference, PlannerParams
 from harpy_control.walking.bezier_gait import PAPER_LEG_LENGTH
 
-__all__ = ["JumpParams", "DEFAULT_KP", "DEFAULT_KD"]
+__all__ = ["JumpParams", "DEFAULT_CRUISE_MPC", "DEFAULT_KP", "DEFAULT_KD"]
 
 DEFAULT_KP = MappingProxyType({"hip_frontal": 80.0, "hip_sagittal": 80.0, "knee": 80.0})
 """Ground joint stiffness per joint kind [N m/rad] (``kp`` overrides some or all)."""
 DEFAULT_KD = MappingProxyType({"hip_frontal": 2.0, "hip_sagittal": 2.0, "knee": 1.0})
 """Ground joint damping per joint kind [N m s/rad] (``kd`` overrides some or all)."""
+DEFAULT_CRUISE_MPC = MappingProxyType({"w_e": (20.0, 0.2), "w_extra": (2.0, 1.0, 1.0, 0.01, 0.01)})
+"""The flight MPC's weights from lift-off until the landing phase (``cruise_mpc``): the CoM
+weighed four times the paper's 5 and the legs' lean, the torso's pitch and their rates a
+hundredth to a tenth of the landing's (the paper's 20 on the lean). A heavy lean weight
+holds the legs rigidly on the lean that follows the reference's acceleration, and the
+thrust that turns them moves the CoM off its reference: on the nonlinear two-body model, a
+1.5 s flight eased to 1.68 m/s is tracked to 7.2 cm RMS with the landing's weights and
+3.2 cm with these (``tests/flight/test_flight_mpc.py``). The landing phase flies the
+landing's weights, which bring the legs to their landing lean."""
 
 
 @dataclass(frozen=True)
@@ -54,8 +63,8 @@ class JumpParams:
             (for a leg of ``design_leg_length``).
         design_leg_length: The leg length the jump's lengths (``foot_y``, ``foot_height``,
             ``sink``, ``margin``, and the planner's ``allowance``, ``sink`` and
-            ``min_lift``) are given for [m]; on a robot they are scaled by its leg length
-            over this one (times are not, so the lift's least speed scales as a length).
+            ``min_height``) are given for [m]; on a robot they are scaled by its leg length
+            over this one (times are not: the allowance per unit of speed, a time, is kept).
             Default: the paper's leg. Angles (``q_c_deg``, ``knee``) are the same on any leg
             of the same shape.
         start_time: When the crouch begins, on the controller's clock [s].
@@ -75,6 +84,9 @@ class JumpParams:
             [N/(kg m) = 1/s^2].
         balance_kd: Its damping on the CoM's fore-aft speed, per unit mass [1/s].
         mpc: Keyword arguments of :class:`~harpy_control.flight.mpc.FlightMPC`.
+        cruise_mpc: Keyword arguments that replace ``mpc``'s from lift-off until the
+            landing phase (:class:`~harpy_control.flight.stack.FlightStack`); ``None``:
+            :data:`DEFAULT_CRUISE_MPC`; ``{}``: one MPC the whole flight.
         flight_kp: Stiffness of the joints held in flight (hip frontal, knee) and of the
             legs' difference [N m/rad] (:class:`~harpy_control.flight.stack.FlightStack`).
         flight_kd: Their damping [N m s/rad].
@@ -112,6 +124,7 @@ class JumpParams:
     balance_kp: float = 50.0
     balance_kd: float = 12.0
     mpc: dict[str, Any] | None = field(default=None, hash=False)
+    cruise_mpc: dict[str, Any] | None = field(default=None, hash=False)
     flight_kp: float = 80.0
     flight_kd: float = 2.0
     touchdown_force: float = 5.0
@@ -143,6 +156,8 @@ class JumpParams:
         put(self, "balance_kp", float(self.balance_kp))
         put(self, "balance_kd", float(self.balance_kd))
         put(self, "mpc", dict(self.mpc or {}))
+        cruise = DEFAULT_CRUISE_MPC if self.cruise_mpc is None else self.cruise_mpc
+        put(self, "cruise_mpc", {k: v for k, v in dict(cruise).items()})
         for name in ("flight_kp", "flight_kd", "touchdown_force"):
             put(self, name, float(getattr(self, name)))
         if min(self.t_crouch, self.t_recover) <= 0.0:

@@ -15,6 +15,7 @@ the MPC plans ``u_dp = [u_x, u_z, u_h]``, and:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -25,6 +26,7 @@ from harpy_control.backend import check_backend
 from harpy_control.control.contract import Command, JointTargets, Observation
 from harpy_control.flight.mpc import FlightMPC
 from harpy_control.flight.two_body_model import TwoBodyModel
+from harpy_control.numerics.profiles import smoothstep
 from harpy_control.robot.model import RobotModel
 
 __all__ = ["FlightStack", "two_body_state"]
@@ -65,6 +67,15 @@ class FlightStack:
         q_c: Landing lean of the legs [rad].
         mpc_options: Keyword arguments of :class:`FlightMPC` (e.g. ``solver``, the QP
             solver's ``qpsolvers`` name, ``"proxqp"`` by default).
+        cruise_options: Keyword arguments that replace ``mpc_options``' for a second MPC
+            that flies from lift-off until the reference's landing phase (its plan handed
+            to the first, which flies the landing); ``None`` or empty: one MPC throughout.
+        blend: How long the applied input takes to pass from the cruise MPC's to the
+            landing one's [s] (both plan meanwhile).
+        landing_window: How long before the reference's end the landing MPC takes over
+            [s]: long enough to bring the legs to their landing lean, short enough that
+            its tracking (the paper's weights, looser on the CoM) has little of the flight
+            to lose.
         kp, kd: Gains of the held joints and of the legs' difference [N m/rad, N m s/rad].
         backend: The MPC's tick, :class:`FlightMPC`'s ``backend``: ``"compiled"``,
             ``"python"`` or ``"auto"``; ``None``: ``mpc_options``' own, else the
@@ -84,6 +95,9 @@ class FlightStack:
         kp: float = 80.0,
         kd: float = 2.0,
         backend: str | None = None,
+        cruise_options: dict[str, Any] | None = None,
+        blend: float = 0.15,
+        landing_window: float = 0.35,
     ) -> None:
         self.robot = robot
         self.backend = check_backend(backend)
@@ -94,9 +108,21 @@ class FlightStack:
                 raise ValueError("give the MPC's backend once: as backend or in mpc_options")
             options["backend"] = backend
         self.mpc = FlightMPC(self.model, q_c=q_c, **options)
+        self.cruise = (
+            FlightMPC(self.model, q_c=q_c, **{**options, **cruise_options})
+            if cruise_options
+            else None
+        )
         self.knee = float(knee)
         self.hip_frontal = tuple(float(a) for a in hip_frontal)
         self.kp, self.kd = float(kp), float(kd)
+        if not (blend > 0.0 and landing_window > 0.0):
+            raise ValueError(
+                f"blend = {blend!r} and landing_window = {landing_window!r} must be positive"
+            )
+        self.landing_window = float(landing_window)
+        self.blend = float(blend)
+        self.t_landing = math.inf
         self.n_joints = robot.nv - 6
         self.reset()
         # the loop's servo holds the hip frontal and knee joints (the hips are the MPC's)
@@ -117,7 +143,10 @@ class FlightStack:
         self._last: Any = None
         self.fallbacks = 0
         self.late_solves = 0  # solves over the MPC's deadline (applied all the same)
+        self.landing = False  # the landing MPC has taken over from the cruise one
         self.mpc.reset()
+        if self.cruise is not None:
+            self.cruise.reset()
 
     def posture(self, hip_sagittal: float) -> np.ndarray:
         """Joint angles of the flight posture with both hips at ``hip_sagittal`` [rad]."""
@@ -144,6 +173,9 @@ class FlightStack:
         self.reference = reference
         self.t0 = observation.t
         self.mpc.reset()
+        if self.cruise is not None:
+            self.cruise.reset()
+        self.landing = self.cruise is None
         self._next_mpc = -np.inf
         weight = self.model.gravity * (self.model.m1 + self.model.m2)
         self.u = np.array([0.0, weight, 0.0])
@@ -157,6 +189,34 @@ class FlightStack:
         assert self.reference is not None
         return self.reference.phase(t - self.t0)
 
+    def _plan(self, x: np.ndarray, horizon: Any, t: float) -> Any:
+        """The MPC tick: the cruise MPC until ``landing_window`` before the reference's
+        end, then the landing one (from the cruise one's last plan), the applied input
+        blended from the first's to the second's over ``blend`` seconds (a quintic
+        smoothstep: the landing's heavier lean weight would otherwise meet at once the lean
+        the cruise let go)."""
+        if self.cruise is None:
+            return self.mpc.step(x, self.u, horizon)
+        if not self.landing and t - self.t0 >= self.reference.period - self.landing_window:
+            self.landing = True
+            self.t_landing = t
+            self.mpc.plan = self.cruise.plan
+        if not self.landing:
+            return self.cruise.step(x, self.u, horizon)
+        share = smoothstep((t - self.t_landing) / self.blend)[1]
+        landing = self.mpc.step(x, self.u, horizon)
+        if share >= 1.0:
+            return landing
+        cruise = self.cruise.step(x, self.u, horizon)
+        return dataclasses.replace(
+            landing,
+            u=(1.0 - share) * cruise.u + share * landing.u,
+            solve_us=cruise.solve_us + landing.solve_us,
+            tick_us=cruise.tick_us + landing.tick_us,
+            late=cruise.late or landing.late,
+            status=landing.status if cruise.status == "solved" else cruise.status,
+        )
+
     def step(self, observation: Observation) -> Command:
         """The thrust and hip torques: the MPC's input, re-planned every ``mpc.dt``
         (zero-order hold in between), with the PD on the legs' difference; the held joints'
@@ -168,7 +228,7 @@ class FlightStack:
         if t >= self._next_mpc - 1e-9:
             assert self.reference is not None
             horizon = self.reference.horizon(t - self.t0, dt, self.mpc.N)
-            self._last = self.mpc.step(x, self.u, horizon)
+            self._last = self._plan(x, horizon, t)
             self.u = self._last.u
             if self._last.status != "solved":
                 self.fallbacks += 1

@@ -262,8 +262,6 @@ class JointReferences(NamedTuple):
     unreachable: int
 
 
-
-
 @register_controller
 class WalkingController(Controller):
     """Walk with the Bezier gait, tracking joints and the VLIP body reference.
@@ -389,9 +387,7 @@ class WalkingController(Controller):
         self.erg_ticks = 0.0  # updates so far (the record's erg_tick: one value per update)
         weight = self.robot.params.total_mass * self.robot.params.gravity
         self.touchdown_load = 0.1 * weight  # the step clock's: a touch that carries this
-        self.phase_in = SupportPhaseIn(
-            self.params.erg_phase_in, self.touchdown_load, self.min_load
-        )
+        self.phase_in = SupportPhaseIn(self.params.erg_phase_in, self.touchdown_load, self.min_load)
         self.load_relief = 0.0  # how far the phase-in lowered a load threshold [N]
         # the lean rows of the current stance: (foot, step), the CoM's offset from the
         # body's origin and the CoM's height over the foot when the stance began [m]
@@ -774,9 +770,7 @@ class WalkingController(Controller):
         self.x_w = res.x_w
         predicted = _predicted_forces(model, fore_aft, res.x_w - x_before, support)
         elapsed = (time.perf_counter() - start) * 1e6
-        self.erg_signals = self._erg_record(
-            res, support, carrying, mus, predicted, shift, elapsed
-        )
+        self.erg_signals = self._erg_record(res, support, carrying, mus, predicted, shift, elapsed)
 
     def _enforced_rows(
         self,

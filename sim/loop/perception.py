@@ -23,9 +23,7 @@ class TerrainPerception:
         self._terrain = terrain
         self._friction = Friction(ground.mu_s, ground.mu_c)
         self._obstacles = tuple(
-            Obstacle(
-                b.name, tuple(map(float, b.lower)), tuple(map(float, b.upper)), b.walkable
-            )
+            Obstacle(b.name, tuple(map(float, b.lower)), tuple(map(float, b.upper)), b.walkable)
             for b in terrain.boxes
         )
 

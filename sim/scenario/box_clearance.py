@@ -20,7 +20,7 @@ from harpy_control.io.record import Record
 from harpy_control.robot.link_geometry import LinkGeometry
 from harpy_control.robot.model import RobotModel
 
-__all__ = ["min_box_clearance"]
+__all__ = ["box_clearances", "min_box_clearance"]
 
 
 @functools.lru_cache(maxsize=4)
@@ -30,12 +30,24 @@ def _geometry(urdf: str) -> LinkGeometry:
 
 
 def _box_bounds(record: Record) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [bounds for _, bounds in _named_boxes(record)]
+
+
+def _named_boxes(record: Record) -> list[tuple[str, tuple[np.ndarray, np.ndarray]]]:
     boxes = record.scenario.get("terrain", {}).get("boxes", [])
     out = []
-    for b in boxes:
+    for i, b in enumerate(boxes):
         c, s = np.asarray(b["center"], dtype=float), np.asarray(b["size"], dtype=float)
-        out.append((c - 0.5 * s, c + 0.5 * s))
+        out.append((str(b.get("name", f"box_{i}")), (c - 0.5 * s, c + 0.5 * s)))
     return out
+
+
+def box_clearances(record: Record) -> dict[str, float]:
+    """Each box's least distance from any link's shape over the whole run [m], by the
+    box's name (0 where a link touched it)."""
+    if len(record["t"]) == 0:
+        return {}
+    return {name: _least(record, [bounds]) for name, bounds in _named_boxes(record)}
 
 
 def min_box_clearance(record: Record) -> float | None:
@@ -44,6 +56,11 @@ def min_box_clearance(record: Record) -> float | None:
     boxes = _box_bounds(record)
     if not boxes or len(record["t"]) == 0:
         return None
+    return _least(record, boxes)
+
+
+def _least(record: Record, boxes: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Least distance from any link's shape to the ``boxes`` over the whole run [m]."""
     geometry = _geometry(record.urdf)
     q_all = record["q"]
     # rows whose root is within ``near`` plus the links' reach of a box first; when the

@@ -6,6 +6,7 @@ Values that a run has no data for (no ERG signals, no walking) are ``None`` (JSO
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
@@ -16,10 +17,11 @@ import numpy as np
 from harpy_control.io.atomic_file import write_atomic
 from harpy_control.io.record import Record
 from harpy_control.robot.energy import energy_by_mode, thrust_impulse_per_jump
+from harpy_control.robot.model import RobotModel
 from harpy_control.walking.controller import GOVERNED_MODES
 from sim.loop.noise import noise_metrics
 from sim.physics.terrain import EDGE_RADIUS
-from sim.scenario.box_clearance import min_box_clearance
+from sim.scenario.box_clearance import box_clearances, min_box_clearance
 
 __all__ = [
     "ENERGY_GROUPS",
@@ -103,7 +105,6 @@ def _forward_speed(x: np.ndarray, walking: np.ndarray, dt: float) -> float:
 ROW_TOLERANCE = 1e-6
 """An enforced row above ``-ROW_TOLERANCE`` [N] holds (the governor's clipped step ends on
 its boundary to round-off)."""
-
 
 
 def _erg_ticks(signals: dict[str, np.ndarray]) -> np.ndarray | None:
@@ -206,9 +207,7 @@ def _friction_metrics(record: Record, modes: np.ndarray) -> dict[str, Any]:
     # assumption held through the jumps, where it does not run): nothing left out
     known = loaded & np.isfinite(assumed) if assumed is not None else None
     out["friction_above_assumed_fraction_all"] = (
-        float(np.mean(use[known] > assumed[known]))
-        if known is not None and known.any()
-        else None
+        float(np.mean(use[known] > assumed[known])) if known is not None and known.any() else None
     )
     out.update(_prediction_metrics(record, signals, governed))
     return out
@@ -262,6 +261,8 @@ def _flight_metrics(record: Record, modes: np.ndarray, dt: float) -> dict[str, A
             "max_airborne_s": 0.0,
             "flight_rms_com_error_m": None,
             "flight_max_com_error_m": None,
+            "flight_max_com_error_x_m": None,
+            "flight_max_com_error_z_m": None,
             "landing_min_foot_ahead_m": None,
             "mpc_solve_us_p50": None,
             "mpc_solve_us_p99": None,
@@ -273,20 +274,57 @@ def _flight_metrics(record: Record, modes: np.ndarray, dt: float) -> dict[str, A
     airborne = flight & ~contact
     edges = np.flatnonzero(np.diff(np.r_[0, airborne.astype(np.int8), 0]))
     spans = [(a, b) for a, b in zip(edges[::2], edges[1::2], strict=True) if (b - a) * dt > 0.1]
-    err = np.linalg.norm(signals["flight_com"] - signals["flight_com_ref"], axis=1)
-    in_air = err[airborne]
+    gap = flight_com_error(record, airborne)
+    in_air = np.linalg.norm(gap, axis=1)
     landing = signals.get("landing_foot_ahead_m")
     return {
         "jumps": len(spans),
         "max_airborne_s": max(((b - a) * dt for a, b in spans), default=0.0),
         "flight_rms_com_error_m": float(np.sqrt(np.mean(in_air**2))) if in_air.size else None,
         "flight_max_com_error_m": float(in_air.max()) if in_air.size else None,
+        "flight_max_com_error_x_m": float(np.abs(gap[:, 0]).max()) if in_air.size else None,
+        "flight_max_com_error_z_m": float(np.abs(gap[:, 1]).max()) if in_air.size else None,
         "landing_min_foot_ahead_m": _finite_min(landing),
         "mpc_solve_us_p50": _percentile(signals["mpc_solve_us"][flight], 50),
         "mpc_solve_us_p99": _percentile(signals["mpc_solve_us"][flight], 99),
         "mpc_tick_us_p50": _percentile(signals["mpc_tick_us"][flight], 50),
         "mpc_fallbacks": int(np.nanmax(signals["mpc_fallbacks"])),
     }
+
+
+@functools.lru_cache(maxsize=4)
+def _robot(urdf: str) -> RobotModel:
+    """The model of a record's URDF (kept: records of one robot share it)."""
+    return RobotModel.load(urdf)
+
+
+def flight_com_error(record: Record, rows: np.ndarray) -> np.ndarray:
+    """The whole-body CoM (from the record's states, Pinocchio) less the flight's CoM
+    reference, world (x, z) [m], at each controller tick among ``rows`` (bool, per row):
+    the rows where the reference signal was computed (it changes), so that the reference
+    held between ticks is not compared with the state that moved on. (k, 2)."""
+    ref = record.signals["flight_com_ref"]
+    ticked = np.ones(len(ref), dtype=bool)
+    ticked[1:] = np.any(ref[1:] != ref[:-1], axis=1)
+    idx = np.flatnonzero(ticked & rows & np.isfinite(ref).all(axis=1))
+    if not idx.size:
+        return np.zeros((0, 2))
+    robot = _robot(record.urdf)
+    q = record["q"]
+    com = np.array([robot.com(q[i])[0][[0, 2]] for i in idx])
+    return com - ref[idx]
+
+
+def _per_jump(record: Record, name: str) -> list[float]:
+    """A flight signal's value at each flight's start (one per jump, in order; NaN where
+    it was not set, e.g. a fixed reference's planned clearance)."""
+    values = record.signals.get(name)
+    if values is None or "flight" not in record.mode_names:
+        return []
+    flight = record["mode"] == record.mode_names.index("flight")
+    starts = np.flatnonzero(flight & ~np.r_[False, flight[:-1]])
+    # the signal is set from the flight's first tick on
+    return [float(values[min(i + 1, len(values) - 1)]) for i in starts]
 
 
 def compute_metrics(record: Record) -> dict[str, Any]:
@@ -328,6 +366,8 @@ def compute_metrics(record: Record) -> dict[str, Any]:
         "obstacle_contacts": obstacle,
         **_substep_metrics(record),
         "min_box_clearance_m": min_box_clearance(record),
+        "box_clearance_m": box_clearances(record),
+        "planned_box_clearance_m": _per_jump(record, "jump_planned_clearance"),
         **_effort_metrics(record, thrust_sum, thrust_total, walk_rows, weight),
         **_flight_metrics(record, modes, dt),
         **_energy_metrics(record),
@@ -496,8 +536,12 @@ def _run_outcome(
 
     Returns:
         ``scenario``, ``status``, ``message``, ``duration_s``, ``cycles_completed``,
-        ``fell`` and ``diverged``, in that order.
+        ``schedule_end_s`` (when the supervisor's schedule ended, its last segment done;
+        ``None`` where it did not, or no supervisor ran), ``fell`` and ``diverged``, in
+        that order.
     """
+    done = signals.get("schedule_done")
+    ended = np.flatnonzero(done >= 1.0) if done is not None else np.zeros(0, dtype=int)
     return {
         "scenario": record.scenario.get("name"),
         "status": record.status,
@@ -508,6 +552,7 @@ def _run_outcome(
             if "cycles_completed" in signals
             else int(math.floor(duration / period + 1e-9))
         ),
+        "schedule_end_s": float(record["t"][ended[0]]) if ended.size else None,
         "fell": record.status == "fell",
         "diverged": record.status == "diverged",
     }

@@ -19,9 +19,7 @@ _spec.loader.exec_module(compare_records)
 
 def _record(path: Path, q: np.ndarray, cls: str, wall_s: float, us: float) -> Path:
     header = {"status": "ok", "meta": {"wall_s": wall_s, "controllers": [{"class": cls}]}}
-    np.savez(
-        path, q=q, **{"signal/mpc_tick_us": np.array([us])}, __header__=json.dumps(header)
-    )
+    np.savez(path, q=q, **{"signal/mpc_tick_us": np.array([us])}, __header__=json.dumps(header))
     return path
 
 

@@ -92,7 +92,10 @@ def test_a_strangers_viewer_process_outlives_the_suite(tmp_path) -> None:
             time.sleep(0.05)
         stranger = subprocess.Popen(
             [
-                sys.executable, "-c", "import time; time.sleep(300)", "viz.live.server",
+                sys.executable,
+                "-c",
+                "import time; time.sleep(300)",
+                "viz.live.server",
                 "meshcat.servers",
             ],
             start_new_session=True,

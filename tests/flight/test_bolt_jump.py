@@ -80,8 +80,11 @@ def test_the_jumps_lengths_follow_the_leg(bolt) -> None:
     from harpy_control.control.contract import Observation
     from harpy_control.control.tuning import robot_params
     from harpy_control.flight.jump import JumpController
+    from harpy_control.flight.jump_planner import PlannerParams
 
-    given = {"margin": 0.05, "allowance": 0.04, "sink": 0.05, "min_lift": 0.3}
+    defaults = PlannerParams()
+    lengths = ("margin", "allowance", "fore_aft_allowance", "sink", "min_height")
+    given = {key: getattr(defaults, key) for key in lengths}
     for name, robot in (("harpy", RobotModel.load()), ("bolt", bolt)):
         scale = leg_length(robot) / (np.hypot(0.1, 0.3) + 0.36)  # Harpy's thigh and shank
         tuned = robot_params(name).params["jump"]  # e.g. Bolt's legs hang straight
@@ -98,7 +101,11 @@ def test_the_jumps_lengths_follow_the_leg(bolt) -> None:
             p = ctrl.planner.params
             for key, value in given.items():
                 assert getattr(p, key) == pytest.approx(scale * value, rel=1e-12), key
-            assert (p.thrust_fraction, p.max_pitch_deg) == (0.9, 70.0)
+            # the fractions, the angle and the allowance per unit of speed (a time): unscaled
+            assert (p.thrust_fraction, p.max_pitch_deg, p.fore_aft_allowance_per_speed) == (
+                defaults.thrust_fraction, defaults.max_pitch_deg,
+                defaults.fore_aft_allowance_per_speed,
+            )  # fmt: skip
             # where the walk before a jump may end: a length, scaled too
             np.testing.assert_allclose(p.lift_off_reach, (scale * 0.1, scale * 1.5), rtol=1e-12)
             assert p.lift_off_step == pytest.approx(scale * 0.05, rel=1e-12)

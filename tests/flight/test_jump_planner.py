@@ -74,7 +74,8 @@ def test_box_1_anywhere_in_reach_is_cleared(tmp_path: Path) -> None:
         results = list(pool.map(lambda v: _variant(tmp_path, *v), VARIANTS))
     for (x, height), m in zip(VARIANTS, results, strict=True):
         where = f"box_1 at x = {x}, {height} m tall"
-        assert m["status"] == "ok" and m["cycles_completed"] == 16, where
+        # the schedule ran to its end (its walks shaped: the cycles may differ from 16)
+        assert m["status"] == "ok" and m["schedule_end_s"] is not None, where
         assert m["obstacle_contacts"] == 0, where
         assert m["min_box_clearance_m"] >= 0.05, (where, m["min_box_clearance_m"])
         assert m["landing_min_foot_ahead_m"] >= 0.0, where
@@ -218,31 +219,39 @@ def _planner():
 
 @pytest.mark.parametrize(("x", "height"), [(1.3, 0.25), (1.6, 0.4), (1.2, 0.05)])
 def test_a_plan_meets_what_it_promises(x: float, height: float) -> None:
-    """The planned reference, sampled through its own scalar law (not the planner's
-    vectorised one): the robot's extent is margin + allowance clear of the box wherever it
-    is over it, it lands past the box, and its peak thrust is the one reported and within
-    the limits."""
+    """The plan from the preferred lift-off, its reference sampled through its own scalar
+    law (not the planner's vectorised one): the robot's extent is margin + allowance
+    above the box wherever it is over it (the box widened fore and aft by the margin and
+    the fore-aft allowance at the plan's speed), it lands past the box, and its peak
+    thrust is the one reported and within every limit; its energy is the planner's
+    :meth:`energy` of it."""
     from harpy_control.control.terrain_view import Obstacle
 
     planner = _planner()
     box = Obstacle("b", (x - 0.15, -0.3, 0.0), (x + 0.15, 0.3, height))
-    plan = planner.plan((0.61, 0.70), 1.5, [box], target=box)
+    best = planner.preferred_lift_off(box, 0.70, 1.5, [box])
+    assert best is not None
+    plan = planner.plan((best[0], 0.70), 1.5, [box], target=box)
     assert plan.found, plan.reason
     ref, env, p = plan.reference, planner.envelope, planner.params
-    m = p.margin + p.allowance
+    assert ref is not None and ref.period <= 1.5 + 1e-12
+    m_z = p.margin + p.allowance
+    m_x = p.margin + float(planner.fore_aft_allowance(ref.a))
     peak = 0.0
-    for t in np.arange(0.0, 1.5 + 1e-9, 0.001):  # 10 times finer than the planner's grid
+    lean = math.radians(p.max_pitch_deg) - 0.62
+    for t in np.arange(0.0, ref.period + 1e-9, 0.001):  # 10 times finer than the planner's
         x_c, z_c, _, _, ax, az = ref.state_tuple(float(t))
-        over = x_c + env.front + m > box.lower[0] and x_c - env.rear - m < box.upper[0]
+        over = x_c + env.front + m_x > box.lower[0] and x_c - env.rear - m_x < box.upper[0]
         if over:
-            assert z_c - env.below >= box.upper[2] + m - 1e-9, t
+            assert z_c - env.below >= box.upper[2] + m_z - 1e-9, t
         fx, fz = 4.1 * ax, 4.1 * (az + 9.81)
         peak = max(peak, math.hypot(fx, fz))
-        assert abs(fx) <= 35.0 + 1e-6 and 0.0 < fz <= 75.0 + 1e-6
-        assert math.atan2(abs(fx), fz) <= math.radians(70.0) - 0.62 + 1e-3
-    assert ref.state_tuple(1.5)[0] - env.rear - m >= box.upper[0]
+        assert abs(fx) <= 35.0 + 1e-6 and p.min_thrust * 4.1 * 9.81 - 1e-6 <= fz <= 75.0 + 1e-6
+        assert math.atan2(abs(fx), fz) <= lean + 1e-3
+    assert ref.state_tuple(ref.period)[0] - env.rear - m_x >= box.upper[0]
     assert peak == pytest.approx(plan.peak_thrust, rel=2e-3)
     assert peak <= 0.9 * 80.0 + 1e-6
+    assert planner.energy(ref) == pytest.approx(plan.cost, rel=1e-9)
 
 
 def test_a_wall_is_no_plan_and_says_what_it_needs() -> None:
@@ -257,24 +266,30 @@ def test_a_wall_is_no_plan_and_says_what_it_needs() -> None:
     assert "'wall'" in str(err) and "3.00 m tall" in str(err)
 
 
-def test_the_preferred_lift_off_is_mid_feasible_and_moves_with_the_box() -> None:
-    """Where the walk should end: the middle of the lift-offs from which a plan clears
-    (scanned here by hand, 5 cm apart), so that a walk ending 10 cm either side still
-    has a plan; moving the box moves it by as much (nothing depends on where x = 0 is)."""
+def test_the_preferred_lift_off_is_the_cheapest_with_clearing_neighbours() -> None:
+    """Where the walk should end: of the lift-offs from which a plateau clears (scanned
+    here by hand, 5 cm apart) and whose neighbours ``lift_off_margin_steps`` either side
+    clear too (a walk ends where it is told only to a few centimetres), the one whose plan
+    costs the least energy; moving the box moves it by as much (nothing depends on where
+    x = 0 is)."""
     from harpy_control.control.terrain_view import Obstacle
 
     planner = _planner()
     box = Obstacle("b", (1.15, -0.3, 0.0), (1.45, 0.3, 0.25))
     x0, plan = planner.preferred_lift_off(box, 0.70, 1.5)
     assert plan.found and plan.reference.start[0] == x0
-    clear = [
-        g for g in np.arange(0.1, 1.5001, 0.05)
-        if planner.plan((box.lower[0] - 0.15 - g, 0.70), 1.5, [box], target=box).found
+    gaps = np.arange(0.1, 1.5001, 0.05)
+    plans = [planner.plan((box.lower[0] - 0.15 - g, 0.70), 1.5, [box], target=box) for g in gaps]
+    good = [q.found and q.reference.shape == "plateau" for q in plans]
+    w = planner.params.lift_off_margin_steps
+    robust = [
+        i for i in range(len(plans))
+        if all(good[j] for j in range(max(0, i - w), min(len(plans), i + w + 1)))
     ]  # fmt: skip
-    gap = box.lower[0] - 0.15 - x0
-    assert min(clear) + 0.1 <= gap <= max(clear) - 0.1
-    for dx in (-0.1, 0.1):
-        assert planner.plan((x0 + dx, 0.70), 1.5, [box], target=box).found
+    assert robust, "no lift-off with clearing neighbours"
+    cheapest = min(robust, key=lambda i: plans[i].cost)
+    assert x0 == pytest.approx(box.lower[0] - 0.15 - gaps[cheapest], abs=1e-9)
+    assert plan.cost == pytest.approx(plans[cheapest].cost, rel=1e-12)
     moved = Obstacle("b", (1.45, -0.3, 0.0), (1.75, 0.3, 0.25))
     x1, plan1 = planner.preferred_lift_off(moved, 0.70, 1.5)
     assert x1 == pytest.approx(x0 + 0.3, abs=1e-9)
@@ -282,9 +297,9 @@ def test_the_preferred_lift_off_is_mid_feasible_and_moves_with_the_box() -> None
 
 
 def test_the_walk_before_a_jump_ends_nearer_the_planned_lift_off() -> None:
-    """The supervisor scales the stride of the walk before a planned jump toward the
-    planner's lift-off, within its stride range: the first walk of ``paper`` ends nearer
-    that point than the unscaled gait's walk (both runs' records)."""
+    """The supervisor shapes the walk before a planned jump (its steps and stride) toward
+    the lift-off it chose: the first walk of ``paper`` ends nearer that point than the
+    walk as scheduled, unshaped, does (both runs' records: the feet at lift-off)."""
     import copy
 
     from harpy_control import RobotModel
@@ -292,23 +307,22 @@ def test_the_walk_before_a_jump_ends_nearer_the_planned_lift_off() -> None:
 
     robot = RobotModel.load()
 
-    def lift_off(stride_range):
+    def lift_off(stride_range, slack):
         raw = copy.deepcopy(load_scenario("paper").raw)
         raw["controllers"][0]["params"]["stride_range"] = list(stride_range)
+        raw["controllers"][0]["params"]["step_slack"] = slack
         sc = parse_scenario(raw, "paper")
         ctrls = sc.build_controllers()
         q0, v0 = sc.initial.state(robot, sc.ground, ctrls)
         rec = sc.simulator(robot, ctrls).run(q0, v0, 3.1, scenario=raw)  # to the lift-off
         names = [rec.mode_names[i] for i in rec["mode"]]
         row = names.index("flight")
-        feet_x = float(rec["foot_pos"][row, :, 0].mean())
-        scale = float(np.nanmax(rec["signal/stride_scale"]))
-        return feet_x, ctrls[0].feet_goals[2], scale
+        com_x = float(robot.com(rec["q"][row])[0][0])
+        goal = float(rec["signal/lift_off_goal"][1])
+        return com_x, goal, float(np.nanmax(rec["signal/stride_scale"]))
 
-    free_x, goal, free_scale = lift_off((1.0, 1.0))
-    scaled_x, goal2, scale = lift_off((0.8, 1.2))
-    assert free_scale == 1.0 and goal2 == goal and scale != 1.0
-    assert abs(scaled_x - goal) < abs(free_x - goal), (free_x, scaled_x, goal, scale)
-    # toward the goal by a good part of what the travel law, (steps - 1) strides, asks
-    asked = 2 * 0.31 * (scale - 1.0)
-    assert 0.5 * abs(asked) <= abs(scaled_x - free_x) <= 1.5 * abs(asked)
+    free_x, free_goal, free_scale = lift_off((1.0, 1.0), 0)
+    shaped_x, goal, scale = lift_off((0.8, 1.2), 3)
+    assert free_scale == 1.0 and scale != 1.0 and np.isfinite(goal)
+    assert abs(shaped_x - goal) < abs(free_x - goal), (free_x, shaped_x, goal, scale)
+    assert abs(shaped_x - goal) <= 2 * 0.05  # within the lift-off's clearing neighbours

@@ -103,9 +103,10 @@ def test_a_motor_constant_adds_the_copper_loss() -> None:
     other = dataclasses.replace(record, urdf=text)
     knee = list(robot.params.joint_names).index("left_knee")
     extra = float(np.sum((record["tau"][:, knee] / 0.5) ** 2) * record.meta["dt"])
-    gained = energy_by_mode(other)["all"]["joint_energy_j"] - energy_by_mode(record)["all"][
-        "joint_energy_j"
-    ]
+    gained = (
+        energy_by_mode(other)["all"]["joint_energy_j"]
+        - energy_by_mode(record)["all"]["joint_energy_j"]
+    )
     assert extra > 0.0 and gained == pytest.approx(extra, rel=1e-9)
 
 

@@ -161,9 +161,7 @@ def test_a_model_changed_after_loading_runs_the_python_ik(caplog, monkeypatch) -
         LegIK(robot, backend="compiled")
 
 
-def test_without_the_module_the_python_ik_runs(
-    robot: RobotModel, monkeypatch, capsys
-) -> None:
+def test_without_the_module_the_python_ik_runs(robot: RobotModel, monkeypatch, capsys) -> None:
     """Where the module is not built: ``auto`` runs the Python IK with one line on stderr
     that says so, and ``compiled`` is a one-line error that says why."""
     monkeypatch.setattr(IK, "_load", lambda: None)
