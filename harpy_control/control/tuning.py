@@ -86,13 +86,16 @@ class RobotTuning:
     Attributes:
         params: Per registered controller name, its parameters.
         ground: Ground-contact parameters of the robot's feet (``GroundParams`` fields).
+        thrusters: How its thrusters respond (a ``[thrusters]`` table,
+            :mod:`harpy_control.robot.thrusters`); empty: the paper's ideal thruster.
     """
 
     params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     ground: Mapping[str, Any] = field(default_factory=dict)
+    thrusters: Mapping[str, Any] = field(default_factory=dict)
 
     def __bool__(self) -> bool:
-        return bool(self.params or self.ground)
+        return bool(self.params or self.ground or self.thrusters)
 
     def controller_params(self, name: str, params: Mapping[str, Any]) -> dict[str, Any]:
         """A controller's parameters: ``params`` (the scenario's) over the robot's table
@@ -127,20 +130,41 @@ def check_robot_params(params: Any, origin: str) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _robot_file(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A robot file's tables, over those of the file its ``base`` names (a path beside it):
+    a robot profile that differs from another in a few values (``robots/harpy_hw.toml``)."""
+    data = read_toml(path, "robot file")
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str) or not base:
+        raise RobotDescriptionError(f"{path}: base = {base!r} must name a robot file beside it")
+    under = (path.parent / base).resolve()
+    if under in seen or under == path.resolve():
+        raise RobotDescriptionError(f"{path}: base = {base!r} makes a cycle of robot files")
+    return merged(_robot_file(under, (*seen, path.resolve())), data)
+
+
 def load_robot_params(path: str | Path) -> RobotTuning:
-    """The ``[params]`` and ``[ground]`` of a robot's TOML file (empty when it has none).
+    """The ``[params]``, ``[ground]`` and ``[thrusters]`` of a robot's TOML file (empty
+    when it has none), over those of its ``base`` file if it names one.
 
     Raises:
         RobotDescriptionError: The file cannot be read, is not TOML, has a ``[scenarios]``
             table (:func:`~harpy_control.robot.overlay.read_toml`), its ``[params]`` is
-            wrong (:func:`check_robot_params`) or its ``[ground]`` is not a table.
+            wrong (:func:`check_robot_params`), its ``[ground]`` or ``[thrusters]`` is not
+            a table, or its ``base`` is not a robot file.
     """
     path = Path(path)
-    data = read_toml(path, "robot file")
+    data = _robot_file(path)
     ground = data.get("ground", {})
     if not isinstance(ground, dict):
         raise RobotDescriptionError(f"{path}: [ground] must be a table of GroundParams fields")
-    return RobotTuning(check_robot_params(data.get("params", {}), str(path)), dict(ground))
+    thrusters = data.get("thrusters", {})
+    if not isinstance(thrusters, dict):
+        raise RobotDescriptionError(f"{path}: [thrusters] must be a table")
+    params = check_robot_params(data.get("params", {}), str(path))
+    return RobotTuning(params, dict(ground), dict(thrusters))
 
 
 def robot_params(name: str | None = None, roles: str | Path | None = None) -> RobotTuning:

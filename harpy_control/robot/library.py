@@ -63,6 +63,10 @@ class RobotEntry:
 
 ROBOTS: dict[str, RobotEntry] = {
     "harpy": RobotEntry(str(_HERE.parents[1] / "urdf" / "harpy.urdf"), params="robots/harpy.toml"),
+    # Harpy with thrusters as they are built: its tuning over harpy.toml (its base)
+    "harpy_hw": RobotEntry(
+        str(_HERE.parents[1] / "urdf" / "harpy.urdf"), params="robots/harpy_hw.toml"
+    ),
     "bolt": RobotEntry("robots/bolt_description/robots/bolt.urdf", "robots/bolt.toml", erd=True),
 }
 

@@ -22,6 +22,7 @@ import pinocchio as pin
 from harpy_control.exceptions import MissingRoleError, RobotDescriptionError, URDFParseError
 from harpy_control.robot.description import SIDES, RobotDescription, parse_description
 from harpy_control.robot.urdf_validation import read_urdf, validate_urdf
+from harpy_control.robot.thrusters import ThrusterModel
 
 __all__ = ["LegGeometry", "RobotParameters", "RobotModel", "HarpyModel", "DEFAULT_URDF"]
 
@@ -126,6 +127,10 @@ class RobotModel:
             self._frame_id(n) for n in self.description.thruster_frames
         )
         self.params: RobotParameters = self._derive_parameters()
+        # how the thrusters respond (harpy_control/robot/thrusters.py): the paper's ideal
+        # thruster unless the run's robot file or scenario says otherwise
+        limits = tuple(float(f) for f in self.params.thrust_limits)
+        self.thruster_model = ThrusterModel.ideal(limits)
 
     # ------------------------------------------------------------------ construction
     @classmethod

@@ -26,6 +26,7 @@ from harpy_control.io.record import SIGNAL_PREFIX, Record
 from harpy_control.robot.model import RobotModel
 from sim.loop.contact_truth import contact_truth
 from sim.loop.faults import FaultedThrust, ThrusterFault
+from sim.loop.thrusters import ThrusterDynamics
 from sim.loop.noise import NoisySensors, SensorNoise
 from sim.loop.observer import StepObserver, StepSample
 from sim.loop.perception import TerrainPerception
@@ -322,6 +323,9 @@ class Simulator:
             FaultedThrust(self.faults, self.robot, dt) if self.faults else None,
             NoisySensors(self.noise, self.seed) if self.noise is not None else None,
         )  # fmt: skip
+        model = self.robot.thruster_model
+        if not model.is_ideal:  # sim/loop/thrusters.py
+            run.thrusters = ThrusterDynamics(model, self.robot, dt)
         cs0 = kernel.observe()
         return run, cs0
 
@@ -365,8 +369,8 @@ class Simulator:
                 if status != "ok":
                     break
                 next_tick = min(((i // d + 1) * d for d in self.decimation), default=n)
-            elif run.faults is not None and run.faults.changes(i):  # sim/loop/faults.py
-                self._hold_thrust(run, i, run.faults.deliver(i))
+            else:
+                self._between_ticks(run, i)
             start = i
             end = self._stretch_end(run, i, min(next_tick, n), observe_every if observer else 0)
             i, handed_back = kernel.advance(start, end, log.steps)
@@ -461,8 +465,12 @@ class Simulator:
             cmd = run.commands.take(k, ctrl.name, cmd, t)
             run.log.signals.update(i, cmd.signals)
         tau_cmd, thrust, targets = run.commands.summed(self.n_joints, self.n_thrusters)
+        if run.thrusters is not None:  # what the controllers asked of the thrusters
+            run.log.held.update(i, {"thrust_command": thrust})
         if run.faults is not None:  # what the faulted thrusters deliver (sim/loop/faults.py)
             thrust = run.faults.deliver(i, thrust)
+        if run.thrusters is not None:  # and what they respond (sim/loop/thrusters.py)
+            thrust = run.thrusters.deliver(run.kernel.q, thrust)
         self._hold_thrust(run, i, thrust)
         run.log.held.update(i, {"mode": run.commands.mode})
         run.kernel.servo(*_servo_terms(tau_cmd, targets, t), t)
@@ -485,10 +493,23 @@ class Simulator:
         t = i * self.dt
         return [p for p in self.pushes if p.disturbance.active(t)]
 
+    def _between_ticks(self, run: _Run, i: int) -> None:
+        """At a step ``i`` without a tick: what a fault changes (:mod:`sim.loop.faults`) and
+        what the thrusters' response delivers (:mod:`sim.loop.thrusters`), held."""
+        command = None
+        if run.faults is not None and run.faults.changes(i):
+            command = run.faults.deliver(i)
+        if run.thrusters is not None:
+            self._hold_thrust(run, i, run.thrusters.deliver(run.kernel.q, command))
+        elif command is not None:
+            self._hold_thrust(run, i, command)
+
     def _stretch_end(self, run: _Run, i: int, end: int, observe_every: int) -> int:
         """The end of the stretch of held inputs that starts at step ``i`` (before ``end``,
         the next tick): a fault's change, a push's start or end, the next observed step,
-        or :data:`STRETCH` steps."""
+        or :data:`STRETCH` steps; the next step while a thruster model responds."""
+        if run.thrusters is not None:
+            return min(end, i + 1)
         end = min(end, (i // STRETCH + 1) * STRETCH)
         if observe_every:
             end = min(end, (i // observe_every + 1) * observe_every)
@@ -544,6 +565,7 @@ class _Run:
     sensors: NoisySensors | None
     thrust: np.ndarray | None = None
     pushing: list[Push] = field(default_factory=list)
+    thrusters: ThrusterDynamics | None = None  # the robot's thruster model, unless ideal
 
 
 class _Commands:
@@ -679,6 +701,8 @@ class _RunLog:
         nt = self.n_thrusters
         arrays["thrust"] = filled.get("thrust", np.zeros((rows, nt, 3)))
         arrays["thrust_saturated"] = filled.get("thrust_saturated", np.zeros((rows, nt))) > 0.5
+        if "thrust_command" in filled:  # a thruster model responded: what was asked of it
+            arrays["thrust_command"] = filled["thrust_command"]
         arrays["mode"] = filled.get("mode", np.zeros(rows)).astype(np.int64)
         arrays.update({SIGNAL_PREFIX + k: val for k, val in self.signals.arrays(rows).items()})
         meta = {

@@ -53,6 +53,11 @@ checked; an unknown key or a wrong type is a :class:`ScenarioError` that names i
     scale = 0.0
     [noise]                   # sensor noise on what controllers observe: sim/loop/noise.py
     base_rate = 0.05
+    [thrusters]               # how the thrusters respond: harpy_control/robot/thrusters.py
+    time_constant_s = 0.05    # [s], first-order response (0: none)
+    rate_limit_n_per_s = 400  # [N/s] (inf: none)
+    vectoring_deg = 30        # cone about the thrust axis (180: any direction)
+    min_force = 0.0           # [N], <= 0: how hard it pulls back (0: it only pushes)
 """
 
 from __future__ import annotations
@@ -73,6 +78,7 @@ from harpy_control.control.registry import make_controller, resolve_controller
 from harpy_control.control.standing import standing_posture
 from harpy_control.control.tuning import RobotTuning, merged
 from harpy_control.exceptions import HarpyError, ScenarioError
+from harpy_control.robot.thrusters import parse_thruster_table
 from harpy_control.robot.model import RobotModel
 from harpy_control.walking.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from sim.loop.faults import ThrusterFault, parse_faults
@@ -110,6 +116,7 @@ _TOP_KEYS = {
     "faults",
     "noise",
     "disturbances",
+    "thrusters",
 }
 _INITIAL_KEYS = {"posture", "foot_height", "base_xy", "base_yaw", "base_velocity", "drop_height"}
 _POSTURES = {"controller", "standing"}
@@ -190,6 +197,8 @@ class Scenario:
     faults: tuple[ThrusterFault, ...] = ()  # sim/loop/faults.py
     noise: SensorNoise | None = None  # sim/loop/noise.py
     disturbances: tuple[Disturbance, ...] = ()
+    # how the thrusters respond (harpy_control/robot/thrusters.py); empty: the ideal thruster
+    thrusters: dict[str, Any] = field(default_factory=dict)
 
     def build_controllers(self) -> list[Controller]:
         return [c.build() for c in self.controllers]
@@ -261,7 +270,16 @@ def parse_scenario(raw: dict[str, Any], origin: str = "<dict>") -> Scenario:
         faults=parse_faults(raw.get("faults", [])),
         noise=parse_noise(raw.get("noise")),
         disturbances=parse_disturbances(raw.get("disturbances", [])),
+        thrusters=_parse_thrusters(raw),
     )
+
+
+def _parse_thrusters(raw: dict[str, Any]) -> dict[str, Any]:
+    """The ``[thrusters]`` table, its keys and values checked (the reverse limit against
+    each thruster's own when the robot is known: :func:`sim.scenario.run.prepare_run`)."""
+    table = raw.get("thrusters", {})
+    parse_thruster_table(table, (math.inf,))  # one line naming a bad key or value
+    return dict(table)
 
 
 def _name_and_timing(raw: dict[str, Any], origin: str) -> tuple[str, float, float, float]:
@@ -475,6 +493,9 @@ def _tuned(raw: dict[str, Any], tuning: RobotTuning) -> dict[str, Any]:
     if tuning.ground:
         ground = raw.get("ground", {})
         raw["ground"] = merged(tuning.ground, ground) if isinstance(ground, dict) else ground
+    if tuning.thrusters:
+        own = raw.get("thrusters", {})
+        raw["thrusters"] = merged(tuning.thrusters, own) if isinstance(own, dict) else own
     entries = raw.get("controllers")
     for entry in entries if isinstance(entries, list) else ():
         if not isinstance(entry, dict) or not isinstance(entry.get("spec"), str):

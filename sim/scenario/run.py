@@ -31,6 +31,7 @@ from harpy_control.control.tuning import robot_params
 from harpy_control.exceptions import HarpyError, ScenarioError
 from harpy_control.io.record import Record
 from harpy_control.robot.model import RobotModel
+from harpy_control.robot.thrusters import ThrusterModel
 from sim.loop.observer import StepObserver
 from sim.scenario.loader import Scenario, load_scenario
 from sim.scenario.metrics import judged
@@ -107,6 +108,10 @@ def prepare_run(
         model = robot
     else:
         model = RobotModel.load(urdf, robot=robot, roles=roles)
+    # how its thrusters respond in this run: the robot file's [thrusters] under the
+    # scenario's (both in loaded.thrusters), over the ideal thruster of its limits
+    limits = tuple(float(f) for f in model.params.thrust_limits)
+    model.thruster_model = ThrusterModel.ideal(limits).with_table(loaded.thrusters)
     return PreparedRun(loaded, model, length, backend)
 
 
