@@ -21,8 +21,8 @@ import pinocchio as pin
 
 from harpy_control.exceptions import MissingRoleError, RobotDescriptionError, URDFParseError
 from harpy_control.robot.description import SIDES, RobotDescription, parse_description
-from harpy_control.robot.urdf_validation import read_urdf, validate_urdf
 from harpy_control.robot.thrusters import ThrusterModel
+from harpy_control.robot.urdf_validation import read_urdf, validate_urdf
 
 __all__ = ["LegGeometry", "RobotParameters", "RobotModel", "HarpyModel", "DEFAULT_URDF"]
 

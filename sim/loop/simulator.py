@@ -26,10 +26,10 @@ from harpy_control.io.record import SIGNAL_PREFIX, Record
 from harpy_control.robot.model import RobotModel
 from sim.loop.contact_truth import contact_truth
 from sim.loop.faults import FaultedThrust, ThrusterFault
-from sim.loop.thrusters import ThrusterDynamics
 from sim.loop.noise import NoisySensors, SensorNoise
 from sim.loop.observer import StepObserver, StepSample
 from sim.loop.perception import TerrainPerception
+from sim.loop.thrusters import ThrusterDynamics
 from sim.physics.disturbances import Disturbance, Push, resolve_pushes
 from sim.physics.dynamics import ContactState
 from sim.physics.ground import GroundModel, GroundParams

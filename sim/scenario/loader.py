@@ -78,8 +78,8 @@ from harpy_control.control.registry import make_controller, resolve_controller
 from harpy_control.control.standing import standing_posture
 from harpy_control.control.tuning import RobotTuning, merged
 from harpy_control.exceptions import HarpyError, ScenarioError
-from harpy_control.robot.thrusters import parse_thruster_table
 from harpy_control.robot.model import RobotModel
+from harpy_control.robot.thrusters import parse_thruster_table
 from harpy_control.walking.bezier_gait import PAPER_LEG_LENGTH, leg_scale
 from sim.loop.faults import ThrusterFault, parse_faults
 from sim.loop.noise import SensorNoise, parse_noise

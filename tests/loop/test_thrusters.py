@@ -13,7 +13,6 @@ import pytest
 from conftest import run_harpy
 
 from harpy_control.exceptions import HarpyError
-from harpy_control.io.record import Record
 from harpy_control.robot.model import RobotModel
 from harpy_control.robot.thrusters import ThrusterModel, parse_thruster_table, project_to_cone
 from sim.loop.thrusters import ThrusterDynamics
@@ -126,7 +125,8 @@ def test_the_ideal_thruster_simulates_nothing_and_records_as_before(tmp_path: Pa
     assert run.robot.thruster_model.is_ideal
     plain = run_scenario("stand", duration=0.3)
     (tmp_path / "s.toml").write_text(
-        'base = "stand"\nname = "stand"\n[thrusters]\nvectoring_deg = 180.0\ntime_constant_s = 0.0\n'
+        'base = "stand"\nname = "stand"\n'
+        "[thrusters]\nvectoring_deg = 180.0\ntime_constant_s = 0.0\n"
     )
     explicit = run_scenario(tmp_path / "s.toml", duration=0.3)
     assert "thrust_command" not in plain.arrays
