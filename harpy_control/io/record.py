@@ -50,6 +50,8 @@ class Record:
             :meth:`sim.loop.simulator.Simulator.run`).
         message: Why the run ended early (or what was replaced), or ``""``.
         meta: Run facts that are not per step (``dt``, ``wall_s``, ``total_mass``, ...).
+        error: What a controller raised when ``status`` is ``"error"`` (its traceback
+            with it: ``harpy run --debug`` prints it); in memory only, never saved.
     """
 
     arrays: dict[str, np.ndarray]
@@ -59,6 +61,7 @@ class Record:
     status: str = "ok"
     message: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    error: BaseException | None = field(default=None, compare=False, repr=False)
 
     def __getitem__(self, key: str) -> np.ndarray:
         try:

@@ -25,6 +25,7 @@ from harpy_control.exceptions import PlanRefused, ScenarioError
 from harpy_control.io.record import SIGNAL_PREFIX, Record
 from harpy_control.robot.model import RobotModel
 from sim.loop.contact_truth import contact_truth
+from sim.loop.failures import contract_breach, failure_message
 from sim.loop.faults import FaultedThrust, ThrusterFault
 from sim.loop.noise import NoisySensors, SensorNoise
 from sim.loop.observer import StepObserver, StepSample
@@ -36,7 +37,7 @@ from sim.physics.kernels import kernel_class, make_kernel
 from sim.physics.step_kernel import StepChecks, StepLog
 from sim.physics.terrain import Terrain
 
-__all__ = ["SimulationLimits", "Simulator"]
+__all__ = ["BEFORE_FIRST_STEP", "SimulationLimits", "Simulator"]
 
 logger = logging.getLogger(__name__)
 
@@ -268,9 +269,11 @@ class Simulator:
                 ``observe_every``-th step (e.g. a live viewer); it changes neither the
                 physics nor the record.
             observe_every: Steps between observations.
-            should_stop: Polled after each stretch of held inputs (at every controller
-                tick, at least every :data:`STRETCH` steps); once it returns true the run
-                ends there, with status ``"interrupted"`` (e.g.
+            should_stop: Polled before the first step and after each stretch of held
+                inputs (at every controller tick, at least every :data:`STRETCH` steps);
+                once it returns true the run ends there, with status ``"interrupted"``
+                (before the first step: the message :data:`BEFORE_FIRST_STEP`, the record
+                the initial state's row alone; e.g.
                 :meth:`harpy_control.io.signals.StopRequest.requested` inside
                 :func:`~harpy_control.io.signals.stop_on_signals`).
 
@@ -288,16 +291,18 @@ class Simulator:
         dt = self.dt
         n = max(1, int(round(duration / dt)))
         run, cs0 = self._start_run(q0, v0, n)
-        status, message = self._reset_controllers(self._observation(run, 0.0, cs0))
+        status, message = self._reset_controllers(run, self._observation(run, 0.0, cs0))
         wall0 = time.perf_counter()
         status, message = self._loop(
             run, n, status, message, progress, observer, observe_every, should_stop
         )
         wall = time.perf_counter() - wall0
         status, message = self._close_run(run, q0, v0, cs0, progress, status, message)
-        return run.log.record(
+        record = run.log.record(
             self, duration, wall, scenario or {}, run.commands.mode_names, status, message
         )
+        record.error = run.error
+        return record
 
     def _start_run(self, q0: np.ndarray, v0: np.ndarray, n: int) -> tuple[_Run, ContactState]:
         """A run's moving parts, its kernel reset to ``(q0, v0)``, for ``n`` steps.
@@ -350,13 +355,16 @@ class Simulator:
             progress: Told the fraction done every :data:`STRETCH` steps, or ``None``.
             observer: Gets a sample of every ``observe_every``-th step, or ``None``.
             observe_every: Steps between observations.
-            should_stop: Polled after each stretch, or ``None``.
+            should_stop: Polled before the first step and after each stretch, or
+                ``None``.
 
         Returns:
             The status and message at the end of the loop.
         """
         dt, kernel, log = self.dt, run.kernel, run.log
         i, next_tick = 0, 0
+        if status == "ok" and should_stop is not None and should_stop():
+            return "interrupted", BEFORE_FIRST_STEP
         while status == "ok" and i < n:
             if self.pushes:
                 self._update_pushes(run, i)
@@ -422,14 +430,15 @@ class Simulator:
         return status, message
 
     # ------------------------------------------------------------------ the loop's parts
-    def _reset_controllers(self, obs0: Observation) -> tuple[str, str]:
+    def _reset_controllers(self, run: _Run, obs0: Observation) -> tuple[str, str]:
         for c in self.controllers:
             try:
                 c.reset(self.robot, obs0)
             except ScenarioError:  # bad input (a jump no plan clears, say): refused, exit 2
                 raise
             except Exception as exc:  # as a failing step: the run ends, the record is kept
-                return "error", f"controller '{c.name}' failed in reset: {exc}"
+                run.error = exc
+                return "error", failure_message(c.name, "in reset", exc)
         return "ok", ""
 
     def _observation(self, run: _Run, t: float, cs: ContactState) -> Observation:
@@ -453,10 +462,18 @@ class Simulator:
                 continue
             ctrl = self.controllers[k]
             try:
-                cmd = self._check_command(ctrl, ctrl.step(obs))
+                out = ctrl.step(obs)
             except PlanRefused as exc:  # the robot stops here: a plan it cannot carry out
                 return "refused", f"controller '{ctrl.name}' at t = {t:.4f} s: {exc}"
             except Exception as exc:  # a failing plug-in ends the run, not the record
+                run.error = exc
+                return "error", failure_message(ctrl.name, f"at t = {t:.4f} s", exc)
+            breach = contract_breach(ctrl, f"at t = {t:.4f} s", out)
+            if breach is not None:
+                return "error", breach
+            try:
+                cmd = self._check_command(ctrl, out)
+            except ScenarioError as exc:  # arrays of the wrong shape, say
                 return "error", f"controller '{ctrl.name}' failed at t = {t:.4f} s: {exc}"
             cmd = run.commands.take(k, ctrl.name, cmd, t)
             run.log.signals.update(i, cmd.signals)
@@ -528,6 +545,10 @@ class Simulator:
         return ""
 
 
+BEFORE_FIRST_STEP = "stopped on request before the first step"
+"""The message of a run whose ``should_stop`` was true before its first step (its record
+holds the initial state's row alone)."""
+
 STRETCH = 200
 """Most steps the kernel takes between two returns to the loop (0.1 s at 0.5 ms)."""
 
@@ -544,6 +565,7 @@ class _Run:
     sensors: NoisySensors | None
     thrust: np.ndarray | None = None
     pushing: list[Push] = field(default_factory=list)
+    error: BaseException | None = None  # what a failing controller raised
 
 
 class _Commands:
