@@ -109,6 +109,8 @@ class JumpController(Controller):
 
     # what the registry and the supervisor read: the fields of JumpParams, then backend
     __signature__ = keyword_signature(JumpParams, BACKEND)
+    #: the dataclass of its parameters (their docs: harpy_control.control.parameter_docs)
+    params_type = JumpParams
 
     def __init__(self, *, backend: str | None = None, **params: Any) -> None:
         self.params = parameters_from_keywords("JumpController", JumpParams, params)

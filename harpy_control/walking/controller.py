@@ -308,6 +308,8 @@ class WalkingController(Controller):
     name = "walking"
     # what the registry and the supervisor read: the fields of WalkingParams, then backend
     __signature__ = keyword_signature(WalkingParams, BACKEND)
+    #: the dataclass of its parameters (their docs: harpy_control.control.parameter_docs)
+    params_type = WalkingParams
 
     def __init__(self, *, backend: str | None = None, **params: Any) -> None:
         self.params = parameters_from_keywords("WalkingController", WalkingParams, params)
