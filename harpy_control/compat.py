@@ -93,9 +93,12 @@ class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         module.__spec__ = module.__spec__.loader_state
 
 
-def install_aliases(moved: Mapping[str, str]) -> None:
-    """Make each old module path of ``moved`` import the module at its new path."""
-    sys.meta_path.append(_Alias(moved))
+def install_aliases(moved: Mapping[str, str]) -> importlib.abc.MetaPathFinder:
+    """Make each old module path of ``moved`` import the module at its new path; the
+    finder installed (on ``sys.meta_path``) is returned."""
+    finder = _Alias(moved)
+    sys.meta_path.append(finder)
+    return finder
 
 
 

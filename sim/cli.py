@@ -1,15 +1,22 @@
 """The ``harpy`` command line.
 
     harpy run SCENARIO [--urdf PATH] [--duration S] [--log F.npz] [--metrics F.json]
-                       [--controller SPEC] [--no-progress]
+                       [--controller SPEC] [--param NAME.KEY=VALUE] [--no-progress]
                        [--html F.html] [--plot F.png|.pdf|.svg] [--window T0,T1]
-                       [--view [--realtime R]] [--fps N]
+                       [--title TEXT] [--dpi N] [--size W,H]
+                       [--view [--realtime R]] [--fps N] [--debug]
     harpy replay F.npz [--html F.html] [--plot F.png|.pdf|.svg] [--window T0,T1] [--view]
-                       [--fps N]
+                       [--title TEXT] [--dpi N] [--size W,H] [--fps N]
     harpy check [URDF]
     harpy sweep SCENARIO --samples N --seed S --vary KEY=DIST [...] --out DIR
                          [--workers N | --scheduler ADDRESS] [--urdf PATH] [--no-progress]
     harpy sweep FILE.toml   (the same fields in a file; sim/sweep/runner.py)
+    harpy list controllers|scenarios|robots
+    harpy params NAME [--robot NAME]
+
+``harpy run`` and ``harpy sweep`` call the Python API (:mod:`sim.api`: ``run``, ``sweep``).
+``--debug`` prints the whole traceback of an error, a user controller's included (without
+it, one line: the controller, the time, the exception and its ``FILE:LINE``).
 
 ``viz`` (meshcat, matplotlib) is imported only when ``--html``, ``--plot`` or ``--view``
 asks for it; without them no viewer is loaded and no server started.
@@ -20,29 +27,32 @@ reasons in the metrics' ``issues`` and on stderr in one line); 4 ``refused`` (th
 stopped before a jump no plan within its limits clears, found at lift-off: what it would
 need on stderr); 1 the run failed (fell,
 diverged, a controller raised; the log is still written); 2 bad input, with a one-line
-message and no traceback; 130 interrupted (what was simulated is written).
+message and no traceback; 130 interrupted by SIGINT, 143 by SIGTERM (what was simulated is
+written, record and metrics both; before the first step nothing is: :mod:`sim.interrupts`).
 """
 
 from __future__ import annotations
 
+# the standard library alone at import: the interrupt handler is installed (main) before
+# NumPy, Pinocchio and the controllers load, so that Ctrl-C is heard from the start
 import argparse
 import logging
 import math
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
-import numpy as np
-
-from harpy_control.backend import fallback_notice
-from harpy_control.control.tuning import RobotTuning
-from harpy_control.exceptions import HarpyError
-from harpy_control.io.record import Record
-from harpy_control.robot.model import RobotModel
-from harpy_control.walking.bezier_gait import PAPER_LEG_LENGTH, leg_length, leg_scale
+from sim.interrupts import Interrupts, install
 
 if TYPE_CHECKING:
+    import numpy as np
+
+    from harpy_control.control.tuning import RobotTuning
+    from harpy_control.io.record import Record
+    from harpy_control.robot.model import RobotModel
+    from sim.api import RunResult
     from sim.scenario.run import PreparedRun
 
 __all__ = ["main"]
@@ -85,6 +95,8 @@ def _format_vec(v: np.ndarray) -> str:
 
 def _load_robot(args: argparse.Namespace) -> RobotModel:
     """The robot of ``--urdf`` (with ``--roles``) or ``--robot``."""
+    from harpy_control.robot.model import RobotModel
+
     return RobotModel.load(args.urdf, robot=args.robot, roles=args.roles)
 
 
@@ -105,6 +117,8 @@ def _add_robot_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
+    from harpy_control.walking.bezier_gait import PAPER_LEG_LENGTH, leg_length, leg_scale
+
     robot = _load_robot(args)
     tuned = _robot_params(args)
     p = robot.params
@@ -152,13 +166,18 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """``harpy run``: the run is :func:`sim.scenario.run.run_scenario`'s (as from Python);
-    around it, the output checks, the progress bar, the live viewer, the signals and the
-    outputs."""
-    from harpy_control.io.signals import stop_on_signals
-    from sim.scenario.metrics import compute_metrics, write_metrics
+    """``harpy run``: the run is :func:`sim.api.run`'s (as from Python); around it, the
+    output checks, the progress bar, the live viewer, the signals and the outputs.
+
+    Signals (:mod:`sim.interrupts`): while setting up, one stops the command at once and
+    nothing is written; from the run on, one ends the loop at its next poll and the record
+    and metrics so far are both written (a run stopped before its first step writes
+    nothing); one while writing lets the outputs finish. Each then exits ``128 + signum``.
+    """
+    from harpy_control.exceptions import HarpyError
+    from sim.api import run
     from sim.scenario.options import check_output_path
-    from sim.scenario.run import prepare_run, run_scenario
+    from sim.scenario.run import prepare_run
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise HarpyError(f"--duration {args.duration} must be positive and finite")
@@ -174,27 +193,43 @@ def cmd_run(args: argparse.Namespace) -> int:
     ):
         check_output_path(path, what)
     _say_fallback_notice()
-    scenario = prepared.scenario
     show = not args.no_progress and sys.stderr.isatty()
-    progress = _ProgressBar(f"{scenario.name}") if show else None
+    progress = _ProgressBar(f"{prepared.scenario.name}") if show else None
     live = _live_run(args, prepared)
     observing = {"observer": live, "observe_every": live.every} if live is not None else {}
+    interrupts: Interrupts = args.interrupts
     try:
-        with stop_on_signals() as stop:  # SIGINT/SIGTERM end the loop; what it did is written
-            record = run_scenario(
-                prepared, progress=progress, should_stop=stop.requested, **observing
-            )
+        with interrupts.deferred():  # a signal ends the loop; the outputs are finished
+            result = run(prepared, progress=progress, should_stop=interrupts.requested,
+                         **observing)  # fmt: skip
+            written = _write_run(result, args, prepared.scenario.name)
+            interrupts.wrote = True
     except BaseException:  # a crash: the viewer stops with the run
         if live is not None:
             live.close()
         raise
-    if args.log:
-        record.save(args.log)
-    metrics = compute_metrics(record)
-    if args.metrics:
-        write_metrics(metrics, args.metrics)
+    if interrupts:
+        if live is not None:
+            live.close()
+        print(f"harpy: {interrupts.name}: {written}", file=sys.stderr)
+        return interrupts.exit_code
+    _serve(result.record, args, live)
+    return _run_exit(result, prepared.scenario.name)
+
+
+def _write_run(result: RunResult, args: argparse.Namespace, name: str) -> str:
+    """The outputs of a run (record, metrics, replay, plot) and its summary line; what was
+    written, in words (for the line of an interrupted run). A run stopped before its first
+    step writes nothing."""
+    from sim.loop.simulator import BEFORE_FIRST_STEP
+
+    record, metrics = result.record, result.metrics
+    if record.status == "interrupted" and record.message == BEFORE_FIRST_STEP:
+        return "stopped before the run's first step; nothing written"
+    result.save(record=args.log, metrics=args.metrics)
+    _write_views(record, args)
     summary = (
-        f"{scenario.name}: {record.status}"
+        f"{name}: {record.status}"
         + (f" ({record.message})" if record.message else "")
         + f"; {metrics['duration_s']:.3f} s simulated in {metrics['wall_s']:.2f} s "
         f"(rtf {metrics['rtf']:.2f}); max |roll| {metrics['max_abs_roll_deg']:.2f} deg, "
@@ -202,17 +237,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{metrics['mean_forward_speed_mps']:.3f} m/s, settled GRF z "
         f"{metrics['settled_total_grf_z_n']:.2f} N (weight {metrics['weight_n']:.2f} N)"
     )
-    print(summary)
-    if stop:
-        print(f"harpy: {stop.name}: the run so far was written", file=sys.stderr)
-        _view_outputs(record, args, live, serve=False)
-        return stop.exit_code
-    _view_outputs(record, args, live)
+    print(summary, flush=True)
+    if record.error is not None and args.debug:  # the controller's whole traceback
+        traceback.print_exception(record.error, file=sys.stderr)
+    if record.status == "interrupted":
+        return f"stopped at t = {record.duration:.4f} s; the run so far was written"
+    return "heard while writing; the outputs were completed"
+
+
+def _run_exit(result: RunResult, name: str) -> int:
+    """The exit status of a run that was not interrupted, with its line on stderr."""
+    record = result.record
     if record.status == "degraded":  # did not fall, but slipped, touched or broke its rows
-        print(f"harpy: {scenario.name}: degraded: {record.message}", file=sys.stderr)
+        print(f"harpy: {name}: degraded: {record.message}", file=sys.stderr)
         return EXIT_DEGRADED
     if record.status == "refused":  # stopped before a plan it could not carry out
-        print(f"harpy: {scenario.name}: refused: {record.message}", file=sys.stderr)
+        print(f"harpy: {name}: refused: {record.message}", file=sys.stderr)
         return EXIT_REFUSED
     return EXIT_OK if record.status == "ok" else EXIT_FAILED
 
@@ -220,6 +260,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 def _say_fallback_notice() -> None:
     """Once the input is checked: that runs take the Python path where a compiled twin does
     not load (one line on stdout for them all; stderr is kept for what went wrong)."""
+    from harpy_control.backend import fallback_notice
+
     notice = fallback_notice()
     if notice is not None:
         print(notice, flush=True)
@@ -238,12 +280,8 @@ def _live_run(args: argparse.Namespace, prepared: PreparedRun) -> object | None:
     )  # fmt: skip
 
 
-def _view_outputs(
-    record: Record, args: argparse.Namespace, live: object | None = None, serve: bool = True
-) -> None:
-    """``--html``, ``--plot`` and ``--view`` of a record; ``viz`` is imported only here.
-    ``live``: the run's live viewer, which then holds the replay (not when ``serve`` is
-    false: an interrupted run stops its viewer)."""
+def _write_views(record: Record, args: argparse.Namespace) -> None:
+    """``--html`` and ``--plot`` of a record; ``viz`` is imported only here."""
     if args.html:
         from viz.replay.html_export import export_html
 
@@ -255,15 +293,24 @@ def _view_outputs(
     if args.plot:
         from viz.figures.plots import save_plot
 
-        print(f"plot: {save_plot(record, args.plot, window=args.window)}")
+        print(f"plot: {save_plot(record, args.plot, **_figure_options(args))}")
+
+
+def _figure_options(args: argparse.Namespace) -> dict:
+    """The keywords of :func:`viz.figures.plots.save_plot` that the flags give."""
+    return {"window": args.window}
+
+
+def _serve(record: Record, args: argparse.Namespace, live: object | None = None) -> None:
+    """``--view``: the run's live viewer, which then holds the replay, or a viewer of the
+    record, served until Ctrl-C."""
     if live is not None:  # run --view: the live scene becomes the run's replay
         try:
-            if serve and record.status != "interrupted":
-                live.finish(record)  # type: ignore[attr-defined]
-                live.serve(lambda line: print(line, flush=True))  # type: ignore[attr-defined]
+            live.finish(record)  # type: ignore[attr-defined]
+            live.serve(lambda line: print(line, flush=True))  # type: ignore[attr-defined]
         finally:
             live.close()  # type: ignore[attr-defined]
-    elif args.view and serve:
+    elif args.view:
         from viz.live.server import serve_replay
 
         sys.stdout.flush()
@@ -271,21 +318,26 @@ def _view_outputs(
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    from harpy_control.exceptions import HarpyError
+    from harpy_control.io.record import Record
+    from sim.scenario.options import check_output_path
+
     if not (args.html or args.plot or args.view):
         raise HarpyError("replay: nothing to do; give --html F.html, --plot F.png or --view")
-    from sim.scenario.options import check_output_path
 
     check_output_path(args.html, "replay")
     check_output_path(args.plot, "plot")
     record = Record.load(args.record)
-    _view_outputs(record, args)
+    _write_views(record, args)
+    _serve(record, args)
     return EXIT_OK
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``harpy sweep``: sim/sweep/runner.py does the work; exit 0 when every sample ran (whatever
     their outcome), 130 when interrupted."""
-    from sim.sweep.runner import is_sweep_file, load_sweep_file, make_spec, run_sweep
+    from sim.api import sweep
+    from sim.sweep.runner import is_sweep_file, load_sweep_file, make_spec
 
     fields: dict = {}
     if is_sweep_file(args.scenario):
@@ -307,16 +359,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         fields.pop("workers", None)
     elif args.workers is not None:
         fields.pop("scheduler", None)
-    spec = make_spec(
-        fields.get("scenario"), fields.get("samples"), fields.get("seed"),
-        fields.get("vary", []), fields.get("out"), fields.get("workers"),
-        fields.get("scheduler"), fields.get("urdf"), fields.get("robot"),
+    for required in ("scenario", "samples", "out"):  # make_spec names what is missing
+        fields.setdefault(required, None)
+    check_sweep = make_spec(
+        fields["scenario"], fields["samples"], fields.get("seed"), fields.get("vary", []),
+        fields["out"], fields.get("workers"), fields.get("scheduler"), fields.get("urdf"),
+        fields.get("robot"),
     )  # fmt: skip
     _say_fallback_notice()
     show = not args.no_progress and sys.stderr.isatty()
     bar = _ProgressBar("sweep") if show else None
     progress = (lambda done, total: bar(done / total)) if bar is not None else None
-    result = run_sweep(spec, progress=progress)
+    result = sweep(
+        fields["scenario"], samples=fields["samples"], vary=fields.get("vary", []),
+        out=fields["out"], seed=check_sweep.seed, workers=fields.get("workers"),
+        scheduler=fields.get("scheduler"), robot=fields.get("robot"), urdf=fields.get("urdf"),
+        progress=progress,
+    )  # fmt: skip
+    spec = check_sweep
     s = result.summary
     low, high = s["ci95"]
     rate = "n/a" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f} %"
@@ -329,6 +389,36 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print("harpy: interrupted; finished rows kept, rerun the same command to resume",
               file=sys.stderr)  # fmt: skip
         return 130
+    return EXIT_OK
+
+
+def _print_rows(rows: Sequence[tuple[str, ...]], header: tuple[str, ...] | None = None) -> None:
+    """Rows of text in aligned columns (the last one not padded)."""
+    table = [header, *rows] if header else list(rows)
+    if not table:
+        return
+    widths = [max(len(r[k]) for r in table) for k in range(len(table[0]) - 1)]
+    for row in table:
+        cells = [f"{cell:<{w}}" for cell, w in zip(row, widths, strict=False)]
+        print("  ".join([*cells, row[-1]]).rstrip())
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    """``harpy list controllers|scenarios|robots``: what the code defines, one a line."""
+    from sim.catalog import LISTS
+
+    _print_rows(LISTS[args.what]())
+    return EXIT_OK
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    """``harpy params NAME``: each parameter of a controller, its default and unit."""
+    from sim.catalog import parameter_rows
+
+    rows = parameter_rows(args.controller, args.robot)
+    _print_rows(rows, ("parameter", "default", "unit", "meaning"))
+    if args.robot is not None and any(r[1].endswith(" *") for r in rows):
+        print(f"* tuned for robot '{args.robot}' (its file replaces the code's default)")
     return EXIT_OK
 
 
@@ -402,11 +492,11 @@ def _add_view_flags(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="harpy", description="Harpy: thruster-assisted biped framework")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+def _add_run_parser(sub: argparse._SubParsersAction) -> None:
     run = sub.add_parser("run", help="simulate a scenario", epilog=_RUN_EXIT_STATUS)
-    run.add_argument("scenario", help="built-in scenario name (e.g. stand) or a TOML path")
+    run.add_argument(
+        "scenario", help="built-in scenario name (harpy list scenarios) or a TOML path"
+    )
     run.add_argument("--urdf", type=Path, default=None, help="robot file (default urdf/harpy.urdf)")
     _add_robot_flags(run)
     run.add_argument("--duration", type=float, default=None, help="override duration [s]")
@@ -425,7 +515,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="NAME.KEY=VALUE",
-        help="set one parameter of the run's controller NAME (VALUE as in TOML)",
+        help="set one parameter of the run's controller NAME (VALUE as in TOML; the keys: "
+        "harpy params NAME)",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument(
@@ -436,11 +527,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --view: at most R times real time (default 1; 0: as fast as it runs)",
     )
     _add_view_flags(run)
+    _add_debug_flag(run)
     run.set_defaults(func=cmd_run)
-    replay = sub.add_parser("replay", help="replay a run record (no re-simulation)")
-    replay.add_argument("record", type=Path, help="run record (.npz) written by 'run --log'")
-    _add_view_flags(replay)
-    replay.set_defaults(func=cmd_replay)
+
+
+def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     sweep = sub.add_parser("sweep", help="Monte-Carlo sweep of a scenario on Dask")
     sweep.add_argument("scenario", help="built-in scenario, scenario TOML, or a sweep file")
     sweep.add_argument("--samples", type=_int_at_least(1), default=None, help="number of samples")
@@ -471,27 +562,90 @@ def build_parser() -> argparse.ArgumentParser:
         "--robot", default=None, help="a robot by name (harpy, bolt: example-robot-data)"
     )
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_debug_flag(sweep)
     sweep.set_defaults(func=cmd_sweep)
+
+
+def _add_catalog_parsers(sub: argparse._SubParsersAction) -> None:
+    listing = sub.add_parser("list", help="list the controllers, scenarios or robots")
+    listing.add_argument("what", choices=("controllers", "scenarios", "robots"))
+    _add_debug_flag(listing)
+    listing.set_defaults(func=cmd_list)
+    params = sub.add_parser(
+        "params", help="a controller's parameters: each one's default, unit and meaning"
+    )
+    params.add_argument(
+        "controller", help="a controller's name (harpy list controllers), module:Class or "
+        "file.py:Class",
+    )  # fmt: skip
+    params.add_argument(
+        "--robot", default=None, help="show the robot's tuned values (harpy list robots)"
+    )
+    _add_debug_flag(params)
+    params.set_defaults(func=cmd_params)
+
+
+def _add_debug_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="print the whole traceback of an error (a controller's that raised, too)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="harpy", description="Harpy: thruster-assisted biped framework")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_run_parser(sub)
+    replay = sub.add_parser("replay", help="replay a run record (no re-simulation)")
+    replay.add_argument("record", type=Path, help="run record (.npz) written by 'run --log'")
+    _add_view_flags(replay)
+    _add_debug_flag(replay)
+    replay.set_defaults(func=cmd_replay)
+    _add_sweep_parser(sub)
     check = sub.add_parser("check", help="validate a URDF and print its derived parameters")
     check.add_argument("urdf", nargs="?", default=None, help="robot file (default urdf/harpy.urdf)")
     _add_robot_flags(check)
+    _add_debug_flag(check)
     check.set_defaults(func=cmd_check)
+    _add_catalog_parsers(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``harpy`` console script."""
+    """Entry point of the ``harpy`` console script.
+
+    Its first line installs the handler of SIGINT and SIGTERM (:mod:`sim.interrupts`), so
+    that a signal is heard from start-up on: before a run's first step it stops the command
+    at once, writing nothing (exit 130, or 143 for SIGTERM, and one line saying so)."""
+    interrupts = install()
+    try:
+        return _main(argv, interrupts)
+    except KeyboardInterrupt:  # a signal while setting up (or a viewer's Ctrl-C)
+        what = interrupts.name or "interrupted"
+        if interrupts.wrote:
+            print(f"harpy: {what}: stopped", file=sys.stderr)
+        else:
+            print(f"harpy: {what}: stopped while setting up, before the run's first step; "
+                  "nothing written", file=sys.stderr)  # fmt: skip
+        return interrupts.exit_code
+
+
+def _main(argv: Sequence[str] | None, interrupts: Interrupts) -> int:
+    """Parse, run the command, and turn bad input into one line and exit 2."""
     logging.basicConfig(level=logging.WARNING, format="harpy: %(levelname)s: %(message)s")
     args = build_parser().parse_args(argv)
+    args.interrupts = interrupts
+    from harpy_control.exceptions import HarpyError
+
     try:
         return int(args.func(args))
     except HarpyError as exc:
+        if args.debug:
+            traceback.print_exc()
         message = str(exc).replace("\n", " ")
         print(f"harpy: error: {message}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("harpy: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -60,7 +60,7 @@ def test_the_loop_stops_where_asked_and_keeps_what_it_did() -> None:
 
     def should_stop() -> bool:  # polled after each stretch of held inputs: here, each tick's
         polls.append(1)
-        return len(polls) >= 15
+        return len(polls) >= 16  # once before the first step, then after each tick
 
     record = sim.run(q0, np.zeros(robot.nv), duration=1.0, should_stop=should_stop)
     assert record.status == "interrupted" and "t = 0.1500 s" in record.message
