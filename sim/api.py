@@ -28,6 +28,7 @@ from typing import Any
 
 from harpy_control.io.record import Record
 from harpy_control.robot.model import RobotModel
+from sim.loop.observer import StepObserver
 from sim.scenario.loader import Scenario
 from sim.scenario.metrics import compute_metrics, write_metrics
 from sim.scenario.run import PreparedRun, run_scenario
@@ -88,6 +89,8 @@ def run(
     backend: str | None = None,
     progress: Callable[[float], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    observer: StepObserver | None = None,
+    observe_every: int = 1,
 ) -> RunResult:
     """Run a scenario as ``harpy run`` does; return its record and metrics.
 
@@ -111,6 +114,9 @@ def run(
         progress: Called with the fraction done.
         should_stop: Polled before the first step and during the run; true ends it, with
             status ``"interrupted"``.
+        observer: Gets a read-only sample of every ``observe_every``-th step (a live
+            viewer, :class:`~sim.loop.observer.StepObserver`); it changes nothing.
+        observe_every: Steps between observations.
 
     Returns:
         The record and its metrics. A run that fails (falls, diverges, a controller
@@ -123,7 +129,7 @@ def run(
     record = run_scenario(
         scenario, robot=robot, urdf=urdf, roles=roles, controllers=controllers,
         params=params, duration=duration, backend=backend, progress=progress,
-        should_stop=should_stop,
+        should_stop=should_stop, observer=observer, observe_every=observe_every,
     )  # fmt: skip
     return RunResult(record, compute_metrics(record))
 

@@ -38,6 +38,8 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -227,7 +229,6 @@ def _write_run(result: RunResult, args: argparse.Namespace, name: str) -> str:
     if record.status == "interrupted" and record.message == BEFORE_FIRST_STEP:
         return "stopped before the run's first step; nothing written"
     result.save(record=args.log, metrics=args.metrics)
-    _write_views(record, args)
     summary = (
         f"{name}: {record.status}"
         + (f" ({record.message})" if record.message else "")
@@ -238,6 +239,7 @@ def _write_run(result: RunResult, args: argparse.Namespace, name: str) -> str:
         f"{metrics['settled_total_grf_z_n']:.2f} N (weight {metrics['weight_n']:.2f} N)"
     )
     print(summary, flush=True)
+    _write_views(record, args)
     if record.error is not None and args.debug:  # the controller's whole traceback
         traceback.print_exception(record.error, file=sys.stderr)
     if record.status == "interrupted":
@@ -620,8 +622,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     at once, writing nothing (exit 130, or 143 for SIGTERM, and one line saying so)."""
     interrupts = install()
     try:
+        interrupts.arm()
         return _main(argv, interrupts)
     except KeyboardInterrupt:  # a signal while setting up (or a viewer's Ctrl-C)
+        interrupts.disarm()
         what = interrupts.name or "interrupted"
         if interrupts.wrote:
             print(f"harpy: {what}: stopped", file=sys.stderr)
@@ -629,6 +633,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"harpy: {what}: stopped while setting up, before the run's first step; "
                   "nothing written", file=sys.stderr)  # fmt: skip
         return interrupts.exit_code
+    finally:
+        interrupts.disarm()
+        interrupts.restore()
 
 
 def _main(argv: Sequence[str] | None, interrupts: Interrupts) -> int:
@@ -648,5 +655,20 @@ def _main(argv: Sequence[str] | None, interrupts: Interrupts) -> int:
         return EXIT_BAD_INPUT
 
 
+def console() -> NoReturn:
+    """The ``harpy`` console script (and ``python -m sim.cli``): :func:`main`, then exit
+    with its status. After a signal the process ends with ``os._exit``: CPython turns the
+    exit status of a process in which a :class:`KeyboardInterrupt` passed through an
+    extension's embedded Python (Boost.Python's, while Pinocchio imports) into death by
+    SIGINT, whatever ``main`` returned; the status must stay 130 (or 143), and nothing is
+    left to finalise but the standard streams, flushed here."""
+    code = main()
+    if code in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

@@ -31,6 +31,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
+from typing import Any
 
 __all__ = ["Interrupts", "install"]
 
@@ -48,13 +49,15 @@ class Interrupts:
         installed: Whether the handler is installed (only in the main thread).
         wrote: Whether the command has written its outputs (a later signal stops a
             viewer, not the writing).
+        previous: The handlers :func:`install` replaced, by signal (:meth:`restore`).
     """
 
     def __init__(self) -> None:
         self.signum: int | None = None
-        self.phase = RAISING
+        self.phase = DEFERRED  # until arm(): a signal before the caller's try is not lost
         self.installed = False
         self.wrote = False
+        self.previous: dict[int, Any] = {}
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
         """The signal handler: remember the first signal; raise while setting up."""
@@ -62,6 +65,25 @@ class Interrupts:
             self.signum = signum
         if self.phase == RAISING:
             raise KeyboardInterrupt
+
+    def arm(self) -> None:
+        """Enter the raising phase (inside the ``try`` that catches
+        :class:`KeyboardInterrupt`); a signal heard since :func:`install` raises now."""
+        self.phase = RAISING
+        if self.signum is not None:
+            raise KeyboardInterrupt
+
+    def disarm(self) -> None:
+        """Leave the raising phase (while the command reports how it ended: a signal then
+        cannot raise out of the handler that reports)."""
+        self.phase = DEFERRED
+
+    def restore(self) -> None:
+        """Give the signals back their handlers from before :func:`install` (a caller of
+        ``main`` in its own process keeps its Ctrl-C)."""
+        for s, old in self.previous.items():
+            signal.signal(s, old)
+        self.previous, self.installed = {}, False
 
     def requested(self) -> bool:
         """``True`` once a signal has arrived (cheap: the loop polls it)."""
@@ -95,10 +117,11 @@ class Interrupts:
 
 def install(signals: tuple[int, ...] = _SIGNALS) -> Interrupts:
     """Install the command's handler for ``signals`` (SIGINT, SIGTERM) for the rest of the
-    process, raising (the setting-up phase); outside the main thread nothing is installed."""
+    process, deferring until :meth:`Interrupts.arm` (called inside the ``try`` that catches
+    :class:`KeyboardInterrupt`, so that a signal between the two is neither lost nor raised
+    outside it); outside the main thread nothing is installed."""
     interrupts = Interrupts()
     if threading.current_thread() is threading.main_thread():
-        for s in signals:
-            signal.signal(s, interrupts.handler)
+        interrupts.previous = {s: signal.signal(s, interrupts.handler) for s in signals}
         interrupts.installed = True
     return interrupts

@@ -349,7 +349,8 @@ def _dask_client(spec: SweepSpec) -> Iterator[Any]:
         from distributed import Client, LocalCluster
     except ImportError as exc:
         raise SweepError(
-            "harpy sweep needs Dask: pip install -e '.[sweep]' (dask, distributed)"
+            f"harpy sweep needs Dask, a dependency of harpy-control that does not import "
+            f"({exc}): pip install 'dask>=2024.1' 'distributed>=2024.1'"
         ) from exc
     for name in list(logging.root.manager.loggerDict):  # Dask's INFO lines are not ours
         if name == "distributed" or name.startswith("distributed."):
