@@ -1,8 +1,9 @@
 """The simulator: ground and terrain, RK4 on the manifold, the multi-rate loop, scenarios, CLI.
 
-The API in two functions (:mod:`sim.api`), the ones ``harpy run`` and ``harpy sweep`` call::
+The API in two functions (:mod:`sim.api`), the ones ``harpy run`` and ``harpy sweep`` call
+(``sim.sweep`` is the sweeps' subpackage, so the function is imported from ``sim.api``)::
 
-    from sim import run, sweep
+    from sim.api import run, sweep
 
     result = run("walk", robot="bolt", duration=2.0, params=["walking.steps=2"])
     result.record.save("walk.npz")  # the record harpy run --log writes, bit for bit
@@ -27,7 +28,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from sim.api import RunResult, SweepResult, run, sweep
+    from sim.api import RunResult, run
     from sim.loop.simulator import SimulationLimits, Simulator
     from sim.physics.dynamics import ContactState, Dynamics
     from sim.physics.ground import GroundModel, GroundParams, stribeck_coefficient
@@ -52,7 +53,6 @@ __all__ = [
     "Scenario",
     "SimulationLimits",
     "Simulator",
-    "SweepResult",
     "Terrain",
     "builtin_scenario_names",
     "compute_metrics",
@@ -63,15 +63,12 @@ __all__ = [
     "run",
     "run_scenario",
     "stribeck_coefficient",
-    "sweep",
     "write_metrics",
 ]
 
 _WHERE = {
     "RunResult": "sim.api",
-    "SweepResult": "sim.api",
     "run": "sim.api",
-    "sweep": "sim.api",
     "SimulationLimits": "sim.loop.simulator",
     "Simulator": "sim.loop.simulator",
     "ContactState": "sim.physics.dynamics",

@@ -1,6 +1,6 @@
 """The Python API in two functions, the ones ``harpy run`` and ``harpy sweep`` call.
 
-    from sim import run, sweep
+    from sim.api import run, sweep            # (run is also sim.run)
 
     result = run("stand", duration=2.0)        # harpy run stand --duration 2
     result.save(record="stand.npz", metrics="stand.json")  # --log, --metrics: the same bytes

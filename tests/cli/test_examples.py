@@ -57,8 +57,9 @@ def test_the_readme_api_example_runs_as_the_command_line_does(tmp_path: Path) ->
     section = text.split("## Ten lines of API", 1)[1]
     code = section.split("```python\n", 1)[1].split("```", 1)[0]
     assert len(code.strip().splitlines()) <= 10
-    run = re.search(r'run_scenario\("(\w+)", duration=([0-9.]+)\)', code)
-    saved = re.search(r'record\.save\("([^"]+)"\)', code)
+    # run_scenario(...) and record.save(F), or sim.api's run(...) and result.save(record=F)
+    run = re.search(r'\brun(?:_scenario)?\("(\w+)", duration=([0-9.]+)\)', code)
+    saved = re.search(r'(?:record\.save\(|\.save\(record=)"([^"]+)"', code)
     assert run and saved, "the example runs a scenario for a duration and saves its record"
     proc = run_harpy(cwd=tmp_path, entry=("-c", code))
     assert proc.returncode == 0, proc.stderr
