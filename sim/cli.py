@@ -300,7 +300,7 @@ def _write_views(record: Record, args: argparse.Namespace) -> None:
 
 def _figure_options(args: argparse.Namespace) -> dict:
     """The keywords of :func:`viz.figures.plots.save_plot` that the flags give."""
-    return {"window": args.window}
+    return {"window": args.window, "title": args.title, "dpi": args.dpi, "size": args.size}
 
 
 def _serve(record: Record, args: argparse.Namespace, live: object | None = None) -> None:
@@ -459,6 +459,26 @@ def _realtime(text: str) -> float:
     return value
 
 
+def _dpi(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 10.0 <= value <= 1200.0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a resolution in [10, 1200] dpi")
+    return value
+
+
+def _size(text: str) -> tuple[float, float]:
+    try:
+        w, h = (float(x) for x in text.split(","))
+    except ValueError:
+        w = h = math.nan
+    if not (math.isfinite(w) and math.isfinite(h) and 1.0 <= w <= 100.0 and 1.0 <= h <= 100.0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a size W,H in inches, each in [1, 100]")
+    return w, h
+
+
 def _window(text: str) -> tuple[float, float]:
     try:
         t0, t1 = (float(x) for x in text.split(","))
@@ -483,6 +503,16 @@ def _add_view_flags(parser: argparse.ArgumentParser) -> None:
         metavar="T0,T1",
         help="time window of Fig. 5's panel (c) [s] (default: the scenario's, else automatic)",
     )
+    parser.add_argument(
+        "--title", default=None, help="a title over the plot (default: none, for a caption)"
+    )
+    parser.add_argument(
+        "--dpi", type=_dpi, default=150.0, help="resolution of a PNG plot (default 150)"
+    )
+    parser.add_argument(
+        "--size", type=_size, default=None, metavar="W,H",
+        help="plot size in inches (default: Fig. 5's 12 by about 16)",
+    )  # fmt: skip
     parser.add_argument(
         "--view",
         action="store_true",

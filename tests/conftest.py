@@ -203,14 +203,20 @@ class ConstantController(Controller):
         return Command(self.torques, self.thrust_value, {"ticks": float(self.ticks)})
 
 
+#: The title :func:`paper_outputs` gives its figure (``--title``; a figure has none unless
+#: asked for).
+PAPER_TITLE = "Fig. 5 of the paper run"
+
+
 @pytest.fixture(scope="session")
 def paper_outputs(tmp_path_factory) -> Path:
     """The main job's viewing outputs, once per session: ``harpy run paper --html
-    paper.html --plot fig5.pdf --log paper.npz`` in a fresh directory (returned)."""
+    paper.html --plot fig5.pdf --log paper.npz --title PAPER_TITLE`` in a fresh directory
+    (returned)."""
     out = tmp_path_factory.mktemp("paper-outputs")
     res = run_harpy(
         "run", "paper", "--html", "paper.html", "--plot", "fig5.pdf", "--log", "paper.npz",
-        "--no-progress", cwd=out,
+        "--title", PAPER_TITLE, "--no-progress", cwd=out,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
     return out

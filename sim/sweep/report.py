@@ -165,8 +165,9 @@ def plot_success(out: Path, rows: Sequence[dict[str, Any]], keys: Sequence[str])
         ax.set_ylabel("success")
         ax.set_ylim(-0.05, 1.05)
         ax.grid(True, alpha=0.3)
-        if numeric and len(labels) > 8:
-            ax.legend(loc="lower left", fontsize=8)
+        if numeric and len(labels) > 8:  # under the axes, clear of the samples' ticks
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, fontsize=8,
+                      frameon=False)  # fmt: skip
         fig.tight_layout()
         path = out / _file_name(key)
         write_atomic(path, lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=100), "plot")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_harpy
+from conftest import PAPER_TITLE, run_harpy
 
 from harpy_control.exceptions import HarpyError, ScenarioError
 from harpy_control.io.record import Record
@@ -101,7 +101,7 @@ def test_the_main_jobs_pdf_renders_one_page_per_panel(paper_outputs, tmp_path) -
             check=True,
         ).stdout
         assert panel in text, f"page {k} is not panel {panel}: {text[:300]}"
-        assert "paper" in text and "ok" in text  # the title on every page
+        assert PAPER_TITLE in text  # the title given (--title) on every page
 
 
 def test_no_legend_covers_a_data_line(fig) -> None:
@@ -236,3 +236,53 @@ def test_the_readme_shows_the_main_jobs_figure() -> None:
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", target
             assert png.stat().st_size < 400_000, f"{target} is over 400 kB"
     assert "docs/figures/fig5_paper.png" in readme
+
+
+def test_no_title_unless_one_is_given(paper) -> None:
+    from viz.figures.fig5 import Fig5Options, plot_fig5, run_title
+
+    assert plot_fig5(paper, Fig5Options(width=8.0))._suptitle is None
+    long = run_title(paper) + " and a long description a page must not cut at its edges"
+    titled = plot_fig5(paper, Fig5Options(width=8.0, title=long))
+    text = titled._suptitle.get_text()
+    assert text.replace("\n", " ") == long and "\n" in text  # wrapped to the width
+    titled.canvas.draw()
+    box = titled._suptitle.get_window_extent()
+    assert 0 <= box.x0 and box.x1 <= titled.bbox.x1  # not cut at either edge
+
+
+def test_the_flight_shading_has_one_legend_entry(fig) -> None:
+    texts = [t.get_text() for ax in _axes(fig) if ax.get_legend() for t in ax.get_legend().get_texts()]
+    assert sum(t.startswith("flight") for t in texts) == 1
+
+
+def test_size_and_dpi_of_the_saved_figure(paper, tmp_path: Path) -> None:
+    from matplotlib.image import imread
+
+    from viz.figures.plots import save_plot
+
+    path = save_plot(paper, tmp_path / "f.png", dpi=50, size=(8.0, 10.0))
+    h, w = imread(path).shape[:2]
+    assert (w, h) == (400, 500)
+
+
+def test_panel_a_includes_a_box_the_robot_reached(paper) -> None:
+    """A box beginning just past the farthest point the stick figure reached (where a run
+    that hit it would end) is drawn whole; one far beyond the course is not."""
+    import dataclasses
+
+    from viz.figures.fig5 import _Drawing, Fig5Options, plot_fig5
+
+    drawing = _Drawing(paper, Fig5Options())
+    reach = drawing._reach(drawing.robot.model.createData())
+    near_lo, far_lo = reach[1] + 0.05, float(paper["q"][:, 0].max()) + 5.0
+    boxes = [
+        {"name": "hit", "center": [near_lo + 0.3, 0.0, 0.1], "size": [0.6, 1.0, 0.2]},
+        {"name": "far", "center": [far_lo + 0.3, 0.0, 0.1], "size": [0.6, 1.0, 0.2]},
+    ]
+    scenario = {**paper.scenario, "terrain": {**paper.scenario.get("terrain", {}), "boxes": boxes}}
+    fig = plot_fig5(dataclasses.replace(paper, scenario=scenario))
+    ax = next(a for a in _axes(fig) if a.get_title().startswith("(a)"))
+    lo, hi = ax.get_xlim()
+    assert lo <= near_lo and near_lo + 0.6 <= hi
+    assert hi < far_lo

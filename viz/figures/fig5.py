@@ -31,8 +31,12 @@ Three panels, read from the record alone:
   scenario's ``[plot] window = [t0, t1]``, or the longest stretch where ``h_r < 0`` padded
   by 0.3 s (the whole run when there is none).
 
-Legends sit outside the axes, right of them, so none covers a data line. The figure's
-title names the scenario, says what it shows and how the run ended. :func:`fig5_pages`
+Legends sit outside the axes, right of them, so none covers a data line; the flights'
+shading has one entry, on the schedule's strip. The figure has no title unless one is given
+(:attr:`Fig5Options.title`, ``--title``; :func:`run_title` names the run); its size is
+:attr:`Fig5Options.width` by :attr:`Fig5Options.height`, its resolution ``save_plot``'s
+``dpi``. Panel (a) spans the course and every box within the robot's reach of it, so a box
+that stopped a failed run is drawn. :func:`fig5_pages`
 gives the panels as separate figures (a PDF's pages); :func:`plot_fig5` one figure.
 matplotlib is imported through its Agg canvas only (no pyplot).
 """
@@ -65,6 +69,7 @@ __all__ = [
     "fig5c_caption",
     "key_frames",
     "plot_fig5",
+    "run_title",
 ]
 
 _MODE_COLORS = {
@@ -97,18 +102,27 @@ class Fig5Options:
             a long course: :data:`MAX_KEY_FRAMES`).
         linthresh: Panel (c)'s symmetric-log axis is linear within this [N].
         width: Figure width [in].
+        height: Figure height [in] (of the whole figure; a PDF's pages share it in the
+            panels' proportions); ``None``: the panels' own (about 16 in).
+        title: A title over the figure (a PDF's every page), wrapped to its width;
+            ``None``: none (a paper's caption says what it shows). :func:`run_title`
+            gives the one the figure had before, naming the scenario and how it ended.
     """
 
     window: tuple[float, float] | None = None
     key_spacing: float = 0.3
     linthresh: float = 1.0
     width: float = 12.0
+    height: float | None = None
+    title: str | None = None
 
     def __post_init__(self) -> None:
         if self.window is not None:
             check_window(self.window, "Fig5Options.window")
-        for name in ("key_spacing", "linthresh", "width"):
+        for name in ("key_spacing", "linthresh", "width", "height"):
             value = getattr(self, name)
+            if name == "height" and value is None:
+                continue
             if not (math.isfinite(value) and value > 0.0):
                 raise HarpyError(f"Fig5Options.{name} = {value!r} must be positive")
 
@@ -242,7 +256,8 @@ def _mode_color(name: str, names: tuple[str, ...]) -> str:
     return _OTHER_COLORS[k % len(_OTHER_COLORS)]
 
 
-def _title(record: Record) -> str:
+def run_title(record: Record) -> str:
+    """A title naming the run: its scenario, what it shows, how it ended."""
     name = str(record.scenario.get("name", "run"))
     what = str(record.scenario.get("description", "")).strip()
     facts = [record.status + (f" ({record.message})" if record.message else "")]
@@ -315,6 +330,7 @@ class _Drawing:
         # at most about MAX_KEY_FRAMES over the course, so the time stamps never collide
         spacing = max(self.options.key_spacing, float(np.ptp(q[:, 0])) / MAX_KEY_FRAMES)
         keys = key_frames(q, spacing)
+        reach = self._reach(data)
         top = 0.0
         for n, i in enumerate(keys):
             torso, legs = _stick_points(self.robot, data, q[i])
@@ -335,6 +351,9 @@ class _Drawing:
                 color=color,
             )
         x_lo, x_hi = float(q[:, 0].min()) - 0.4, float(q[:, 0].max()) + 0.4
+        for lo, hi, height in self._boxes_in_reach(reach):  # every box it may have touched
+            x_lo, x_hi = min(x_lo, lo - 0.1), max(x_hi, hi + 0.1)
+            top = max(top, height)
         ax.set_xlim(x_lo, x_hi)
         ax.set_ylim(-0.05, top + 0.25)
         ax.set_aspect("equal")
@@ -351,6 +370,29 @@ class _Drawing:
             "times (left leg dark, right leg light)",
             fontsize="medium",
         )
+
+    def _reach(self, data: Any) -> tuple[float, float]:
+        """The x-range [m] that any point of the stick figure swept in the run (every
+        50th row and the last: a box the robot touched lies within it)."""
+        rows = [*range(0, len(self.q), 50), len(self.q) - 1]
+        xs = []
+        for i in rows:
+            torso, legs = _stick_points(self.robot, data, self.q[i])
+            xs.extend([torso[:, 0].min(), torso[:, 0].max()])
+            xs.extend(x for chain in legs for x in (chain[:, 0].min(), chain[:, 0].max()))
+        return float(min(xs)), float(max(xs))
+
+    def _boxes_in_reach(self, reach: tuple[float, float]) -> list[tuple[float, float, float]]:
+        """``(x_lo, x_hi, top)`` [m] of every box whose x-extent meets ``reach`` widened by
+        the robot's reach between two sampled rows (0.1 m): all the boxes it can have
+        touched, the one that stopped a failed run included."""
+        out = []
+        for box in self.record.scenario.get("terrain", {}).get("boxes", []):
+            (cx, _, cz), (sx, _, sz) = box["center"], box["size"]
+            lo, hi = cx - sx / 2, cx + sx / 2
+            if hi >= reach[0] - 0.1 and lo <= reach[1] + 0.1:
+                out.append((lo, hi, cz + sz / 2))
+        return out
 
     # ------------------------------------------------------------------ (b)
     def histories(self, fig: Any) -> None:
@@ -392,6 +434,9 @@ class _Drawing:
         grid = fig.add_gridspec(len(panels) + 1, 1, height_ratios=(0.35,) + (1.0,) * len(panels))
         strip = fig.add_subplot(grid[0])
         self._schedule_strip(strip)
+        if self.flight.any():  # the shading's one entry, for every panel below
+            shade = Patch(color=_MODE_COLORS[_FLIGHT], alpha=0.6, label="flight (shaded below)")
+            strip.legend(handles=[shade], fontsize="small", frameon=False, **_LEGEND)
         axes = []
         for row, (label, lines) in enumerate(panels, start=1):
             ax = fig.add_subplot(grid[row], sharex=strip)
@@ -402,11 +447,7 @@ class _Drawing:
             for ts in self.segments:
                 ax.axvline(ts, color="0.35", linewidth=0.6, linestyle=(0, (4, 3)))
             ax.set_ylabel(label)
-            handles, labels = ax.get_legend_handles_labels()
-            if self.flight.any():
-                handles.append(Patch(color=_MODE_COLORS[_FLIGHT], alpha=0.6))
-                labels.append("flight")
-            ax.legend(handles, labels, fontsize="small", frameon=False, **_LEGEND)
+            ax.legend(fontsize="small", frameon=False, **_LEGEND)
             if row < len(panels):
                 ax.tick_params(labelbottom=False)
         axes[-1].set_xlabel("time [s]")
@@ -644,17 +685,28 @@ def plot_fig5(record: Record, options: Fig5Options | None = None) -> Any:
     options = options or Fig5Options()
     Figure, FigureCanvasAgg = _matplotlib()
     drawing = _Drawing(record, options)
-    fig = Figure(figsize=(options.width, sum(_HEIGHTS) + 0.6), layout="constrained")
+    height = options.height if options.height is not None else sum(_HEIGHTS) + 0.6
+    fig = Figure(figsize=(options.width, height), layout="constrained")
     FigureCanvasAgg(fig)
     subs = fig.subfigures(3, 1, height_ratios=_HEIGHTS)
     for sub, draw in zip(subs, _panels(drawing), strict=True):
         draw(sub)
-    fig.suptitle(_title(record), fontsize="large")
+    _add_title(fig, options, "large")
     return fig
 
 
+def _add_title(fig: Any, options: Fig5Options, size: str) -> None:
+    """``options.title`` over the figure, wrapped to its width (about 9 characters an inch
+    at the title's size), never cut at the edges."""
+    if not options.title:
+        return
+    columns = max(20, int(options.width * 9))
+    fig.suptitle("\n".join(textwrap.wrap(options.title, columns)), fontsize=size)
+
+
 def fig5_pages(record: Record, options: Fig5Options | None = None) -> list[Any]:
-    """Fig. 5's panels (a), (b), (c) as three figures, each titled (a PDF's pages).
+    """Fig. 5's panels (a), (b), (c) as three figures (a PDF's pages), each with
+    ``options.title`` if one is given.
 
     Raises:
         RecordError, HarpyError: As :func:`plot_fig5`.
@@ -663,10 +715,11 @@ def fig5_pages(record: Record, options: Fig5Options | None = None) -> list[Any]:
     Figure, FigureCanvasAgg = _matplotlib()
     drawing = _Drawing(record, options)
     pages = []
+    scale = 1.0 if options.height is None else options.height / (sum(_HEIGHTS) + 0.6)
     for height, draw in zip(_HEIGHTS, _panels(drawing), strict=True):
-        fig = Figure(figsize=(options.width, height + 0.5), layout="constrained")
+        fig = Figure(figsize=(options.width, scale * (height + 0.5)), layout="constrained")
         FigureCanvasAgg(fig)
         draw(fig)
-        fig.suptitle(_title(record), fontsize="medium")
+        _add_title(fig, options, "medium")
         pages.append(fig)
     return pages

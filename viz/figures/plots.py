@@ -165,12 +165,20 @@ def plot_format(path: str | Path) -> str:
 
 
 def save_plot(
-    record: Record, path: str | Path, dpi: int = 100, window: tuple[float, float] | None = None
+    record: Record,
+    path: str | Path,
+    dpi: float = 150,
+    window: tuple[float, float] | None = None,
+    title: str | None = None,
+    size: tuple[float, float] | None = None,
 ) -> Path:
     """Write the figure of a run, in the format its suffix names (:func:`plot_format`),
     atomically (a temporary file, then rename): the Fig. 5 layout for a run with flight
     phases (a PDF gets one page per panel, :func:`viz.figures.fig5.fig5_pages`),
-    :func:`plot_record`'s panels otherwise. ``window`` is Fig. 5's panel (c) window [s].
+    :func:`plot_record`'s panels otherwise. ``window`` is Fig. 5's panel (c) window [s];
+    ``title`` a title over the figure (none by default: a paper's caption names it);
+    ``size`` its ``(width, height)`` [in] (Fig. 5's default 12 x ~16); ``dpi`` the
+    resolution of a PNG [dots per inch].
     PDF and SVG carry no creation date and SVG ids come from a fixed salt: the same record
     gives the same bytes.
 
@@ -186,16 +194,22 @@ def save_plot(
     metadata = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}.get(fmt)
     with matplotlib.rc_context({"svg.hashsalt": "harpy"}):
         if "flight" in record.mode_names:
-            options = Fig5Options(window=window)
+            shape = {} if size is None else {"width": size[0], "height": size[1]}
+            options = Fig5Options(window=window, title=title, **shape)
             if fmt == "pdf":
                 from matplotlib.backends.backend_pdf import PdfPages
 
-                title = f"Fig. 5: {record.scenario.get('name')}"
-                with PdfPages(buffer, metadata={"Title": title, "CreationDate": None}) as pdf:
+                name = title or f"Fig. 5: {record.scenario.get('name')}"
+                with PdfPages(buffer, metadata={"Title": name, "CreationDate": None}) as pdf:
                     for page in fig5_pages(record, options):
                         pdf.savefig(page)
             else:
                 draw_fig5(record, options).savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
         else:
-            plot_record(record).savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
+            fig = plot_record(record)
+            if size is not None:
+                fig.set_size_inches(*size)
+            if title:
+                fig.suptitle(title)
+            fig.savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
     return write_atomic(path, lambda fh: fh.write(buffer.getvalue()), "plot")

@@ -37,7 +37,13 @@ from harpy_control.exceptions import HarpyError, RecordError
 from harpy_control.io.record import Record
 from harpy_control.robot.model import RobotModel
 from viz.replay.camera import CameraPlan, CameraStyle, plan_camera, visual_bounds
-from viz.replay.scene import ReplayScene, SceneStyle, build_scene, scenario_boxes
+from viz.replay.scene import (
+    ReplayScene,
+    SceneStyle,
+    build_scene,
+    scenario_boxes,
+    shadow_positions,
+)
 
 __all__ = [
     "DEFAULT_FPS",
@@ -237,6 +243,9 @@ def build_animation(
         )
 
     clip(scene.com_marker, _track("position", "vector3", keys, frames.com.tolist()))
+    if scene.com_shadow is not None:  # on the surface under the CoM: a cue to its height
+        under = shadow_positions(frames.com, scenario_boxes(record))
+        clip(scene.com_shadow, _track("position", "vector3", keys, under.tolist()))
     for segment in scene.com_trail:
         shown = np.arange(len(keys)) >= segment.first_frame
         clip(segment.path, _visible_track(keys, shown))

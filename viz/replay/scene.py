@@ -56,6 +56,8 @@ __all__ = [
     "node_path",
     "scenario_boxes",
     "scenario_patches",
+    "shadow_positions",
+    "surface_below",
 ]
 
 log = logging.getLogger(__name__)
@@ -139,6 +141,9 @@ class ReplayScene:
         obstacles: Obstacle name -> node path.
         patches: Friction patch name -> node path.
         push_arrows: Arrow node paths, one per push of the record (``disturbance_force``).
+        com_shadow: Node path of the CoM's shadow, a dark disc on the surface under the
+            CoM (the ground or a box's top: :func:`surface_below`), a cue to the body's
+            height over what it is above.
     """
 
     commands: list[Any]
@@ -152,6 +157,7 @@ class ReplayScene:
     obstacles: dict[str, str]
     patches: dict[str, str] = field(default_factory=dict)
     push_arrows: tuple[str, ...] = ()
+    com_shadow: str | None = None
 
 
 def node_path(*parts: str) -> str:
@@ -380,6 +386,7 @@ def build_scene(
     patches = _patches(b, record, style.colors)
     thrust_arrows, grf_arrows, push_arrows = _force_arrows(b, record, robot, style)
     com_marker, segments = _com_marker_and_trail(b, com_points, frame_times, style)
+    com_shadow = _shadow(b, com_points[0], boxes)
     reference_marker = _reference(b, reference_points, style.colors)
 
     if camera is not None:  # on the robot (viz.replay.camera)
@@ -399,7 +406,50 @@ def build_scene(
         obstacles=obstacles,
         patches=patches,
         push_arrows=push_arrows,
+        com_shadow=com_shadow,
     )
+
+
+def surface_below(points: np.ndarray, boxes: list[dict[str, Any]]) -> np.ndarray:
+    """The height [m] of the surface under each point's x, y: the top of the highest box
+    whose footprint holds it, else the ground's 0.
+
+    Args:
+        points: World points [m], (K, 3) (or (K, 2)).
+        boxes: The scenario's obstacle boxes, from :func:`scenario_boxes`.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, points.shape[-1])
+    top = np.zeros(len(pts))
+    for box in boxes:
+        lo = box["center"][:2] - 0.5 * box["size"][:2]
+        hi = box["center"][:2] + 0.5 * box["size"][:2]
+        inside = np.all((pts[:, :2] >= lo) & (pts[:, :2] <= hi), axis=1)
+        top = np.where(inside, np.maximum(top, box["center"][2] + 0.5 * box["size"][2]), top)
+    return top
+
+
+def shadow_positions(points: np.ndarray, boxes: list[dict[str, Any]]) -> np.ndarray:
+    """Where the CoM's shadow sits for each CoM point [m], (K, 3): under it, just above
+    the surface below it (:func:`surface_below`)."""
+    pts = np.asarray(points, dtype=float)
+    out = pts.copy()
+    out[:, 2] = surface_below(pts, boxes) + _SHADOW_LIFT
+    return out
+
+
+_SHADOW_LIFT = 0.003  # above the surface, so that it is not hidden in it [m]
+
+
+def _shadow(b: _Builder, com0: np.ndarray, boxes: list[dict[str, Any]]) -> str:
+    """Add the CoM's shadow (a flat dark disc, see :class:`ReplayScene`) at its first
+    frame's place."""
+    path = node_path("com", "shadow")
+    flat = np.eye(4)  # meshcat's cylinder stands along y: laid flat, its axis along z
+    flat[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+    flat[:3, 3] = shadow_positions(com0.reshape(1, 3), boxes)[0]
+    material = mg.MeshBasicMaterial(color=0x000000, opacity=0.35, transparent=True)
+    b.add(path, mg.Mesh(mg.Cylinder(0.002, 0.09), material), flat)
+    return path
 
 
 def _ground(b: _Builder, q: np.ndarray, boxes: list[dict[str, Any]], style: SceneStyle) -> None:
