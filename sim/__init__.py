@@ -34,8 +34,7 @@ if TYPE_CHECKING:
     from sim.physics.ground import GroundModel, GroundParams, stribeck_coefficient
     from sim.physics.integrator import rk4_step
     from sim.physics.terrain import GROUND, NO_CONTACT, Box, Contact, Terrain
-    from sim.scenario.loader import Scenario, builtin_scenario_names, load_scenario
-    from sim.scenario.loader import parse_scenario
+    from sim.scenario.loader import Scenario, builtin_scenario_names, load_scenario, parse_scenario
     from sim.scenario.metrics import compute_metrics, write_metrics
     from sim.scenario.run import PreparedRun, prepare_run, run_scenario
 

@@ -178,6 +178,6 @@ def sweep(
         HarpyError: The scenario or the robot cannot be loaded.
     """
     pairs = [f"{k}={v}" for k, v in vary.items()] if isinstance(vary, Mapping) else list(vary)
-    spec = make_spec(scenario and str(scenario), samples, seed, pairs, out, workers, scheduler,
+    spec = make_spec(str(scenario), samples, seed, pairs, out, workers, scheduler,
                      urdf, robot)  # fmt: skip
     return run_sweep(spec, progress=progress)

@@ -39,7 +39,7 @@ def _first_sentence(text: str) -> str:
 
 def controller_rows() -> list[tuple[str, ...]]:
     """``(name, module:Class, summary)`` of every controller found by name."""
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for name, cls in sorted(available_controllers().items()):
         doc = inspect.getdoc(cls) or ""
         rows.append((name, f"{cls.__module__}:{cls.__qualname__}", _first_sentence(doc)))
@@ -57,7 +57,7 @@ def _opening_comment(text: str) -> str:
 
 def scenario_rows() -> list[tuple[str, ...]]:
     """``(name, summary)`` of every built-in scenario (``sim/scenario/builtin``)."""
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for name in builtin_scenario_names():
         text = (SCENARIO_DIR / f"{name}.toml").read_text(encoding="utf-8")
         rows.append((name, _first_sentence(_opening_comment(text))))
@@ -66,7 +66,7 @@ def scenario_rows() -> list[tuple[str, ...]]:
 
 def robot_rows() -> list[tuple[str, ...]]:
     """``(name, URDF, tuning file)`` of every named robot (``--robot NAME``)."""
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for name in available_robots():
         entry = ROBOTS[name]
         urdf = f"example-robot-data: {entry.urdf}" if entry.erd else entry.urdf
@@ -99,7 +99,7 @@ def parameter_rows(spec: str, robot: str | None = None) -> list[tuple[str, ...]]
     """
     cls = resolve_controller(spec)
     tuned = robot_params(robot).params.get(spec, {}) if robot is not None else {}
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for p in controller_parameters(cls):
         default = _shown(tuned[p.name]) + " *" if p.name in tuned else _shown(p.default)
         rows.append((p.name, default, p.unit or "-", p.doc or "(undocumented)"))

@@ -198,7 +198,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     show = not args.no_progress and sys.stderr.isatty()
     progress = _ProgressBar(f"{prepared.scenario.name}") if show else None
     live = _live_run(args, prepared)
-    observing = {"observer": live, "observe_every": live.every} if live is not None else {}
+    observing = (
+        {"observer": live, "observe_every": live.every}  # type: ignore[attr-defined]
+        if live is not None
+        else {}
+    )
     interrupts: Interrupts = args.interrupts
     try:
         with interrupts.deferred():  # a signal ends the loop; the outputs are finished
@@ -208,11 +212,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             interrupts.wrote = True
     except BaseException:  # a crash: the viewer stops with the run
         if live is not None:
-            live.close()
+            live.close()  # type: ignore[attr-defined]
         raise
     if interrupts:
         if live is not None:
-            live.close()
+            live.close()  # type: ignore[attr-defined]
         print(f"harpy: {interrupts.name}: {written}", file=sys.stderr)
         return interrupts.exit_code
     _serve(result.record, args, live)

@@ -91,7 +91,7 @@ def _documented(cls: type) -> dict[str, str]:
     ``params_type`` dataclass; the dataclass's and the ``__init__``'s win over the
     class's own (which may describe attributes, not keywords)."""
     entries = docstring_entries(cls.__doc__)
-    entries.update(docstring_entries(getattr(cls.__init__, "__doc__", None)))
+    entries.update(docstring_entries(vars(cls).get("__init__", object).__doc__))
     params_type = getattr(cls, "params_type", None)
     if params_type is not None:
         entries.update(docstring_entries(params_type.__doc__))

@@ -252,7 +252,8 @@ def test_no_title_unless_one_is_given(paper) -> None:
 
 
 def test_the_flight_shading_has_one_legend_entry(fig) -> None:
-    texts = [t.get_text() for ax in _axes(fig) if ax.get_legend() for t in ax.get_legend().get_texts()]
+    legends = [ax.get_legend() for ax in _axes(fig) if ax.get_legend() is not None]
+    texts = [t.get_text() for legend in legends for t in legend.get_texts()]
     assert sum(t.startswith("flight") for t in texts) == 1
 
 
@@ -271,11 +272,10 @@ def test_panel_a_includes_a_box_the_robot_reached(paper) -> None:
     that hit it would end) is drawn whole; one far beyond the course is not."""
     import dataclasses
 
-    from viz.figures.fig5 import _Drawing, Fig5Options, plot_fig5
+    from viz.figures.fig5 import plot_fig5
 
-    drawing = _Drawing(paper, Fig5Options())
-    reach = drawing._reach(drawing.robot.model.createData())
-    near_lo, far_lo = reach[1] + 0.05, float(paper["q"][:, 0].max()) + 5.0
+    reach = float(paper["foot_pos"][:, :, 0].max())  # the figure's farthest point: a foot's
+    near_lo, far_lo = reach + 0.05, float(paper["q"][:, 0].max()) + 5.0
     boxes = [
         {"name": "hit", "center": [near_lo + 0.3, 0.0, 0.1], "size": [0.6, 1.0, 0.2]},
         {"name": "far", "center": [far_lo + 0.3, 0.0, 0.1], "size": [0.6, 1.0, 0.2]},
