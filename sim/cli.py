@@ -266,6 +266,7 @@ def _run_exit(result: RunResult, name: str) -> int:
 def _say_fallback_notice() -> None:
     """Once the input is checked: that runs take the Python path where a compiled twin does
     not load (one line on stdout for them all; stderr is kept for what went wrong)."""
+    import sim.physics.compiled_kernel  # noqa: F401  (declares the step kernel's twin)
     from harpy_control.backend import fallback_notice
 
     notice = fallback_notice()

@@ -291,7 +291,8 @@ class Simulator:
         dt = self.dt
         n = max(1, int(round(duration / dt)))
         run, cs0 = self._start_run(q0, v0, n)
-        status, message = self._reset_controllers(run, self._observation(run, 0.0, cs0))
+        self._failure: BaseException | None = None  # what a failing controller raised
+        status, message = self._reset_controllers(self._observation(run, 0.0, cs0))
         wall0 = time.perf_counter()
         status, message = self._loop(
             run, n, status, message, progress, observer, observe_every, should_stop
@@ -301,7 +302,7 @@ class Simulator:
         record = run.log.record(
             self, duration, wall, scenario or {}, run.commands.mode_names, status, message
         )
-        record.error = run.error
+        record.error = self._failure
         return record
 
     def _start_run(self, q0: np.ndarray, v0: np.ndarray, n: int) -> tuple[_Run, ContactState]:
@@ -430,14 +431,14 @@ class Simulator:
         return status, message
 
     # ------------------------------------------------------------------ the loop's parts
-    def _reset_controllers(self, run: _Run, obs0: Observation) -> tuple[str, str]:
+    def _reset_controllers(self, obs0: Observation) -> tuple[str, str]:
         for c in self.controllers:
             try:
                 c.reset(self.robot, obs0)
             except ScenarioError:  # bad input (a jump no plan clears, say): refused, exit 2
                 raise
             except Exception as exc:  # as a failing step: the run ends, the record is kept
-                run.error = exc
+                self._failure = exc
                 return "error", failure_message(c.name, "in reset", exc)
         return "ok", ""
 
@@ -466,7 +467,7 @@ class Simulator:
             except PlanRefused as exc:  # the robot stops here: a plan it cannot carry out
                 return "refused", f"controller '{ctrl.name}' at t = {t:.4f} s: {exc}"
             except Exception as exc:  # a failing plug-in ends the run, not the record
-                run.error = exc
+                self._failure = exc
                 return "error", failure_message(ctrl.name, f"at t = {t:.4f} s", exc)
             breach = contract_breach(ctrl, f"at t = {t:.4f} s", out)
             if breach is not None:
@@ -565,7 +566,6 @@ class _Run:
     sensors: NoisySensors | None
     thrust: np.ndarray | None = None
     pushing: list[Push] = field(default_factory=list)
-    error: BaseException | None = None  # what a failing controller raised
 
 
 class _Commands:

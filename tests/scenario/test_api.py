@@ -12,7 +12,6 @@ from records import record_differences
 
 from harpy_control.io.record import Record
 from sim import run, run_scenario
-from sim.api import sweep
 from sim.scenario.metrics import compute_metrics
 
 CLOCK = {"wall_s", "rtf"}
@@ -42,10 +41,21 @@ def test_run_gives_the_command_lines_record_and_metrics(tmp_path: Path) -> None:
     }
 
 
+SWEEP = """
+from sim.api import sweep
+result = sweep("stand", samples=2, seed=3, vary=["ground.mu_s=uniform(0.6,0.9)"],
+               out="api", workers=1)
+print(result.summary["samples"], result.ran, result.interrupted)
+"""
+
+
 def test_sweep_runs_what_harpy_sweep_runs(tmp_path: Path) -> None:
+    """In a process of its own: a local cluster leaves multiprocessing's resource tracker
+    behind in the process that started it (tests/sweep checks that none is left)."""
     vary = ["ground.mu_s=uniform(0.6,0.9)"]
-    result = sweep("stand", samples=2, seed=3, vary=vary, out=tmp_path / "api", workers=1)
-    assert result.summary["samples"] == 2 and not result.interrupted and result.ran == 2
+    api = run_harpy(cwd=tmp_path, entry=("-c", SWEEP))
+    assert api.returncode == 0, api.stderr
+    assert api.stdout.split()[-3:] == ["2", "2", "False"]
     cli = run_harpy(
         "sweep", "stand", "--samples", "2", "--seed", "3", "--vary", vary[0],
         "--out", "cli", "--workers", "1", "--no-progress", cwd=tmp_path,

@@ -144,7 +144,7 @@ def test_one_clip_per_animated_node_lasting_the_run(record, exported) -> None:
     paths = [a["path"] for a in anim["animations"]]
     assert len(paths) == len(set(paths)), "one clip per animated node"
     expected = {f"/meshcat/robot/{link}" for link in LINKS} | set(ARROWS)
-    expected |= {"/meshcat/com/marker", "/meshcat/reference/marker"}
+    expected |= {"/meshcat/com/marker", "/meshcat/com/shadow", "/meshcat/reference/marker"}
     assert expected <= set(paths)
     assert {p for p in paths if p not in expected} == {
         p for p in paths if p.startswith("/meshcat/com/trail/")
