@@ -86,8 +86,9 @@ class RobotTuning:
     Attributes:
         params: Per registered controller name, its parameters.
         ground: Ground-contact parameters of the robot's feet (``GroundParams`` fields).
-        thrusters: How its thrusters respond (a ``[thrusters]`` table,
-            :mod:`harpy_control.robot.thrusters`); empty: the paper's ideal thruster.
+        thrusters: How its thrusters respond (its ``[thruster_model]`` table, the keys of
+            a scenario's ``[thrusters]``: :mod:`harpy_control.robot.thrusters`); empty: the
+            paper's ideal thruster.
     """
 
     params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -146,23 +147,24 @@ def _robot_file(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
 
 
 def load_robot_params(path: str | Path) -> RobotTuning:
-    """The ``[params]``, ``[ground]`` and ``[thrusters]`` of a robot's TOML file (empty
-    when it has none), over those of its ``base`` file if it names one.
+    """The ``[params]``, ``[ground]`` and ``[thruster_model]`` of a robot's TOML file
+    (empty when it has none), over those of its ``base`` file if it names one.
 
     Raises:
         RobotDescriptionError: The file cannot be read, is not TOML, has a ``[scenarios]``
             table (:func:`~harpy_control.robot.overlay.read_toml`), its ``[params]`` is
-            wrong (:func:`check_robot_params`), its ``[ground]`` or ``[thrusters]`` is not
-            a table, or its ``base`` is not a robot file.
+            wrong (:func:`check_robot_params`), its ``[ground]`` or ``[thruster_model]`` is
+            not a table, or its ``base`` is not a robot file.
     """
     path = Path(path)
     data = _robot_file(path)
     ground = data.get("ground", {})
     if not isinstance(ground, dict):
         raise RobotDescriptionError(f"{path}: [ground] must be a table of GroundParams fields")
-    thrusters = data.get("thrusters", {})
+    # [thruster_model] (a roles overlay's [[thrusters]] are the thrusters' roles)
+    thrusters = data.get("thruster_model", {})
     if not isinstance(thrusters, dict):
-        raise RobotDescriptionError(f"{path}: [thrusters] must be a table")
+        raise RobotDescriptionError(f"{path}: [thruster_model] must be a table")
     params = check_robot_params(data.get("params", {}), str(path))
     return RobotTuning(params, dict(ground), dict(thrusters))
 

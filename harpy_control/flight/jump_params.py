@@ -13,6 +13,7 @@ angles are not.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -27,7 +28,7 @@ DEFAULT_KP = MappingProxyType({"hip_frontal": 80.0, "hip_sagittal": 80.0, "knee"
 """Ground joint stiffness per joint kind [N m/rad] (``kp`` overrides some or all)."""
 DEFAULT_KD = MappingProxyType({"hip_frontal": 2.0, "hip_sagittal": 2.0, "knee": 1.0})
 """Ground joint damping per joint kind [N m s/rad] (``kd`` overrides some or all)."""
-DEFAULT_CRUISE_MPC = MappingProxyType({"w_e": (20.0, 0.2), "w_extra": (2.0, 1.0, 1.0, 0.01, 0.01)})
+DEFAULT_CRUISE_MPC = MappingProxyType({"w_e": [20.0, 0.2], "w_extra": [2.0, 1.0, 1.0, 0.01, 0.01]})
 """The flight MPC's weights from lift-off until the landing phase (``cruise_mpc``): the CoM
 weighed four times the paper's 5 and the legs' lean, the torso's pitch and their rates a
 hundredth to a tenth of the landing's (the paper's 20 on the lean). A heavy lean weight
@@ -157,7 +158,7 @@ class JumpParams:
         put(self, "balance_kd", float(self.balance_kd))
         put(self, "mpc", dict(self.mpc or {}))
         cruise = DEFAULT_CRUISE_MPC if self.cruise_mpc is None else self.cruise_mpc
-        put(self, "cruise_mpc", {k: v for k, v in dict(cruise).items()})
+        put(self, "cruise_mpc", copy.deepcopy(dict(cruise)))
         for name in ("flight_kp", "flight_kd", "touchdown_force"):
             put(self, name, float(getattr(self, name)))
         if min(self.t_crouch, self.t_recover) <= 0.0:

@@ -494,20 +494,12 @@ class JumpPlanner:
         p, env = self.params, self.envelope
         x0, z0 = float(start[0]), float(start[1])
         boxes = [o for o in self._relevant(obstacles, y) if o.upper[0] > x0 - env.rear]
-        fallback: JumpPlan | None = None
-        # every plan that holds: (energy, planned clearance, row, timing, peak), and the
-        # arrays of its flight's grid by timing
-        candidates: list[tuple[float, float, int, tuple[float, ...], float]] = []
-        store: dict[tuple[float, ...], tuple[np.ndarray, ...]] = {}
-        speeds = np.asarray(p.speeds, dtype=float)
-        m_z = p.margin + p.allowance
-        m_x = p.margin + self.fore_aft_allowance(speeds)
         # plateaus (rise and descent fractions) first; the paper's sine (0, 0) only where
         # no plateau holds: where both did, the sine passed higher and was tracked worse
         # (paper: 4.4 cm RMS against 3.3 cm)
         heights = [(r, f) for r in p.rises for f in p.rises if r + f <= 1.0 + 1e-9]
-        families = [heights, [(0.0, 0.0)]]
-        for family in families:
+        fallback: JumpPlan | None = None
+        for family in (heights, [(0.0, 0.0)]):
             shapes = [
                 (share * duration, e_in, e_out, r, f)
                 for share in p.durations
@@ -516,40 +508,11 @@ class JumpPlanner:
                 for r, f in family
                 if e_in + e_out <= 1.0 + 1e-9
             ]
-            for T, e_in, e_out, r, f in shapes:
-                t1, t2, rise, fall = e_in * T, e_out * T, r * T, f * T
-                base = self._bases(p.dt, T, t1, t2, rise, fall)
-                zs = z0 + p.sink * base["z_s"]
-                xs = x0 + speeds[:, None] * base["x"]
-                # widened by one sample's travel, so that between two samples the robot
-                # is over a box only where a sample next to it counts as over
-                # a sine's least b: its apex, b T / pi, at the least height
-                least = p.min_height if r > 0.0 else p.min_height * math.pi / T
-                widen = m_x + speeds * p.dt
-                h, clear = self._lifts(xs, zs, base["z_h"], m_z, widen, boxes, least)
-                if target is not None:  # short of the target
-                    clear &= ~(xs[:, -1] - env.rear - m_x < target.upper[0])
-                rows = np.flatnonzero(clear)
-                if not rows.size:
-                    continue
-                peak, energy, ok = self._peaks(speeds[rows], h[rows], p.sink, base)
-                good = np.flatnonzero(ok)
-                if good.size:
-                    k = rows[good]
-                    gaps = self._gaps(xs[k], zs + h[k, None] * base["z_h"], boxes)
-                    timing = (T, t1, t2, rise, fall)
-                    candidates += [
-                        (float(energy[g]), float(gap), int(row), timing, float(peak[g]))
-                        for g, gap, row in zip(good, gaps, k, strict=True)
-                    ]
-                    store[timing] = (xs, zs, h, base)
-                j = int(np.argmin(peak))
-                if fallback is None or peak[j] < fallback.peak_thrust:
-                    fallback = self._make(
-                        False, rows[j], x0, z0, (T, t1, t2, rise, fall), xs, zs, h, base,
-                        boxes,
-                        float(peak[j]), float(energy[j]),
-                    )  # fmt: skip
+            candidates, store, lowest = self._search(shapes, x0, z0, boxes, target)
+            if lowest is not None and (
+                fallback is None or lowest.peak_thrust < fallback.peak_thrust
+            ):
+                fallback = lowest
             if candidates:
                 break
         if candidates:
@@ -569,7 +532,10 @@ class JumpPlanner:
                     f"(a = {ref.a:.2f} m/s, {ref.apex():.2f} m up, over {ref.period:g} s); a "
                     f"plan may use {p.thrust_fraction * self.thrust_limit:.0f} N of the "
                     f"thrusters' {self.thrust_limit:.0f} N, within the MPC's bounds "
-                    f"(u_x <= {self.mpc_bounds[0]:g} N, u_z <= {self.mpc_bounds[1]:g} N)"
+                    f"(u_x <= {self.mpc_bounds[0]:g} N, u_z <= {self.mpc_bounds[1]:g} N), "
+                    f"at least {p.min_thrust * self.mass * self.gravity:.0f} N up and within "
+                    f"{p.max_pitch_deg - math.degrees(abs(self.hang_pitch)):.0f} deg of "
+                    "vertical"
                 ),
             )
         return JumpPlan(
@@ -577,6 +543,64 @@ class JumpPlanner:
             f"no forward speed up to {max(p.speeds):g} m/s in {duration:g} s lands the robot "
             "past it on free ground",
         )  # fmt: skip
+
+    def _search(
+        self,
+        shapes: Sequence[tuple[float, float, float, float, float]],
+        x0: float,
+        z0: float,
+        boxes: Sequence[Obstacle],
+        target: Obstacle | None,
+    ) -> tuple[
+        list[tuple[Any, ...]], dict[tuple[float, ...], tuple[np.ndarray, ...]], JumpPlan | None
+    ]:
+        """The plans of one family of flight shapes ``(T, ease-in, ease-out, rise, fall)``
+        (fractions but ``T``) from the CoM at ``(x0, z0)``: every plan that holds as
+        ``(energy, planned clearance, row, timing, peak)``, the grid arrays of each timing
+        that has one, and the plan of least peak thrust among those that clear (held or
+        not: what a refusal names)."""
+        p, env = self.params, self.envelope
+        speeds = np.asarray(p.speeds, dtype=float)
+        m_z = p.margin + p.allowance
+        m_x = p.margin + self.fore_aft_allowance(speeds)
+        candidates: list[tuple[Any, ...]] = []
+        store: dict[tuple[float, ...], tuple[np.ndarray, ...]] = {}
+        fallback: JumpPlan | None = None
+        for T, e_in, e_out, r, f in shapes:
+            t1, t2, rise, fall = e_in * T, e_out * T, r * T, f * T
+            base = self._bases(p.dt, T, t1, t2, rise, fall)
+            zs = z0 + p.sink * base["z_s"]
+            xs = x0 + speeds[:, None] * base["x"]
+            # widened by one sample's travel, so that between two samples the robot
+            # is over a box only where a sample next to it counts as over
+            # a sine's least b: its apex, b T / pi, at the least height
+            least = p.min_height if r > 0.0 else p.min_height * math.pi / T
+            widen = m_x + speeds * p.dt
+            h, clear = self._lifts(xs, zs, base["z_h"], m_z, widen, boxes, least)
+            if target is not None:  # short of the target
+                clear &= ~(xs[:, -1] - env.rear - m_x < target.upper[0])
+            rows = np.flatnonzero(clear)
+            if not rows.size:
+                continue
+            peak, energy, ok = self._peaks(speeds[rows], h[rows], p.sink, base)
+            good = np.flatnonzero(ok)
+            if good.size:
+                k = rows[good]
+                gaps = self._gaps(xs[k], zs + h[k, None] * base["z_h"], boxes)
+                timing = (T, t1, t2, rise, fall)
+                candidates += [
+                    (float(energy[g]), float(gap), int(row), timing, float(peak[g]))
+                    for g, gap, row in zip(good, gaps, k, strict=True)
+                ]
+                store[timing] = (xs, zs, h, base)
+            j = int(np.argmin(peak))
+            if fallback is None or peak[j] < fallback.peak_thrust:
+                fallback = self._make(
+                    False, rows[j], x0, z0, (T, t1, t2, rise, fall), xs, zs, h, base,
+                    boxes,
+                    float(peak[j]), float(energy[j]),
+                )  # fmt: skip
+        return candidates, store, fallback
 
     def _make(
         self,

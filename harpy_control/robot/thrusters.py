@@ -15,10 +15,11 @@ describes that, the same for every thruster of a robot:
 * ``time_constant_s``: a first-order response of the thrust vector to its command;
 * ``rate_limit_n_per_s``: the fastest the thrust vector changes [N/s] (``inf``: none).
 
-The robot gives it (its robot file's ``[thrusters]`` table, :mod:`harpy_control.control.tuning`;
-``--robot harpy_hw`` carries realistic values) and a scenario's ``[thrusters]`` table
-overrides any of it. Harpy's default is the paper's ideal thruster (:meth:`ThrusterModel.ideal`),
-under which nothing is simulated and every record is what it was. The simulator applies the
+The robot gives it (its robot file's ``[thruster_model]`` table,
+:mod:`harpy_control.control.tuning`; ``--robot harpy_hw`` carries realistic values) and a
+scenario's ``[thrusters]`` table (the same keys) overrides any of it. Harpy's default is
+the paper's ideal thruster (:meth:`ThrusterModel.ideal`), under which nothing is simulated
+and every record is what it was. The simulator applies the
 model at every step (:mod:`sim.loop.thrusters`) and records what each thruster delivered
 (``thrust``) beside what was commanded (``thrust_command``); the controllers read it from the
 robot (:attr:`~harpy_control.robot.model.RobotModel.thruster_model`) and keep their commands

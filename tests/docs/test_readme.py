@@ -40,7 +40,7 @@ def test_the_scenario_table_lists_every_builtin_scenario_with_its_description() 
 
 def test_the_robot_table_lists_every_robot_by_name_and_its_files_exist() -> None:
     rows = _table_after("<!-- table:robots -->")
-    assert sorted(r[0] for r in rows) == [f"`{n}`" for n in available_robots()]
+    assert sorted(r[0].strip("`") for r in rows) == available_robots()
     for row in rows:
         for path in re.findall(r"`([\w/]+\.(?:toml|urdf))`", " ".join(row[1:])):
             assert (ROOT / path).is_file(), path

@@ -37,7 +37,7 @@ def test_the_tutorial_runs(path: Path, tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
     env.pop("HARPY_KERNEL_BUILD", None)
     done = subprocess.run(
-        [sys.executable, "-c", AS_A_KERNEL, script.name], cwd=tmp_path, capture_output=True, text=True,
-        timeout=300, env=env,
+        [sys.executable, "-c", AS_A_KERNEL, script.name], cwd=tmp_path,
+        capture_output=True, text=True, timeout=300, env=env,
     )  # fmt: skip
     assert done.returncode == 0, f"{path.name}:\n{done.stdout[-2000:]}\n{done.stderr[-4000:]}"

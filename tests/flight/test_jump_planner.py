@@ -318,10 +318,11 @@ def test_the_walk_before_a_jump_ends_nearer_the_planned_lift_off() -> None:
         names = [rec.mode_names[i] for i in rec["mode"]]
         row = names.index("flight")
         com_x = float(robot.com(rec["q"][row])[0][0])
-        goal = float(rec["signal/lift_off_goal"][1])
+        goal = rec.signals.get("lift_off_goal")  # absent where the walk could not aim
+        goal = float(goal[1]) if goal is not None else math.nan
         return com_x, goal, float(np.nanmax(rec["signal/stride_scale"]))
 
-    free_x, free_goal, free_scale = lift_off((1.0, 1.0), 0)
+    free_x, _, free_scale = lift_off((1.0, 1.0), 0)
     shaped_x, goal, scale = lift_off((0.8, 1.2), 3)
     assert free_scale == 1.0 and scale != 1.0 and np.isfinite(goal)
     assert abs(shaped_x - goal) < abs(free_x - goal), (free_x, shaped_x, goal, scale)
