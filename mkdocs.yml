@@ -73,6 +73,7 @@ nav:
       - The paper's run: paper.md
       - The ERG: erg.md
       - Jumps: jumps.md
+      - Thrusters: thrusters.md
       - Contact: contact.md
   - Development:
       - Architecture: architecture.md

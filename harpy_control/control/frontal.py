@@ -89,6 +89,8 @@ class FrontalStabilizer(Controller):
         }
 
     def reset(self, robot: RobotModel, observation: Observation) -> None:
+        model = getattr(robot, "thruster_model", None)
+        self.thruster_model = None if model is None or model.is_ideal else model
         offsets = robot.params.thruster_offsets
         if len(offsets) != 2:
             raise ValueError("the frontal stabiliser needs exactly two thrusters")
@@ -111,10 +113,26 @@ class FrontalStabilizer(Controller):
         u_roll = m_roll / (2.0 * self.half_lever)
         u_yaw = -m_yaw / (2.0 * self.half_lever)
         left = np.array([u_yaw, 0.0, u_roll])
-        return Command(
-            thrust=np.stack((left, -left)),
-            signals={"u_roll": u_roll, "u_yaw": u_yaw, "roll": roll, "yaw_error": yaw_err},
-        )
+        thrust = np.stack((left, -left))
+        signals = {"u_roll": u_roll, "u_yaw": u_yaw, "roll": roll, "yaw_error": yaw_err}
+        if self.thruster_model is not None:  # thrusters as built (the ideal: as ever)
+            bias = self._bias(u_roll, u_yaw)  # both lifted, the difference on top
+            thrust[:, 2] += bias
+            signals["frontal_bias"] = bias
+        return Command(thrust=thrust, signals=signals)
+
+    def _bias(self, u_roll: float, u_yaw: float) -> float:
+        """The common upward thrust per thruster [N] that lets thrusters that cannot pull
+        (the robot's :attr:`~harpy_control.robot.model.RobotModel.thruster_model`) give the
+        differential ``(u_yaw, 0, u_roll)``, ``-(...)``: the side pushed down stays at zero
+        or above, and the fore-aft part inside its cone about the (upright) axis; 0 for
+        thrusters that reverse or point anywhere."""
+        model = self.thruster_model
+        if model is None or model.vectoring_deg >= 180.0 or model.reverse_limit(0) > 0.0:
+            return 0.0
+        cone = math.radians(model.vectoring_deg)
+        sideways = abs(u_yaw) / math.tan(cone) if cone > 0.0 else 0.0
+        return abs(u_roll) + sideways
 
 
 def _rotate(x: float, y: float, z: float, w: float, vec: np.ndarray) -> tuple[float, ...]:
