@@ -38,9 +38,29 @@ def test_the_main_job_meets_the_done_when(paper_run) -> None:
     assert m["issues"] == [] and m["erg_violated_ticks"] == 0
     assert m["slip_events"] == 0  # counted from each foot's first loaded instant
     assert m["min_h_r"] < 0.0  # the ERG had work to do
-    assert m["jumps"] == 2 and m["flight_rms_com_error_m"] < 0.12  # measured 0.09
+    assert m["jumps"] == 2 and m["flight_rms_com_error_m"] <= 0.04  # measured 0.031
     assert m["landing_min_foot_ahead_m"] >= 0.0
     assert m["wall_s"] > 0.0 and m["rtf"] > 0.0
+
+
+def test_the_jumps_are_low_cheap_and_inside_their_cycles(paper_run) -> None:
+    """Issue 30's done-when on ``paper``, from the record's metrics: the schedule done in
+    at most 13.5 s, each flight inside its two cycles, no box touched, the lowest link at
+    most 0.15 m from each box (margin 0.05 m), the flight's CoM (the whole-body CoM from
+    the states) at most 0.04 m RMS from its reference, each jump's thrust impulse below
+    the 128 N s the sine's flights took; the planned clearance is reported beside the
+    flown one."""
+    _, m = paper_run
+    assert m["schedule_end_s"] is not None and m["schedule_end_s"] <= 13.5  # measured 12.57
+    assert m["max_airborne_s"] <= 2 * 0.75  # measured 1.43
+    assert m["obstacle_contacts"] == 0
+    assert set(m["box_clearance_m"]) == {"box_1", "box_2"}
+    assert all(0.05 <= gap <= 0.15 for gap in m["box_clearance_m"].values())  # 0.143, 0.150
+    assert len(m["planned_box_clearance_m"]) == 2
+    assert all(p >= 0.05 for p in m["planned_box_clearance_m"])  # the margin, planned
+    assert m["flight_rms_com_error_m"] <= 0.04
+    impulses = m["thrust_impulse_per_jump_ns"]
+    assert len(impulses) == 2 and max(impulses) < 128.0  # measured 65.9, 62.6
 
 
 def test_min_h_w_is_the_least_enforced_row_over_every_governor_update(paper_run) -> None:
