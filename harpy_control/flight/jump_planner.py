@@ -243,8 +243,7 @@ class PlannerParams:
             never pulls down, and the hanging robot's attitude needs some to act on).
         lift_off_reach: How far before an obstacle's near face the robot's front may be at
             lift-off, the least and the most [m] (where the walk before a jump may end).
-        lift_off_step: Spacing of the lift-offs tried over that reach [m] (twice as wide in
-            the check made before a run, :meth:`JumpPlanner.feasible_somewhere`).
+        lift_off_step: Spacing of the lift-offs tried over that reach [m].
         lift_off_margin_steps: How many of those steps either side of the preferred
             lift-off must clear too (:meth:`JumpPlanner.preferred_lift_off`; fewer where
             none has as many): a walk ends where it is told only to a few centimetres
@@ -660,18 +659,39 @@ class JumpPlanner:
     ) -> JumpPlan:
         """The best plan over ``obstacle`` from any lift-off in front of it (the CoM at
         ``height``, its front over :attr:`PlannerParams.lift_off_reach` before the near
-        face, every twice ``lift_off_step``), the other ``obstacles`` cleared too: the
-        check made before a run, when where the walk ends is not known yet."""
+        face, every ``lift_off_step``), the other ``obstacles`` cleared too: the check
+        made before a run, when where the walk ends is not known yet. The first that
+        clears, else the one of least peak thrust (what a refusal names); the lift-offs'
+        plans are kept for :meth:`preferred_lift_off`."""
         best: JumpPlan | None = None
-        (near, far), step = self.params.lift_off_reach, 2.0 * self.params.lift_off_step
-        gaps = np.arange(near, far + 1e-4 * step, step)
-        for _, plan in self._lift_offs(obstacle, height, duration, obstacles, y, gaps):
+        for _, plan in self._tried_lift_offs(obstacle, height, duration, obstacles, y):
             if plan.found:
                 return plan
             if best is None or plan.peak_thrust < best.peak_thrust:
                 best = plan
         assert best is not None
         return best
+
+    def _tried_lift_offs(
+        self,
+        obstacle: Obstacle,
+        height: float,
+        duration: float,
+        obstacles: Sequence[Obstacle],
+        y: float,
+    ) -> list[tuple[float, JumpPlan]]:
+        """``(x0, plan)`` from every lift-off of the reach (:meth:`_lift_offs`), kept for
+        the same obstacle, height, duration, terrain and path (the last eight asked)."""
+        key = (obstacle, float(height), float(duration), tuple(obstacles), float(y))
+        tried = self._tried.get(key)
+        if tried is None:
+            (near, far), step = self.params.lift_off_reach, self.params.lift_off_step
+            gaps = np.arange(near, far + 1e-9, step)
+            tried = list(self._lift_offs(obstacle, height, duration, obstacles, y, gaps))
+            if len(self._tried) >= 8:
+                self._tried.pop(next(iter(self._tried)))
+            self._tried[key] = tried
+        return tried
 
     def _lift_offs(
         self,
