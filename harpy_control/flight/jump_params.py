@@ -34,8 +34,8 @@ weighed four times the paper's 5 and the legs' lean, the torso's pitch and their
 hundredth to a tenth of the landing's (the paper's 20 on the lean). A heavy lean weight
 holds the legs rigidly on the lean that follows the reference's acceleration, and the
 thrust that turns them moves the CoM off its reference: on the nonlinear two-body model, a
-1.5 s flight eased to 1.68 m/s is tracked to 7.2 cm RMS with the landing's weights and
-3.2 cm with these (``tests/flight/test_flight_mpc.py``). The landing phase flies the
+1.5 s flight eased to 1.68 m/s is tracked to 7.3 cm RMS with the landing's weights and
+3.8 cm with these (``tests/flight/test_flight_mpc.py``). The landing phase flies the
 landing's weights, which bring the legs to their landing lean."""
 
 

@@ -494,8 +494,8 @@ class JumpPlanner:
         x0, z0 = float(start[0]), float(start[1])
         boxes = [o for o in self._relevant(obstacles, y) if o.upper[0] > x0 - env.rear]
         # plateaus (rise and descent fractions) first; the paper's sine (0, 0) only where
-        # no plateau holds: where both did, the sine passed higher and was tracked worse
-        # (paper: 4.4 cm RMS against 3.3 cm)
+        # no plateau holds: where both were searched together, the plans the energy chose
+        # for paper's first box were sines, which passed higher and were tracked worse
         heights = [(r, f) for r in p.rises for f in p.rises if r + f <= 1.0 + 1e-9]
         fallback: JumpPlan | None = None
         for family in (heights, [(0.0, 0.0)]):

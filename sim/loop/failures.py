@@ -62,9 +62,8 @@ def failure_message(name: str, when: str, exc: BaseException) -> str:
     """
     text = str(exc).replace("\n", " ") or "(no message)"
     where = where_raised(exc)
-    return (
-        f"controller '{name}' failed {when}: {type(exc).__name__}: {text}"
-        + (f" ({where})" if where else "")
+    return f"controller '{name}' failed {when}: {type(exc).__name__}: {text}" + (
+        f" ({where})" if where else ""
     )
 
 

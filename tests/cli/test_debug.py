@@ -10,7 +10,7 @@ from conftest import run_harpy
 
 from harpy_control.io.record import Record
 
-USER = '''
+USER = """
 from harpy_control.control.contract import Command, Controller
 
 
@@ -36,7 +36,7 @@ class Nothing(Controller):
 
     def step(self, observation):
         return None
-'''
+"""
 
 
 def _line_of(text: str, needle: str) -> int:

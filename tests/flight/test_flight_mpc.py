@@ -483,3 +483,31 @@ def test_an_unknown_solver_on_the_command_lines_is_one_line_and_exit_2(capsys) -
     assert cli.main(["run", "paper", "--duration", "0.01", "--no-progress", "--param", jump]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "'nope' is not a qpsolvers solver name" in err
+
+
+def test_the_cruise_weights_track_an_eased_flight_closer_than_the_landings(model) -> None:
+    """Why the jump flies a cruise MPC (``harpy_control/flight/jump_params.py``,
+    ``DEFAULT_CRUISE_MPC``): on the nonlinear two-body model, from the balanced hover at
+    rest, a 1.5 s flight eased to 1.68 m/s over half of it each way, at the MPC's bounds of
+    ``paper``. Measured: 7.3 cm RMS with the landing's (the paper's) weights, 3.8 cm with the
+    cruise ones (the CoM weighed 20, the legs' lean 0.2)."""
+    from harpy_control.flight.jump_params import DEFAULT_CRUISE_MPC
+    from harpy_control.flight.jump_planner import FlightReference
+
+    def rms(**weights) -> float:
+        mpc = FlightMPC(model, deadline_us=math.inf, u_max=(35.0, 75.0, 20.0), **weights)
+        x, _ = mpc.hover_state(height=0.63)
+        ref = FlightReference(tuple(model.com(x[:4])), 1.68, 0.8, 1.5, 0.75, 0.75)
+        u = np.array([0.0, model.gravity * (model.m1 + model.m2), 0.0])
+        errors = []
+        for i in range(round(ref.period / mpc.dt)):
+            t = i * mpc.dt
+            u = mpc.step(x, u, ref.horizon(t, mpc.dt, mpc.N)).u
+            for _ in range(round(mpc.dt / 5e-4)):
+                x = model.rk4_step(x, u, 5e-4)
+            errors.append(np.linalg.norm(model.com(x[:4]) - ref.state(t + mpc.dt)[0]))
+        return float(np.sqrt(np.mean(np.square(errors))))
+
+    landing, cruise = rms(), rms(**DEFAULT_CRUISE_MPC)
+    assert cruise <= 0.04 and landing >= 0.06, (landing, cruise)
+    assert cruise <= 0.6 * landing

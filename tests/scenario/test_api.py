@@ -61,8 +61,6 @@ def test_sweep_runs_what_harpy_sweep_runs(tmp_path: Path) -> None:
         "--out", "cli", "--workers", "1", "--no-progress", cwd=tmp_path,
     )  # fmt: skip
     assert cli.returncode == 0, cli.stderr
-    rows = [
-        list(csv.DictReader((tmp_path / d / "results.csv").open())) for d in ("api", "cli")
-    ]
+    rows = [list(csv.DictReader((tmp_path / d / "results.csv").open())) for d in ("api", "cli")]
     keys = [k for k in rows[0][0] if k not in CLOCK and "wall" not in k]
     assert [[r[k] for k in keys] for r in rows[0]] == [[r[k] for k in keys] for r in rows[1]]
