@@ -248,7 +248,7 @@ def _write_run(result: RunResult, args: argparse.Namespace, name: str) -> str:
         traceback.print_exception(record.error, file=sys.stderr)
     if record.status == "interrupted":
         return f"stopped at t = {record.duration:.4f} s; the run so far was written"
-    return "heard while writing; the outputs were completed"
+    return "heard after the last step or while writing; the outputs were completed"
 
 
 def _run_exit(result: RunResult, name: str) -> int:

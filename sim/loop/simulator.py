@@ -392,7 +392,8 @@ class Simulator:
                 status, message = self._verdict(kernel.q, kernel.v, kernel.z, i * dt)
             if progress is not None and i % STRETCH == 0:
                 progress(i / n)
-            if status == "ok" and should_stop is not None and should_stop():
+            # a request heard after the last step stops nothing: the run is whole
+            if status == "ok" and i < n and should_stop is not None and should_stop():
                 status, message = "interrupted", f"stopped on request at t = {i * dt:.4f} s"
         return status, message
 
