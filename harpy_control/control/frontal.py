@@ -15,10 +15,13 @@ import math
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from harpy_control.control.contract import Command, Controller, Observation
 from harpy_control.control.registry import register_controller
+from harpy_control.control.thrust_lead import LagCompensator
 from harpy_control.robot.model import RobotModel
+from harpy_control.robot.thrusters import ThrusterModel, lift_into_cone
 
 __all__ = ["FrontalStabilizer", "base_rpy"]
 
@@ -91,10 +94,19 @@ class FrontalStabilizer(Controller):
     def reset(self, robot: RobotModel, observation: Observation) -> None:
         model = getattr(robot, "thruster_model", None)
         self.thruster_model = None if model is None or model.is_ideal else model
+        self.lag = None  # a lead on the thrusters' lag (its own differential's)
+        if self.thruster_model is not None and self.thruster_model.time_constant_s > 0.0:
+            tick = 1.0 / self.rate_hz if self.rate_hz else 5e-4
+            self.lag = LagCompensator(self.thruster_model, tick, len(robot.thruster_ids))
         offsets = robot.params.thruster_offsets
         if len(offsets) != 2:
             raise ValueError("the frontal stabiliser needs exactly two thrusters")
         self.half_lever = 0.5 * float(offsets[0, 1] - offsets[1, 1])  # l of eq:thruster_frontal
+        unit = (self.thruster_model or ThrusterModel((1.0,))).unit_axis  # each axis, torso frame
+        frames = robot.model.frames
+        self.mount_axes = [
+            np.array(frames[f].placement.rotation) @ unit for f in robot.thruster_ids
+        ]
 
     def moments(self, observation: Observation) -> tuple[float, float, float, float]:
         """Roll and yaw moments the PD asks for [N m], and the roll and yaw [rad]."""
@@ -116,23 +128,36 @@ class FrontalStabilizer(Controller):
         thrust = np.stack((left, -left))
         signals = {"u_roll": u_roll, "u_yaw": u_yaw, "roll": roll, "yaw_error": yaw_err}
         if self.thruster_model is not None:  # thrusters as built (the ideal: as ever)
-            bias = self._bias(u_roll, u_yaw)  # both lifted, the difference on top
-            thrust[:, 2] += bias
+            bias, axes = self._bias(thrust, observation.q)  # both lifted, the difference on top
+            thrust += bias * axes
             signals["frontal_bias"] = bias
+        if self.lag is not None:
+            thrust = self.lag.command(thrust)
         return Command(thrust=thrust, signals=signals)
 
-    def _bias(self, u_roll: float, u_yaw: float) -> float:
-        """The common upward thrust per thruster [N] that lets thrusters that cannot pull
-        (the robot's :attr:`~harpy_control.robot.model.RobotModel.thruster_model`) give the
-        differential ``(u_yaw, 0, u_roll)``, ``-(...)``: the side pushed down stays at zero
-        or above, and the fore-aft part inside its cone about the (upright) axis; 0 for
-        thrusters that reverse or point anywhere."""
+    def _bias(self, differential: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
+        """The common thrust per thruster [N] along its axis (and the axes, world frame,
+        (n, 3)) that lets thrusters that cannot pull (the robot's
+        :attr:`~harpy_control.robot.model.RobotModel.thruster_model`) give the
+        ``differential`` (n, 3): each thruster's part then lies inside its cone (aimed a
+        little inside, :attr:`~harpy_control.robot.thrusters.ThrusterModel.aimed_half_angle`)
+        about its axis at the torso's attitude ``q``, the least lift that does
+        (:func:`~harpy_control.robot.thrusters.lift_into_cone` along the axis; for an
+        upright torso ``|u_roll| + |u_yaw| / tan(cone)``); 0 for thrusters that reverse or
+        point anywhere. The thrusters share the torso's attitude, so the common lift is a
+        force, not a moment."""
         model = self.thruster_model
+        n = len(differential)
         if model is None or model.vectoring_deg >= 180.0 or model.reverse_limit(0) > 0.0:
-            return 0.0
-        cone = math.radians(model.vectoring_deg)
-        sideways = abs(u_yaw) / math.tan(cone) if cone > 0.0 else 0.0
-        return abs(u_roll) + sideways
+            return 0.0, np.zeros((n, 3))
+        x, y, z, w = (float(c) for c in q[3:7])
+        rot = pin.Quaternion(w, x, y, z).toRotationMatrix()
+        axes = np.array([rot @ a for a in self.mount_axes])
+        cone = model.aimed_half_angle
+        if cone <= 0.0:  # a fixed thruster gives its axis' part only: no differential across
+            return 0.0, axes
+        bias = max(lift_into_cone(d, a, a, cone) for d, a in zip(differential, axes, strict=True))
+        return bias, axes
 
 
 def _rotate(x: float, y: float, z: float, w: float, vec: np.ndarray) -> tuple[float, ...]:

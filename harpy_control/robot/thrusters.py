@@ -38,7 +38,13 @@ import numpy as np
 
 from harpy_control.exceptions import ScenarioError
 
-__all__ = ["THRUSTER_KEYS", "ThrusterModel", "parse_thruster_table", "project_to_cone"]
+__all__ = [
+    "THRUSTER_KEYS",
+    "ThrusterModel",
+    "lift_into_cone",
+    "parse_thruster_table",
+    "project_to_cone",
+]
 
 THRUSTER_KEYS = ("axis", "min_force", "vectoring_deg", "time_constant_s", "rate_limit_n_per_s")
 """The keys of a ``[thrusters]`` table."""
@@ -70,6 +76,39 @@ def project_to_cone(f: np.ndarray, axis: np.ndarray, half_angle: float, most: fl
     if size > most:
         f = f * (most / size)
     return np.asarray(f, dtype=float)
+
+
+def lift_into_cone(
+    f: np.ndarray, direction: np.ndarray, axis: np.ndarray, half_angle: float
+) -> float:
+    """The least ``beta >= 0`` that brings ``f + beta * direction`` (3,) into the cone of
+    ``half_angle`` [rad] about the unit ``axis`` (``w . axis >= |w| cos(half_angle)``).
+
+    A controller that asks its thrusters for a force they cannot point (the walking thrust
+    is mostly fore-aft, the cone about the torso's axis) adds to it a share along a
+    direction its own model lets it move freely (for the VLIP, the leg's: the leg then
+    carries that much less, and the ground force keeps its direction). ``h(beta) = w . axis
+    - |w| cos(half_angle)`` increases in ``beta`` where ``direction`` points inside the cone
+    (it is concave, with the positive slope ``direction . axis - cos(half_angle)`` at
+    infinity), so the root is the larger one of the quadratic ``(w . axis)^2 = cos^2 |w|^2``.
+
+    Raises:
+        ValueError: ``direction`` (a unit vector) not strictly inside the cone: no share
+            along it brings every force in.
+    """
+    c = math.cos(half_angle)
+    fa, da = float(f @ axis), float(direction @ axis)
+    if half_angle >= math.pi or fa >= c * float(np.linalg.norm(f)):
+        return 0.0
+    if da <= c:
+        raise ValueError(
+            f"the direction is {math.degrees(math.acos(max(-1.0, min(1.0, da)))):.1f} deg off "
+            f"the axis, outside the {math.degrees(half_angle):.1f} deg cone"
+        )
+    a2 = da * da - c * c
+    b = fa * da - c * c * float(f @ direction)
+    c0 = fa * fa - c * c * float(f @ f)
+    return max(0.0, (-b + math.sqrt(max(b * b - a2 * c0, 0.0))) / a2)
 
 
 @dataclass(frozen=True)
@@ -113,6 +152,16 @@ class ThrusterModel:
     def unit_axis(self) -> np.ndarray:
         a = np.asarray(self.axis, dtype=float)
         return a / float(np.linalg.norm(a))
+
+    @property
+    def aimed_half_angle(self) -> float:
+        """The cone's half-angle [rad] a controller aims its commands inside: a tenth
+        inside the cone (a degree at least, half of it at most), so that
+        the torso's turn over a held command and the lag do not take the thrust out of it."""
+        half = math.radians(self.vectoring_deg)
+        if half >= math.pi:
+            return half
+        return half - min(max(0.1 * half, math.radians(1.0)), 0.5 * half)
 
     def reverse_limit(self, k: int) -> float:
         """How hard thruster ``k`` pulls back along its axis at most [N] (``>= 0``)."""

@@ -67,6 +67,7 @@ from harpy_control.control.keywords import (
 from harpy_control.control.registry import register_controller
 from harpy_control.control.standing import standing_posture
 from harpy_control.control.terrain_view import TerrainView
+from harpy_control.control.thrust_lead import LagCompensator
 from harpy_control.erg.governor import ERG, ERGStep, ExplicitReferenceGovernor
 from harpy_control.erg.grf_constraints import GRFConstraints, double_support_split_matrix
 from harpy_control.erg.lean_constraints import lean_rows, moment_rows
@@ -76,6 +77,7 @@ from harpy_control.numerics.linalg3 import inv3, solve3
 from harpy_control.numerics.profiles import smoothstep
 from harpy_control.robot.leg_ik import LegIK
 from harpy_control.robot.model import LegGeometry, RobotModel
+from harpy_control.robot.thrusters import lift_into_cone, project_to_cone
 from harpy_control.walking.bezier_gait import BezierGait, leg_scale
 from harpy_control.walking.params import WalkingParams
 from harpy_control.walking.step_clock import StepClock, StepPhase
@@ -375,6 +377,24 @@ class WalkingController(Controller):
         self._rows_kernel = self._compiled_rows()
         self._reset_walk(robot, observation)
         self._reset_references(observation)
+        self._reset_thrusters(robot)
+
+    def _reset_thrusters(self, robot: RobotModel) -> None:
+        """Each thruster's axis in the torso frame and the cone the walking thrust aims
+        inside (``None``: the paper's thruster, any direction): the robot's
+        :attr:`~harpy_control.robot.model.RobotModel.thruster_model`."""
+        model = getattr(robot, "thruster_model", None)
+        self.thrust_axes: list[np.ndarray] = []
+        self.thrust_cone: float | None = None
+        self.lag = None
+        if model is not None and model.time_constant_s > 0.0 and robot.thruster_ids:
+            self.lag = LagCompensator(model, self._tick, len(robot.thruster_ids))
+        if model is None or model.vectoring_deg >= 180.0 or not robot.thruster_ids:
+            return
+        self.thrust_cone = model.aimed_half_angle
+        for fid in robot.thruster_ids:  # fixed to the torso: the frame's rotation in it
+            mount = np.array(robot.model.frames[fid].placement.rotation)
+            self.thrust_axes.append(mount @ model.unit_axis)
 
     def _reset_governor(self) -> None:
         """The ERG at its own rate (a whole number of ticks), its phase-in of new support
@@ -975,19 +995,70 @@ class WalkingController(Controller):
         vl = self.vlip.command(body.p_b, body.v_b, body.pivot, applied.x, applied.v, applied.a)
         feet = self._foot_targets(phase, observation.q, body.p_b, desired, applied)
         joints = self._joint_references(feet)
-        tau_ff = self._feedforward(observation.q, body.share, vl.leg_force)
+        central, leg_force, lift = vl.thrust, vl.leg_force, 0.0
+        if self.params.thrust and self.thrust_cone is not None:
+            central, lift_force = self._thrust_in_cone(body, central, vl.leg_force)
+            leg_force = vl.leg_force - lift_force
+            lift = float(np.linalg.norm(lift_force))
+        tau_ff = self._feedforward(observation.q, body.share, leg_force)
         # the joint PD runs in the loop's servo, every simulation step (JointTargets)
         joint_targets = JointTargets(joints.q, joints.qd, self.kp_vec, self.kd_vec)
         thrust = np.zeros((self.n_thrusters, 3))
         if self.params.thrust:
-            thrust[:] = vl.thrust / self.n_thrusters  # eq:thruster_walking, central part
+            thrust[:] = central / self.n_thrusters  # eq:thruster_walking, central part
+            if self.lag is not None:  # a lead on the thrusters' lag
+                axes = [body.rotation @ a for a in self.thrust_axes] or None
+                thrust = self.lag.command(thrust, axes, self.thrust_cone or math.pi)
+        signals = self._signals(phase, desired, applied, body.p_b, vl, joints.unreachable)
+        if self.thrust_cone is not None:
+            signals["thrust_lift"] = lift
         return Command(
             joint_torques=tau_ff[6:],
             joint_targets=joint_targets,
             thrust=thrust,
             mode=phase.mode,
-            signals=self._signals(phase, desired, applied, body.p_b, vl, joints.unreachable),
+            signals=signals,
         )
+
+    def _thrust_in_cone(
+        self, body: BodyState, thrust: np.ndarray, leg_force: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The walking thrust ``thrust`` (3,) [N] brought inside the thrusters' cone
+        (:meth:`_reset_thrusters`), with the VLIP's leg force ``leg_force`` [N].
+
+        The thrust takes on a share along the leg
+        (:func:`~harpy_control.robot.thrusters.lift_into_cone`), the least that points every
+        thruster's part inside its cone about its axis, and the leg carries that much less:
+        the VLIP's sum ``F = lambda r + u_t,c`` holds as before and the ground force keeps
+        its direction along the leg (its friction use), at a lower load. The share is at
+        most what leaves the leg ``u_z,min`` (``min_normal_force``): a leg that leans far
+        from the cone's axis would need more than the robot weighs. Where that is not
+        enough (or the leg leans outside the cone, or the cone is a line) each thruster
+        gives the nearest force its cone holds, and the leg is left the rest (a tangential
+        part the VLIP does not plan: the friction the ERG guards).
+
+        Returns:
+            The thrust [N] and what it adds to the VLIP's (the leg carries that less) [N].
+        """
+        assert self.thrust_cone is not None
+        leg = body.p_b - body.pivot
+        leg[1] = 0.0  # the VLIP's sagittal leg
+        length = float(np.linalg.norm(leg))
+        n = self.n_thrusters
+        axes = [body.rotation @ a for a in self.thrust_axes]
+        total = np.array(thrust, dtype=float)
+        if length > 1e-9:
+            d = leg / length
+            most = max(float(leg_force @ d) - self.min_load, 0.0) / n  # per thruster
+            try:
+                beta = max(lift_into_cone(total / n, d, a, self.thrust_cone) for a in axes)
+            except ValueError:  # the leg outside the cone: as far as the leg gives
+                beta = most
+            total = total + (min(beta, most) * n) * d
+        share = total / n
+        cone = self.thrust_cone
+        total = sum((project_to_cone(share, a, cone, math.inf) for a in axes), np.zeros(3))
+        return total, total - thrust
 
     def _schedule(self, observation: Observation) -> StepPhase:
         """Where the walk is (the step clock): a step ends when its swing foot touches and

@@ -86,8 +86,8 @@ HW = {"time_constant_s": 0.05, "rate_limit_n_per_s": 400.0, "vectoring_deg": 30.
 
 
 def test_what_a_run_delivered_stays_in_the_cone_the_limits_and_the_rate(tmp_path: Path) -> None:
-    """``walk`` with the issue's thrusters (the walking controllers do not keep their
-    commands inside them yet: the run may fall, which does not matter here): at every step,
+    """``walk`` with the issue's thrusters (the run may fall, which does not matter here;
+    the command is the controllers', its lead on the lag aimed past it): at every step,
     each thruster's delivered force (the record's ``thrust``, delivered with the robot at
     that row's state) is within 30 deg of its frame's axis, pushes only, stays under its
     limit and, in its frame, changes by at most 400 N/s; the command is recorded beside
