@@ -62,6 +62,19 @@ def own_viewers_and_browsers() -> dict[int, str]:
 
 
 @pytest.fixture(scope="session", autouse=True)
+def own_cache_dir(tmp_path_factory):
+    """The suite's runs keep their cache (:mod:`harpy_control.io.cache`) in a directory of
+    its own, shared by its subprocesses, not in the user's."""
+    before = os.environ.get("HARPY_CACHE_DIR")
+    os.environ["HARPY_CACHE_DIR"] = str(tmp_path_factory.mktemp("harpy-cache"))
+    yield
+    if before is None:
+        os.environ.pop("HARPY_CACHE_DIR", None)
+    else:
+        os.environ["HARPY_CACHE_DIR"] = before
+
+
+@pytest.fixture(scope="session", autouse=True)
 def no_leftover_viewer_processes():
     """After the run, no viewer or browser that a test started is left running.
 
@@ -90,8 +103,9 @@ def run_harpy(
     from this checkout, in a bare environment but for the step kernel's choice
     (``HARPY_KERNEL``, see :func:`kernel_path`)."""
     env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
-    if "HARPY_KERNEL" in os.environ:
-        env["HARPY_KERNEL"] = os.environ["HARPY_KERNEL"]
+    for name in ("HARPY_KERNEL", "HARPY_CACHE_DIR"):
+        if name in os.environ:
+            env[name] = os.environ[name]
     return subprocess.run(
         [sys.executable, *entry, *args],
         cwd=cwd,

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -69,6 +70,19 @@ from harpy_control.walking.bezier_gait import leg_scale
 __all__ = ["JumpController"]
 
 _KINDS = ("hip_frontal", "hip_sagittal", "knee")
+
+
+@dataclass(frozen=True)
+class MomentumPower:
+    """The thrusters' total power [W] for a net thrust [N] shared equally by ``n`` of them,
+    by momentum theory: ``(T / n)^1.5`` times the sum of their ``1 / (FM sqrt(2 rho A))``
+    (``total``). A value (it hashes), so planners of the same robot share their plans."""
+
+    n: int
+    total: float
+
+    def __call__(self, thrust: np.ndarray) -> np.ndarray:
+        return (np.asarray(thrust, dtype=float) / self.n) ** 1.5 * self.total
 
 
 @register_controller
@@ -249,14 +263,8 @@ class JumpController(Controller):
         fans = [(t.disk_area, t.figure_of_merit) for t in robot.description.thrusters]
         if not fans or any(a is None or fm is None for a, fm in fans):
             return None
-        n = len(fans)
         constants = [1.0 / (fm * math.sqrt(2.0 * AIR_DENSITY * a)) for a, fm in fans]  # type: ignore[operator]
-        total = sum(constants)
-
-        def power(thrust: np.ndarray) -> np.ndarray:
-            return (np.asarray(thrust, dtype=float) / n) ** 1.5 * total
-
-        return power
+        return MomentumPower(len(fans), float(sum(constants)))
 
     def _joint_gains(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
         """The ground PD's stiffness [N m/rad] and damping [N m s/rad] per actuated joint

@@ -312,6 +312,13 @@ class JumpPlan:
     cost: float = math.inf
 
 
+_SHARED_PLANS: dict[Any, list[tuple[float, JumpPlan]]] = {}
+"""The lift-offs' plans of the process's planners, by planner identity and question
+(:meth:`JumpPlanner._identity`): a run of the same robot and scenario plans once per
+process (the plans are the same, bit for bit: the same inputs, the same arithmetic)."""
+_SHARED_PLANS_KEPT = 64
+
+
 def _unit_power(thrust: np.ndarray) -> np.ndarray:
     """``|T|^(3/2)``: momentum theory's power up to the thrusters' constant (a robot that
     gives no disk area), the same ranking of plans."""
@@ -685,13 +692,34 @@ class JumpPlanner:
         key = (obstacle, float(height), float(duration), tuple(obstacles), float(y))
         tried = self._tried.get(key)
         if tried is None:
-            (near, far), step = self.params.lift_off_reach, self.params.lift_off_step
-            gaps = np.arange(near, far + 1e-9, step)
-            tried = list(self._lift_offs(obstacle, height, duration, obstacles, y, gaps))
+            shared = (self._identity(), key)
+            tried = _SHARED_PLANS.get(shared) if shared[0] is not None else None
+            if tried is None:
+                (near, far), step = self.params.lift_off_reach, self.params.lift_off_step
+                gaps = np.arange(near, far + 1e-9, step)
+                tried = list(self._lift_offs(obstacle, height, duration, obstacles, y, gaps))
+                if shared[0] is not None:
+                    if len(_SHARED_PLANS) >= _SHARED_PLANS_KEPT:
+                        _SHARED_PLANS.pop(next(iter(_SHARED_PLANS)))
+                    _SHARED_PLANS[shared] = tried
             if len(self._tried) >= 8:
                 self._tried.pop(next(iter(self._tried)))
             self._tried[key] = tried
         return tried
+
+    def _identity(self) -> Any:
+        """Everything a plan depends on besides the obstacle and the flight asked for (the
+        robot's envelope, mass, limits, the MPC's bounds, the parameters, the power model),
+        hashed: two planners of the same identity make the same plans, so the process keeps
+        them for the next run (``None`` where a part does not hash: a user's power
+        function that is not a value)."""
+        identity = (self.envelope, self.mass, self.gravity, self.thrust_limit, self.mpc_bounds,
+                    self.params, self.hang_pitch, self.power)  # fmt: skip
+        try:
+            hash(identity)
+        except TypeError:
+            return None
+        return identity
 
     def _lift_offs(
         self,

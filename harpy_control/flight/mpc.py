@@ -75,7 +75,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from harpy_control.backend import CompiledTwin
 from harpy_control.flight.condensing import Condensing
@@ -370,6 +369,8 @@ class FlightMPC:
         x, u = self.hover_state()
         Ad, Bd, _ = self._linearise(x, u)
         E, _ = self.error_map(x)
+        import scipy.linalg  # here: its import is a fifth of a run's start-up
+
         P = scipy.linalg.solve_discrete_are(Ad, Bd, E.T @ np.diag(self.w) @ E, np.diag(self.w_u))
         Einv = np.linalg.inv(E)
         return Einv.T @ P @ Einv

@@ -241,6 +241,22 @@ def _check_moving_bodies_have_mass(root: ET.Element, masses: dict[str, float]) -
 
 
 def _check_with_yourdfpy(text: str) -> None:
+    """yourdfpy's verdict on the text; a text it accepted before (the same bytes, the same
+    yourdfpy, this module's same source) is not read again
+    (:mod:`harpy_control.io.cache`): importing yourdfpy (trimesh) is most of a run's
+    start-up."""
+    from importlib.metadata import version
+
+    from harpy_control.io import cache
+
+    key = cache.digest(text, version("yourdfpy"), Path(__file__).read_bytes())
+    if cache.remembered("urdf-accepted", key):
+        return
+    _read_with_yourdfpy(text)
+    cache.remember("urdf-accepted", key)
+
+
+def _read_with_yourdfpy(text: str) -> None:
     import yourdfpy
 
     try:

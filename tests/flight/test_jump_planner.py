@@ -327,3 +327,33 @@ def test_the_walk_before_a_jump_ends_nearer_the_planned_lift_off() -> None:
     assert free_scale == 1.0 and scale != 1.0 and np.isfinite(goal)
     assert abs(shaped_x - goal) < abs(free_x - goal), (free_x, shaped_x, goal, scale)
     assert abs(shaped_x - goal) <= 2 * 0.05  # within the lift-off's clearing neighbours
+
+
+def test_a_second_run_reuses_the_plans_and_records_the_same(monkeypatch) -> None:
+    """The process keeps the lift-offs' plans by planner identity
+    (``jump_planner._SHARED_PLANS``): a second ``jump`` run plans nothing (no lift-off is
+    searched) and its record is the first one's bit for bit; so is a run with the shared
+    plans cleared. Another robot (Bolt: another envelope, mass and power) plans anew."""
+    from records import record_differences
+
+    import harpy_control.flight.jump_planner as jp
+    from sim.scenario.run import run_scenario
+
+    monkeypatch.setattr(jp, "_SHARED_PLANS", {})
+    first = run_scenario("jump", duration=1.5)
+    kept = dict(jp._SHARED_PLANS)
+    assert kept
+    searched = []
+    original = jp.JumpPlanner._lift_offs
+    monkeypatch.setattr(jp.JumpPlanner, "_lift_offs",
+                        lambda self, *a: searched.append(a) or original(self, *a))  # fmt: skip
+    second = run_scenario("jump", duration=1.5)
+    assert searched == []
+    assert record_differences(first, second) == []
+    jp._SHARED_PLANS.clear()
+    fresh = run_scenario("jump", duration=1.5)
+    assert searched
+    assert record_differences(first, fresh) == []
+    searched.clear()
+    run_scenario("jump", robot="bolt", duration=0.2)
+    assert searched  # not the same planner

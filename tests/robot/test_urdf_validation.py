@@ -556,3 +556,41 @@ def test_cli_run_with_bad_urdf(tmp_path: Path, urdf_text: str) -> None:
     path.write_text(_bad_negative_mass(urdf_text), encoding="utf-8")
     proc = _harpy(["run", "stand", "--urdf", str(path), "--no-progress"], tmp_path)
     _assert_one_line_error(proc, "left_thigh")
+
+
+def test_yourdfpys_verdict_is_kept_for_the_same_bytes_only(
+    urdf_text: str, tmp_path: Path, monkeypatch
+) -> None:
+    """yourdfpy's acceptance is kept on disk (``HARPY_CACHE_DIR``) by the text's digest: the
+    same text is not read by yourdfpy again, an edited one is; a text yourdfpy refuses is
+    refused every time and nothing is kept for it; with the cache off (``""``) or in a
+    directory that cannot be written, every text is read."""
+    reads: list[str] = []
+    original = urdf_validation._read_with_yourdfpy
+    monkeypatch.setattr(urdf_validation, "_read_with_yourdfpy",
+                        lambda text: reads.append(text) or original(text))  # fmt: skip
+    monkeypatch.setenv("HARPY_CACHE_DIR", str(tmp_path / "cache"))
+    urdf_validation.validate_urdf(urdf_text)
+    urdf_validation.validate_urdf(urdf_text)
+    assert len(reads) == 1
+    edited = urdf_text.replace("<robot ", "<robot  ", 1)
+    urdf_validation.validate_urdf(edited)
+    assert len(reads) == 2
+    kept = list((tmp_path / "cache").rglob("*"))
+    monkeypatch.setattr(urdf_validation, "_read_with_yourdfpy",
+                        lambda text: reads.append(text) or (_ for _ in ()).throw(
+                            URDFParseError("yourdfpy rejects the URDF: planted")))  # fmt: skip
+    bad = urdf_text.replace("<robot ", "<robot   ", 1)
+    for _ in range(2):
+        with pytest.raises(URDFParseError, match="planted"):
+            urdf_validation.validate_urdf(bad)
+    assert len(reads) == 4 and list((tmp_path / "cache").rglob("*")) == kept
+    monkeypatch.setattr(urdf_validation, "_read_with_yourdfpy", lambda text: reads.append(text))
+    monkeypatch.setenv("HARPY_CACHE_DIR", "")
+    urdf_validation.validate_urdf(urdf_text)
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    monkeypatch.setenv("HARPY_CACHE_DIR", str(blocked))  # a file: no directory under it
+    urdf_validation.validate_urdf(urdf_text)
+    urdf_validation.validate_urdf(urdf_text)
+    assert len(reads) == 7
