@@ -658,7 +658,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     interrupts = install()
     try:
         interrupts.arm()
-        return _main(argv, interrupts)
+        try:
+            return _main(argv, interrupts)
+        except Exception as exc:  # the signal's KeyboardInterrupt, wrapped by what it hit
+            if interrupts.requested() and _raised_by_interrupt(exc):
+                raise KeyboardInterrupt from exc
+            raise
     except KeyboardInterrupt:  # a signal while setting up (or a viewer's Ctrl-C)
         interrupts.disarm()
         what = interrupts.name or "interrupted"
@@ -671,6 +676,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         interrupts.disarm()
         interrupts.restore()
+
+
+def _raised_by_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` comes of a :class:`KeyboardInterrupt` (its cause or context, at any
+    depth): Python wraps one raised where a class is being made (``__set_name__``, while a
+    module imports) in a ``RuntimeError``, and the signal would then end the command with a
+    traceback and exit 1."""
+    seen: set[int] = set()
+    link: BaseException | None = exc
+    while link is not None and id(link) not in seen:
+        if isinstance(link, KeyboardInterrupt):
+            return True
+        seen.add(id(link))
+        link = link.__cause__ or link.__context__
+    return False
 
 
 def _main(argv: Sequence[str] | None, interrupts: Interrupts) -> int:

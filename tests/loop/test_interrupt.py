@@ -108,3 +108,26 @@ def test_a_signalled_run_writes_its_record_and_metrics(tmp_path: Path, signum, c
         replay = run_harpy("replay", "r.npz", "--html", "r.html", cwd=tmp_path)
         assert replay.returncode == 0, replay.stderr
         assert (tmp_path / "r.html").stat().st_size > 100_000
+
+
+def test_a_signal_wrapped_by_what_it_hit_still_ends_the_command_130(monkeypatch, capsys) -> None:
+    """A signal whose KeyboardInterrupt Python wraps (a ``RuntimeError`` from
+    ``__set_name__``, when it lands while a module's class is being made: a clean clone's
+    moment 2) ends the command as any signal while setting up does: exit 130 and the one
+    line; the same error with no signal heard is the error it is."""
+    import sim.cli as cli
+
+    def hit(argv, interrupts):
+        interrupts.signum = signal.SIGINT
+        raise RuntimeError("Error calling __set_name__") from KeyboardInterrupt()
+
+    monkeypatch.setattr(cli, "_main", hit)
+    assert cli.main(["run", "stand"]) == 130
+    assert "stopped while setting up" in capsys.readouterr().err
+
+    def plain(argv, interrupts):
+        raise RuntimeError("a bug") from KeyboardInterrupt()
+
+    monkeypatch.setattr(cli, "_main", plain)
+    with pytest.raises(RuntimeError, match="a bug"):
+        cli.main(["run", "stand"])
