@@ -24,12 +24,14 @@ limit than it gives.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from harpy_control.robot.thrusters import ThrusterModel, project_to_cone
 
-__all__ = ["LagCompensator"]
+__all__ = ["LagCompensator", "ThrustShaper"]
 
 DEFAULT_RESPONSE_S = 0.01
 """The response time the compensation aims at, where the tick is shorter [s]."""
@@ -92,3 +94,41 @@ class LagCompensator:
             gap[fast] *= (self.step_limit / step[fast])[:, None]
         self.delivered = y + gap
         return u
+
+
+class ThrustShaper:
+    """A controller's thrust brought to the robot's thrusters as built: led against the lag
+    (:class:`LagCompensator`), its command kept inside the cone about each thruster's axis
+    at the torso's attitude. Nothing at all for the paper's ideal thruster.
+
+    Args:
+        robot: The robot (its :attr:`~harpy_control.robot.model.RobotModel.thruster_model`
+            and thruster frames).
+        tick: The controller's tick [s].
+    """
+
+    def __init__(self, robot: Any, tick: float) -> None:
+        model = getattr(robot, "thruster_model", None)
+        self.active = model is not None and not model.is_ideal and bool(robot.thruster_ids)
+        if not self.active:
+            return
+        self.cone = model.aimed_half_angle if model.vectoring_deg < 180.0 else math.pi
+        frames = robot.model.frames
+        self.mount_axes = [
+            np.array(frames[f].placement.rotation) @ model.unit_axis for f in robot.thruster_ids
+        ]
+        self.lead = LagCompensator(model, tick, len(robot.thruster_ids))
+
+    def axes(self, q: np.ndarray) -> list[np.ndarray]:
+        """Each thruster's axis in the world at configuration ``q`` (its torso's attitude)."""
+        x, y, z, w = (float(c) for c in q[3:7])
+        rot = pin.Quaternion(w, x, y, z).toRotationMatrix()
+        return [rot @ a for a in self.mount_axes]
+
+    def shape(self, thrust: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The command (n, 3) [N] for the wanted ``thrust`` (n, 3) with the robot at ``q``:
+        the lead, its command inside the cone (the wanted thrust as it is, for the ideal
+        thruster)."""
+        if not self.active:
+            return thrust
+        return self.lead.command(thrust, self.axes(q), self.cone)

@@ -51,6 +51,7 @@ from harpy_control.control.keywords import (
 from harpy_control.control.registry import register_controller
 from harpy_control.control.standing import standing_posture
 from harpy_control.control.terrain_view import Obstacle, TerrainView
+from harpy_control.control.thrust_lead import ThrustShaper
 from harpy_control.exceptions import JumpInfeasible, PlanRefused
 from harpy_control.flight.jump_params import JumpParams
 from harpy_control.flight.jump_planner import (
@@ -224,6 +225,11 @@ class JumpController(Controller):
         self.done = False
         self.terrain: TerrainView = observation.terrain
         self.plan: JumpPlan | None = None
+        # the thrusters as built: every command led against the lag (its own share, from
+        # zero at each jump), inside the cone (the flight MPC plans in it; the ground
+        # phases' balance is cut to it: lifting it unloaded the landing's feet, paper on a
+        # 30 deg cone then fell in the first walk after it, 6 cycles against 11)
+        self.shaper = ThrustShaper(robot, 1.0 / self.rate_hz if self.rate_hz else 5e-4)
 
     def _build(self, robot: RobotModel) -> None:
         """Everything :meth:`reset` derives from ``robot`` and the parameters."""
@@ -400,6 +406,7 @@ class JumpController(Controller):
         tau_ff = self._static_feed_forward(obs)
         targets = JointTargets(q_ref, qd_ref, self.kp_vec, self.kd_vec)  # the loop's servo
         thrust, offset = self._balance_thrust(obs)
+        thrust = self.shaper.shape(thrust, obs.q)
         signals = {"com_offset_x": offset}
         if math.isfinite(self.foot_ahead):  # from the first touchdown on
             signals["landing_foot_ahead_m"] = self.foot_ahead
@@ -482,6 +489,7 @@ class JumpController(Controller):
             return None
         cmd = self.flight.step(obs)
         cmd.mode = "flight"
+        cmd.thrust = self.shaper.shape(cmd.thrust, obs.q)  # the MPC keeps it in the cone
         ref = self.flight.reference
         cmd.signals.update(
             jump_a=ref.a, jump_b=ref.b, jump_height=ref.apex(), jump_t_takeoff=ref.t_takeoff,

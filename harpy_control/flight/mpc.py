@@ -80,6 +80,7 @@ from harpy_control.backend import CompiledTwin
 from harpy_control.flight.condensing import Condensing
 from harpy_control.flight.qp_solvers import (
     DEFAULT_SOLVER,
+    ConeQP,
     QPSolution,
     make_qp_solver,
     polish_box_qp,
@@ -214,6 +215,8 @@ class FlightMPC:
         solver: str = DEFAULT_SOLVER,
         backend: str | None = None,
         hot_start: bool = True,
+        thrust_cone: float | None = None,
+        thrust_axis_pitch: float = 0.0,
     ) -> None:
         if horizon < 1 or dt <= 0.0:
             raise ValueError(f"the MPC needs horizon >= 1 and dt > 0, got {horizon}, {dt}")
@@ -241,7 +244,40 @@ class FlightMPC:
         self._H: np.ndarray | None = None
         self._g: np.ndarray | None = None
         self._build_kernel(backend, solver)
+        self._build_cone(thrust_cone, thrust_axis_pitch, max_iter)
         self.reset()
+
+    def _build_cone(self, cone: float | None, axis_pitch: float, max_iter: int) -> None:
+        """The thrusters' cone as rows of the QP (``thrust_cone``, its half-angle [rad]
+        about the thrusters' axis, pitched ``thrust_axis_pitch`` [rad] from the torso's z
+        axis in its sagittal plane; ``None`` or pi and over: any direction, the paper's):
+        the ticks then run in Python (the compiled tick and the hot start hold a box
+        only), on :class:`~harpy_control.flight.qp_solvers.ConeQP`."""
+        self.thrust_cone = None if cone is None or cone >= math.pi else float(cone)
+        self.thrust_axis_pitch = float(axis_pitch)
+        if self.thrust_cone is None:
+            return
+        if not 0.0 <= self.thrust_cone < 0.5 * math.pi:
+            raise ValueError(f"thrust_cone = {cone!r}: a half-angle in [0, pi/2) or >= pi")
+        self._kernel = self._kernel_step = None
+        self._kernel_module = None
+        self.compiled = False
+        self.hot_start = False
+        self._cone_qp = ConeQP(self._lower, self._upper, 2 * self.N, int(max_iter))
+
+    def cone_rows(self, pitch: float) -> np.ndarray:
+        """``C`` (2N, 3N) of ``C U <= 0``: every step's thrust ``(u_x, u_z)`` within the
+        cone about the thrusters' axis with the torso at ``pitch`` [rad] (the axis at
+        ``(sin, cos)`` of ``pitch + thrust_axis_pitch`` in world (x, z)): its part across
+        the axis at most ``tan(cone)`` times its part along it, both ways."""
+        assert self.thrust_cone is not None
+        a = pitch + self.thrust_axis_pitch
+        c, s, t = math.cos(a), math.sin(a), math.tan(self.thrust_cone)
+        rows = np.zeros((2 * self.N, 3 * self.N))
+        for k in range(self.N):  # across = c u_x - s u_z, along = s u_x + c u_z
+            rows[2 * k, 3 * k : 3 * k + 2] = (c - t * s, -s - t * c)
+            rows[2 * k + 1, 3 * k : 3 * k + 2] = (-c - t * s, s - t * c)
+        return rows
 
     def _build_box_and_solver(self, solver: str, max_iter: int) -> None:
         """The QP's box ``|U| <= u_max`` over the horizon, and its solver."""
@@ -532,7 +568,12 @@ class FlightMPC:
         if self.hot_start:
             exact = polish_box_qp(H, g, self._lower, self._upper, guess)
         hot = exact is not None
-        solution = QPSolution(exact, "solved") if hot else self.solver.solve(H, g, guess)
+        if hot:
+            solution = QPSolution(exact, "solved")
+        elif self.thrust_cone is not None:  # the torso's pitch now, over the horizon
+            solution = self._cone_qp.solve(H, g, self.cone_rows(float(x[3])), guess)
+        else:
+            solution = self.solver.solve(H, g, guess)
         solve_us = (time.perf_counter() - t_solve) * 1e6
         if solution.x is not None:
             plan = solution.x.reshape(self.N, 3)

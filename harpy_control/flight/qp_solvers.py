@@ -212,3 +212,84 @@ def make_qp_solver(name: str, lower: np.ndarray, upper: np.ndarray, max_iter: in
     if name == DEFAULT_SOLVER:
         return _ProxQP(lower, upper, max_iter)
     return _Qpsolvers(name, lower, upper, max_iter)
+
+
+class ConeQP:
+    """The MPC's QP with the thrusters' cone as rows ``C U <= 0`` beside its box (the cone
+    linearised at the torso's pitch, :class:`~harpy_control.flight.mpc.FlightMPC`'s
+    ``thrust_cone``): one ProxQP dense problem with ``len(C)`` inequalities, each solve
+    polished on its active set (:func:`polish_qp`) so that the same inputs give the same
+    plan, bit for bit, as :func:`polish_box_qp` does for the box alone.
+
+    Args:
+        lower: The box's lower bounds (n,).
+        upper: The box's upper bounds (n,).
+        rows: How many rows ``C`` has.
+        max_iter: ProxQP's iteration budget.
+    """
+
+    name = "proxqp"
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray, rows: int, max_iter: int) -> None:
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.rows = int(rows)
+        self.max_iter = int(max_iter)
+
+    def reset(self) -> None:
+        """Nothing is kept between solves (a new problem each, its workspace fresh)."""
+
+    def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, guess: np.ndarray) -> QPSolution:
+        """Minimise ``1/2 U^T H U + g^T U`` in the box with ``C U <= 0``, from ``guess``."""
+        n = len(self.lower)
+        qp = proxsuite.proxqp.dense.QP(n, 0, self.rows, True)
+        qp.settings.eps_abs = _ACCURACY["proxqp"]["eps_abs"]
+        qp.settings.default_rho = 1e-9
+        qp.settings.max_iter = self.max_iter
+        below = np.full(self.rows, -1e20)
+        qp.init(H, g, None, None, C, below, np.zeros(self.rows), self.lower, self.upper)
+        qp.solve(guess, None, None)
+        x = qp.results.x
+        if qp.results.info.status != _PROXQP_SOLVED or not math.isfinite(float(x @ x)):
+            return QPSolution(None, f"failed ({qp.results.info.status})")
+        exact = polish_qp(H, g, C, self.lower, self.upper, x)
+        return QPSolution(x.copy() if exact is None else exact, "solved")
+
+
+def polish_qp(
+    H: np.ndarray, g: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+    x: np.ndarray,
+) -> np.ndarray | None:  # fmt: skip
+    """The exact minimiser of ``1/2 U^T H U + g^T U`` in the box with ``C U <= 0`` on the
+    active set of a converged one ``x`` (the bounds and rows it sits on, within 1e-7 of the
+    box's size): the KKT system of those held as equalities, solved; ``None`` unless that
+    point meets the KKT conditions (every other bound and row satisfied, every held one's
+    multiplier pushing out of the set), i.e. unless ``x`` had the right active set, or
+    where the held rows are dependent. The same step as :func:`polish_box_qp`, with rows."""
+    n = len(x)
+    scale = np.maximum(upper - lower, 1.0)
+    tol = 1e-7 * scale
+    at_lower = x <= lower + tol
+    at_upper = ~at_lower & (x >= upper - tol)
+    row_tol = 1e-7 * (np.abs(C) @ scale)
+    on_row = C @ x >= -row_tol
+    # every held constraint as a U <= b
+    eye = np.eye(n)
+    A = np.vstack((eye[at_upper], -eye[at_lower], C[on_row]))
+    b = np.concatenate((upper[at_upper], -lower[at_lower], np.zeros(int(on_row.sum()))))
+    m = len(A)
+    kkt = np.zeros((n + m, n + m))
+    kkt[:n, :n] = H
+    kkt[:n, n:] = A.T
+    kkt[n:, :n] = A
+    try:
+        sol = np.linalg.solve(kkt, np.concatenate((-g, b)))
+    except np.linalg.LinAlgError:
+        return None
+    u, multipliers = sol[:n], sol[n:]
+    if not np.all(np.isfinite(sol)) or (multipliers < -1e-9).any():
+        return None
+    inside = (u >= lower - tol).all() and (u <= upper + tol).all()
+    if not inside or (C @ u > row_tol).any():
+        return None
+    return np.clip(u, lower, upper)

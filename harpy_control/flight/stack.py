@@ -102,12 +102,17 @@ class FlightStack:
         self.robot = robot
         self.backend = check_backend(backend)
         self.model = TwoBodyModel.from_robot(robot, knee, hip_frontal)
-        options = dict(mpc_options or {})
+        options = {**self._thrust_cone(robot), **dict(mpc_options or {})}
         if backend is not None:
             if "backend" in options:
                 raise ValueError("give the MPC's backend once: as backend or in mpc_options")
             options["backend"] = backend
         self.mpc = FlightMPC(self.model, q_c=q_c, **options)
+        if "thrust_cone" in options:  # a lean whose balanced posture the cone holds
+            lean = self.cone_lean(self.mpc, q_c)
+            if lean != q_c:
+                q_c = lean
+                self.mpc = FlightMPC(self.model, q_c=q_c, **options)
         self.cruise = (
             FlightMPC(self.model, q_c=q_c, **{**options, **cruise_options})
             if cruise_options
@@ -132,6 +137,47 @@ class FlightStack:
             for i in (leg.v_index[0] - 6, leg.v_index[2] - 6):
                 kp_vec[i], kd_vec[i] = self.kp, self.kd
         self._targets = JointTargets(held, np.zeros(self.n_joints), kp_vec, kd_vec)
+
+    @staticmethod
+    def cone_lean(mpc: FlightMPC, lean: float) -> float:
+        """The legs' flight lean [rad] nearest ``lean`` (and between it and 0) at which the
+        balanced flight posture (:meth:`FlightMPC.hover_pitch`: the CoM below the thrust
+        point, so the hovering thrust is vertical) has the thrusters' axis within half the
+        MPC's cone of vertical: the other half is the MPC's to turn the thrust with. The
+        paper's 23 deg hangs Harpy's torso at 39 deg, its hovering thrust that far off the
+        axis; a fixed thruster (a cone of 0) flies with the legs' CoM line vertical."""
+        cone = mpc.thrust_cone
+        assert cone is not None
+
+        def off(q: float) -> float:
+            return abs(mpc.hover_pitch(q) + mpc.thrust_axis_pitch)
+
+        if off(lean) <= 0.5 * cone:
+            return lean
+        lo, hi = 0.0, lean  # off(lo) is the torso upright's; hi is too far
+        if off(lo) > 0.5 * cone:
+            return lo
+        for _ in range(50):  # bisection: the hover pitch is monotonic in the lean
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if off(mid) <= 0.5 * cone else (lo, mid)
+        return lo
+
+    @staticmethod
+    def _thrust_cone(robot: RobotModel) -> dict[str, float]:
+        """The MPC's ``thrust_cone`` and ``thrust_axis_pitch`` from the robot's thruster
+        model (aimed a little inside the cone,
+        :attr:`~harpy_control.robot.thrusters.ThrusterModel.aimed_half_angle`; the axis of
+        the first thruster, pitched in the torso's sagittal plane); none for thrusters that
+        point anywhere."""
+        model = getattr(robot, "thruster_model", None)
+        if model is None or model.vectoring_deg >= 180.0 or not robot.thruster_ids:
+            return {}
+        mount = np.array(robot.model.frames[robot.thruster_ids[0]].placement.rotation)
+        axis = mount @ model.unit_axis
+        return {
+            "thrust_cone": model.aimed_half_angle,
+            "thrust_axis_pitch": math.atan2(float(axis[0]), float(axis[2])),
+        }
 
     def reset(self) -> None:
         """Forget the flights flown: no reference, no plan, the counters at zero (the

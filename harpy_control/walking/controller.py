@@ -219,6 +219,14 @@ class Reference(NamedTuple):
     a: np.ndarray
 
 
+LEG_KEEPS = 0.25
+"""The share of its load a leg keeps where the walking thrust is lifted into its
+thrusters' cone (:meth:`WalkingController._thrust_in_cone`): on ``walk`` with a 30 deg cone
+a floor of ``u_z,min`` (5 N) alone let the stance foot carry 4 N and the walk fell at 1.2 s;
+half of it cut so much of the fore-aft thrust that it fell at 1.0 s; a quarter walks all
+13 steps without a slip."""
+
+
 class BodyState(NamedTuple):
     """The measured body at one tick, world frame, and the support the VLIP works on.
 
@@ -389,6 +397,9 @@ class WalkingController(Controller):
         self.lag = None
         if model is not None and model.time_constant_s > 0.0 and robot.thruster_ids:
             self.lag = LagCompensator(model, self._tick, len(robot.thruster_ids))
+        self.lift_held = 0.0
+        tau = model.time_constant_s if model is not None else 0.0
+        self.lift_decay = math.exp(-self._tick / tau) if tau > 0.0 else 0.0
         if model is None or model.vectoring_deg >= 180.0 or not robot.thruster_ids:
             return
         self.thrust_cone = model.aimed_half_angle
@@ -1030,12 +1041,15 @@ class WalkingController(Controller):
         (:func:`~harpy_control.robot.thrusters.lift_into_cone`), the least that points every
         thruster's part inside its cone about its axis, and the leg carries that much less:
         the VLIP's sum ``F = lambda r + u_t,c`` holds as before and the ground force keeps
-        its direction along the leg (its friction use), at a lower load. The share is at
-        most what leaves the leg ``u_z,min`` (``min_normal_force``): a leg that leans far
-        from the cone's axis would need more than the robot weighs. Where that is not
-        enough (or the leg leans outside the cone, or the cone is a line) each thruster
-        gives the nearest force its cone holds, and the leg is left the rest (a tangential
-        part the VLIP does not plan: the friction the ERG guards).
+        its direction along the leg (its friction use), at a lower load. The share never
+        drops faster than the thrusters' own response (a fan cannot brake: held, it decays
+        by ``exp(-h / tau)`` a tick), and it is at most what leaves the leg a quarter of its
+        load (:data:`LEG_KEEPS`, ``u_z,min`` at least): a leg that leans far from the cone's
+        axis would need more than the robot weighs, and a foot with little load holds
+        neither the torso's pitch nor its place. Where that is not enough (or the leg leans
+        outside the cone, or the cone is a line) each thruster gives the nearest force its
+        cone holds, and the leg is left the rest (a tangential part the VLIP does not plan:
+        the friction the ERG guards).
 
         Returns:
             The thrust [N] and what it adds to the VLIP's (the leg carries that less) [N].
@@ -1049,12 +1063,15 @@ class WalkingController(Controller):
         total = np.array(thrust, dtype=float)
         if length > 1e-9:
             d = leg / length
-            most = max(float(leg_force @ d) - self.min_load, 0.0) / n  # per thruster
+            load = float(leg_force @ d)  # the leg's, along it [N]
+            most = max(load - max(self.min_load, LEG_KEEPS * load), 0.0) / n  # per thruster
             try:
                 beta = max(lift_into_cone(total / n, d, a, self.thrust_cone) for a in axes)
             except ValueError:  # the leg outside the cone: as far as the leg gives
                 beta = most
-            total = total + (min(beta, most) * n) * d
+            beta = min(max(beta, self.lift_held * self.lift_decay), most)
+            self.lift_held = beta
+            total = total + (beta * n) * d
         share = total / n
         cone = self.thrust_cone
         total = sum((project_to_cone(share, a, cone, math.inf) for a in axes), np.zeros(3))

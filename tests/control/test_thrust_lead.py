@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from harpy_control.control.thrust_lead import LagCompensator
+from harpy_control.control.thrust_lead import LagCompensator, ThrustShaper
 from harpy_control.robot.model import RobotModel
 from harpy_control.robot.thrusters import ThrusterModel, lift_into_cone
 from sim.loop.thrusters import ThrusterDynamics
@@ -107,8 +107,9 @@ def test_the_walking_commands_stay_inside_a_narrow_cone(tmp_path: Path) -> None:
     """``walk`` with fans that push only inside a 30 deg cone: every thrust command the
     controllers summed (the record's ``thrust_command``, the walking thrust lifted into the
     cone plus the frontal stabiliser's differential over its bias) is within 30 deg of its
-    thruster's axis at that row's attitude, so the simulator cuts none of it."""
-    path = _scenario(tmp_path, "walk", 3.0, vectoring_deg=30.0, min_force=0.0)
+    thruster's axis at that row's attitude, so the simulator cuts none of it; and the whole
+    walk completes without a slip (before the lift, it fell within two steps)."""
+    path = _scenario(tmp_path, "walk", 10.5, vectoring_deg=30.0, min_force=0.0)
     record = run_scenario(path)
     robot = RobotModel.load()
     data = robot.model.createData()
@@ -122,7 +123,9 @@ def test_the_walking_commands_stay_inside_a_narrow_cone(tmp_path: Path) -> None:
                 worst = max(worst, _angle(command[i, k], data.oMf[fid].rotation[:, 2]))
     assert worst <= math.radians(30.0) + 1e-9
     assert float(np.max(record["signal/thrust_lift"])) > 1.0  # the lift did the work
-    assert compute_metrics(record)["status"] != "fell"
+    m = compute_metrics(record)
+    assert m["status"] == "ok", m["message"]
+    assert m["slip_events"] == 0 and m["cycles_completed"] >= 13
 
 
 def test_a_walk_on_slow_thrusters_completes_with_the_lead(tmp_path: Path) -> None:
@@ -134,3 +137,34 @@ def test_a_walk_on_slow_thrusters_completes_with_the_lead(tmp_path: Path) -> Non
     assert m["status"] == "ok", m["message"]
     assert m["slip_events"] == 0
     assert m["max_abs_roll_deg"] < 5.0 and m["max_abs_yaw_deg"] < 5.0
+
+
+def test_the_shaper_leaves_the_ideal_thrusters_alone_and_leads_slow_ones() -> None:
+    """:class:`ThrustShaper` hands the paper's ideal thruster its command as it is (the
+    same object), and a slow one the lead's command, inside the cone about each thruster's
+    axis at the torso's attitude."""
+    robot = RobotModel.load()
+    wanted = np.array([[2.0, 0.0, 9.0], [2.0, 0.0, 9.0]])
+    q = pin.neutral(robot.model)
+    assert ThrustShaper(robot, 0.01).shape(wanted, q) is wanted
+    limits = tuple(robot.params.thrust_limits)
+    robot.thruster_model = ThrusterModel(limits, time_constant_s=0.05, vectoring_deg=30.0,
+                                         min_force=0.0)  # fmt: skip
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(0.0, 0.2, 0.0)).coeffs()  # pitched 0.2 rad
+    shaper = ThrustShaper(robot, 0.01)
+    lead = LagCompensator(robot.thruster_model, 0.01, 2)
+    wanted = np.array([[-4.0, 0.0, 9.0], [-4.0, 0.0, 9.0]])  # 36 deg off the pitched axis
+    got = shaper.shape(wanted, q)
+    axis = pin.rpy.rpyToMatrix(0.0, 0.2, 0.0)[:, 2]
+    assert max(_angle(row, axis) for row in got) <= robot.thruster_model.aimed_half_angle + 1e-12
+    assert not np.allclose(got, lead.command(wanted))  # the plain lead leaves the cone
+
+
+def test_paper_on_slow_thrusters_flies_both_boxes(tmp_path: Path) -> None:
+    """``paper`` with a 50 ms thruster response (any direction): with the leads (walking,
+    stabiliser, the jump's crouch and flight) the whole schedule completes, 16 cycles,
+    without a fall or a box contact (before them it fell in the first jump, 4 cycles)."""
+    record = run_scenario(_scenario(tmp_path, "paper", 13.0, time_constant_s=0.05))
+    m = compute_metrics(record)
+    assert m["status"] != "fell", m["message"]
+    assert m["cycles_completed"] == 16 and m["obstacle_contacts"] == 0
