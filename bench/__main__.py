@@ -12,7 +12,15 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from bench import bench_dynamics, bench_erg, bench_mpc, bench_paper, bench_viz, bench_walking
+from bench import (
+    bench_dynamics,
+    bench_erg,
+    bench_mpc,
+    bench_paper,
+    bench_scenarios,
+    bench_viz,
+    bench_walking,
+)
 from bench.report import MACHINE, add_quick
 
 BLOCKS = (
@@ -21,6 +29,7 @@ BLOCKS = (
     ("reference governor", bench_erg),
     ("flight MPC", bench_mpc),
     ("the paper scenario", bench_paper),
+    ("every scenario, the loop's tick and the start-up", bench_scenarios),
     ("replays", bench_viz),
 )
 

@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 import proxsuite
-import qpsolvers
 
 from harpy_control.exceptions import ScenarioError
 
@@ -51,6 +50,8 @@ _ACCURACY: dict[str, dict[str, Any]] = {
 
 def available_qp_solvers() -> list[str]:
     """Names the MPC accepts here: ``qpsolvers``' installed solvers."""
+    import qpsolvers  # here: its import (scipy.sparse) is a third of a run's start-up
+
     return sorted(qpsolvers.available_solvers)
 
 
@@ -170,6 +171,8 @@ class _Qpsolvers(QPSolver):
             self.options[_BUDGET[name]] = self.max_iter
 
     def solve(self, H: np.ndarray, g: np.ndarray, guess: np.ndarray) -> QPSolution:
+        import qpsolvers
+
         problem = qpsolvers.Problem(H, g, lb=self.lower, ub=self.upper)
         try:
             solution = qpsolvers.solve_problem(
@@ -201,6 +204,8 @@ def make_qp_solver(name: str, lower: np.ndarray, upper: np.ndarray, max_iter: in
     Raises:
         ScenarioError: ``name`` is not one of the installed solvers (the message lists them).
     """
+    if name == DEFAULT_SOLVER:  # ProxQP is a dependency: no need to ask qpsolvers
+        return _ProxQP(lower, upper, max_iter)
     installed = available_qp_solvers()
     if name not in installed:
         how = (
@@ -209,8 +214,6 @@ def make_qp_solver(name: str, lower: np.ndarray, upper: np.ndarray, max_iter: in
             else f"'{name}' is not a qpsolvers solver name"
         )
         raise ScenarioError(f"mpc solver: {how}; installed: {', '.join(installed)}")
-    if name == DEFAULT_SOLVER:
-        return _ProxQP(lower, upper, max_iter)
     return _Qpsolvers(name, lower, upper, max_iter)
 
 

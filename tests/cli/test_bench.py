@@ -24,6 +24,10 @@ def test_every_bench_runs_quickly_and_writes_its_figures(tmp_path: Path, capsys)
     assert figures["bench_dynamics"]["dynamics_eval_us"] > 0.0
     assert figures["bench_mpc"]["mpc_tick_us_p50"] > 0.0
     assert figures["bench_viz"]["frames"] > 0
+    scenarios = figures["bench_scenarios"]
+    assert all(scenarios[f"{n}_status"] == "ok" for n in bench_all.bench_scenarios.SCENARIOS)
+    assert scenarios["tick_overhead_us"] > 0.0
+    assert scenarios["startup_ratio"] > 1.0  # the run imports Pinocchio too
     assert "figures:" in capsys.readouterr().out
 
 
