@@ -131,9 +131,17 @@ class FrontalStabilizer(Controller):
             bias, axes = self._bias(thrust, observation.q)  # both lifted, the difference on top
             thrust += bias * axes
             signals["frontal_bias"] = bias
-        if self.lag is not None:
-            thrust = self.lag.command(thrust)
+            if self.lag is not None:  # led, the lead's command kept inside the cone
+                thrust = self.lag.command(thrust, list(axes), self._lead_cone())
         return Command(thrust=thrust, signals=signals)
+
+    def _lead_cone(self) -> float:
+        """The cone the lead keeps its command in [rad] (pi: none; the bias's cone for
+        thrusters that only push inside a narrower one)."""
+        model = self.thruster_model
+        if model is None or model.vectoring_deg >= 180.0 or model.reverse_limit(0) > 0.0:
+            return math.pi
+        return model.aimed_half_angle
 
     def _bias(self, differential: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
         """The common thrust per thruster [N] along its axis (and the axes, world frame,
@@ -147,12 +155,11 @@ class FrontalStabilizer(Controller):
         point anywhere. The thrusters share the torso's attitude, so the common lift is a
         force, not a moment."""
         model = self.thruster_model
-        n = len(differential)
-        if model is None or model.vectoring_deg >= 180.0 or model.reverse_limit(0) > 0.0:
-            return 0.0, np.zeros((n, 3))
         x, y, z, w = (float(c) for c in q[3:7])
         rot = pin.Quaternion(w, x, y, z).toRotationMatrix()
         axes = np.array([rot @ a for a in self.mount_axes])
+        if model is None or model.vectoring_deg >= 180.0 or model.reverse_limit(0) > 0.0:
+            return 0.0, axes
         cone = model.aimed_half_angle
         if cone <= 0.0:  # a fixed thruster gives its axis' part only: no differential across
             return 0.0, axes

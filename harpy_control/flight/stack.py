@@ -168,9 +168,12 @@ class FlightStack:
         model (aimed a little inside the cone,
         :attr:`~harpy_control.robot.thrusters.ThrusterModel.aimed_half_angle`; the axis of
         the first thruster, pitched in the torso's sagittal plane); none for thrusters that
-        point anywhere."""
+        point anywhere, or within a cone of 90 deg or more (not a convex set: the QP's rows
+        cannot hold it, and the simulator cuts what leaves it)."""
         model = getattr(robot, "thruster_model", None)
         if model is None or model.vectoring_deg >= 180.0 or not robot.thruster_ids:
+            return {}
+        if model.aimed_half_angle >= 0.5 * math.pi:  # not convex: the MPC plans without it
             return {}
         mount = np.array(robot.model.frames[robot.thruster_ids[0]].placement.rotation)
         axis = mount @ model.unit_axis

@@ -123,3 +123,15 @@ def test_the_flight_lean_hangs_the_thrust_within_half_the_cone(cone_deg: float) 
     elif lean > 0.0:
         assert abs(mpc.hover_pitch(lean + math.radians(0.01))) > 0.5 * aimed
     assert stack.hover_hip() == pytest.approx(-(mpc.psi0 + lean) - mpc.theta_h)
+
+
+def test_a_cone_of_90_deg_or_more_is_not_planned() -> None:
+    """A cone of half-angle 90 deg or more (aimed at 81 deg or more) is not a convex set:
+    the MPC plans without rows and the lean is the paper's (the simulator still cuts what
+    leaves the cone)."""
+    robot = RobotModel.load()
+    robot.thruster_model = ThrusterModel(tuple(robot.params.thrust_limits), vectoring_deg=150.0,
+                                         min_force=0.0)  # fmt: skip
+    stack = FlightStack(robot, KNEE, (0.0, 0.0), math.radians(23.0))
+    assert stack.mpc.thrust_cone is None
+    assert stack.mpc.q_c == math.radians(23.0)
