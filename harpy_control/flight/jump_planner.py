@@ -688,23 +688,23 @@ class JumpPlanner:
         y: float,
     ) -> list[tuple[float, JumpPlan]]:
         """``(x0, plan)`` from every lift-off of the reach (:meth:`_lift_offs`), kept for
-        the same obstacle, height, duration, terrain and path (the last eight asked)."""
+        the same planner identity (:meth:`_identity`), obstacle, height, duration, terrain
+        and path: by the process (the last 64 asked), or, where the identity does not hash,
+        by this planner (the last eight)."""
         key = (obstacle, float(height), float(duration), tuple(obstacles), float(y))
-        tried = self._tried.get(key)
+        identity = self._identity()
+        # the process's store where the planner's identity hashes, else this planner's own
+        store, kept = (
+            (_SHARED_PLANS, _SHARED_PLANS_KEPT) if identity is not None else (self._tried, 8)
+        )
+        tried = store.get((identity, key))
         if tried is None:
-            shared = (self._identity(), key)
-            tried = _SHARED_PLANS.get(shared) if shared[0] is not None else None
-            if tried is None:
-                (near, far), step = self.params.lift_off_reach, self.params.lift_off_step
-                gaps = np.arange(near, far + 1e-9, step)
-                tried = list(self._lift_offs(obstacle, height, duration, obstacles, y, gaps))
-                if shared[0] is not None:
-                    if len(_SHARED_PLANS) >= _SHARED_PLANS_KEPT:
-                        _SHARED_PLANS.pop(next(iter(_SHARED_PLANS)))
-                    _SHARED_PLANS[shared] = tried
-            if len(self._tried) >= 8:
-                self._tried.pop(next(iter(self._tried)))
-            self._tried[key] = tried
+            (near, far), step = self.params.lift_off_reach, self.params.lift_off_step
+            gaps = np.arange(near, far + 1e-9, step)
+            tried = list(self._lift_offs(obstacle, height, duration, obstacles, y, gaps))
+            if len(store) >= kept:
+                store.pop(next(iter(store)))
+            store[(identity, key)] = tried
         return tried
 
     def _identity(self) -> Any:
@@ -759,13 +759,8 @@ class JumpPlanner:
         neighbours either side (``None``: ``lift_off_margin_steps``, fewer where none has
         as many); ``plateau``: only lift-offs a plateau clears from (``True``), any
         (``False``), or those first (``None``). ``None`` when none clears."""
-        key = (obstacle, float(height), float(duration), tuple(obstacles), float(y))
-        tried = self._tried.get(key)
-        if tried is None:  # the lift-offs' plans do not depend on ``within``: kept
-            (near, far), step = self.params.lift_off_reach, self.params.lift_off_step
-            gaps = np.arange(near, far + 1e-9, step)
-            tried = list(self._lift_offs(obstacle, height, duration, obstacles, y, gaps))
-            self._tried = {key: tried}
+        # the lift-offs' plans do not depend on ``within``: kept
+        tried = self._tried_lift_offs(obstacle, height, duration, obstacles, y)
         inside = [within is None or within[0] - 1e-9 <= x0 <= within[1] + 1e-9 for x0, _ in tried]
         widths = range(self.params.lift_off_margin_steps, -1, -1) if width is None else (width,)
         # lift-offs a plateau clears from first (a sine where none does), then the widest

@@ -1007,8 +1007,9 @@ class WalkingController(Controller):
         feet = self._foot_targets(phase, observation.q, body.p_b, desired, applied)
         joints = self._joint_references(feet)
         central, leg_force, lift = vl.thrust, vl.leg_force, 0.0
+        axes = [body.rotation @ a for a in self.thrust_axes]  # none for the ideal thruster
         if self.params.thrust and self.thrust_cone is not None:
-            central, lift_force = self._thrust_in_cone(body, central, vl.leg_force)
+            central, lift_force = self._thrust_in_cone(body, central, vl.leg_force, axes)
             leg_force = vl.leg_force - lift_force
             lift = float(np.linalg.norm(lift_force))
         tau_ff = self._feedforward(observation.q, body.share, leg_force)
@@ -1018,8 +1019,7 @@ class WalkingController(Controller):
         if self.params.thrust:
             thrust[:] = central / self.n_thrusters  # eq:thruster_walking, central part
             if self.lag is not None:  # a lead on the thrusters' lag
-                axes = [body.rotation @ a for a in self.thrust_axes] or None
-                thrust = self.lag.command(thrust, axes, self.thrust_cone or math.pi)
+                thrust = self.lag.command(thrust, axes or None, self.thrust_cone or math.pi)
         signals = self._signals(phase, desired, applied, body.p_b, vl, joints.unreachable)
         if self.thrust_cone is not None:
             signals["thrust_lift"] = lift
@@ -1032,10 +1032,11 @@ class WalkingController(Controller):
         )
 
     def _thrust_in_cone(
-        self, body: BodyState, thrust: np.ndarray, leg_force: np.ndarray
+        self, body: BodyState, thrust: np.ndarray, leg_force: np.ndarray, axes: list[np.ndarray]
     ) -> tuple[np.ndarray, np.ndarray]:
         """The walking thrust ``thrust`` (3,) [N] brought inside the thrusters' cone
-        (:meth:`_reset_thrusters`), with the VLIP's leg force ``leg_force`` [N].
+        (:meth:`_reset_thrusters`) about their world ``axes``, with the VLIP's leg force
+        ``leg_force`` [N].
 
         The thrust takes on a share along the leg
         (:func:`~harpy_control.robot.thrusters.lift_into_cone`), the least that points every
@@ -1059,7 +1060,6 @@ class WalkingController(Controller):
         leg[1] = 0.0  # the VLIP's sagittal leg
         length = float(np.linalg.norm(leg))
         n = self.n_thrusters
-        axes = [body.rotation @ a for a in self.thrust_axes]
         total = np.array(thrust, dtype=float)
         if length > 1e-9:
             d = leg / length
